@@ -1,0 +1,31 @@
+"""mocap_retarget: retarget BVH motion capture onto skeletons with other proportions.
+
+The method is the distance-based one of Mucherino et al. (FedCSIS 2017): each frame becomes a
+skeleton-independent normalized inter-joint distance matrix, is rescaled to the target skeleton
+and re-solved as a weighted distance-geometry problem.
+
+Imports are lazy, so ``import mocap_retarget`` and the command line's ``--help`` stay quick.
+"""
+
+from __future__ import annotations
+
+__version__ = "0.1.0"
+
+_EXPORTS = {
+    "read_bvh": "bvh", "write_bvh": "bvh", "parse_bvh": "bvh", "format_bvh": "bvh",
+    "Motion": "motion", "Skeleton": "skeleton",
+    "BVHError": "errors", "MocapError": "errors", "TargetError": "errors",
+    "retarget": "retarget", "RetargetOptions": "retarget", "make_target": "retarget",
+    "rotation_copy": "retarget",
+}
+
+__all__ = sorted(_EXPORTS) + ["__version__"]
+
+
+def __getattr__(name: str):
+    if name in _EXPORTS:
+        import importlib
+
+        module = importlib.import_module(f".{_EXPORTS[name]}", __name__)
+        return getattr(module, name)
+    raise AttributeError(f"module 'mocap_retarget' has no attribute {name!r}")

@@ -1,0 +1,5 @@
+"""``python -m mocap_retarget``: the command line."""
+
+from .cli import run
+
+run()

@@ -1,0 +1,460 @@
+"""BVH text <-> :class:`~mocap_retarget.motion.Motion`.
+
+Reading
+    The HIERARCHY section is checked line by line here (names, duplicate joints, channel names,
+    OFFSET numbers in float64) and parsed by bvhio (``readAsBvh(path, loadKeyFrames=False)``),
+    whose syntax errors come back as :class:`~mocap_retarget.errors.BVHError` with the file and
+    line. bvhio never sees the MOTION data: its keyframe loop is slow and loops forever on a
+    truncated file. The motion values are parsed by vectorised code of our own.
+
+Accepted
+    LF, CRLF, CR-only and mixed line endings; a UTF-8 byte-order mark; tabs; blank lines in the
+    hierarchy and between frames; channel names in any letter case; any subset and order of the
+    six channels on any joint; ``Frame Time: .0083333``; exponents such as ``e-007``; 0 frames.
+    One frame per line: a frame split over two lines, or several frames on one line, is refused.
+
+Writing
+    :func:`write_bvh` writes the whole file to a temporary file beside the target and renames
+    it into place, so a failure never leaves a partial file.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from .errors import BVHError
+from .motion import Motion
+from .skeleton import Skeleton, canonical_channel
+
+__all__ = ["read_bvh", "parse_bvh", "write_bvh", "format_bvh"]
+
+
+# --------------------------------------------------------------------------- decoding
+def _decode(raw: bytes, path: str) -> str:
+    """Bytes -> text with LF line ends, refusing what is not text."""
+    if not raw.strip():
+        raise BVHError("empty file, not a BVH file", path, 1)
+    nul = raw.find(b"\x00")
+    if nul >= 0:
+        raise BVHError("binary data (NUL byte), not a BVH text file", path, _line_of(raw, nul))
+    try:
+        text = raw.decode("utf-8-sig")
+    except UnicodeDecodeError as exc:
+        text = raw.decode("latin-1")
+        bad = [c for c in text if ord(c) < 32 and c not in "\t\r\n\f\v"]
+        if bad or sum(1 for c in text[:4096] if ord(c) >= 0x80) > 64:
+            raise BVHError("not a text file (invalid UTF-8)", path, _line_of(raw, exc.start)) from None
+    bad = next((i for i, c in enumerate(text) if ord(c) < 32 and c not in "\t\r\n\f\v"), None)
+    if bad is not None:
+        raise BVHError(f"control character {ord(text[bad]):#04x}, not a BVH text file", path,
+                       text.count("\n", 0, bad) + text.count("\r", 0, bad) - text.count("\r\n", 0, bad) + 1)
+    return text.replace("\r\n", "\n").replace("\r", "\n")
+
+
+def _line_of(raw: bytes, pos: int) -> int:
+    head = raw[:pos]
+    return head.count(b"\n") + head.count(b"\r") - head.count(b"\r\n") + 1
+
+
+# --------------------------------------------------------------------------- hierarchy
+def _parse_float(token: str, path: str, line: int, what: str) -> float:
+    try:
+        value = float(token)
+    except ValueError:
+        raise BVHError(f"{what}: '{token}' is not a number", path, line) from None
+    if not math.isfinite(value):
+        raise BVHError(f"{what}: '{token}' is not a finite number", path, line)
+    return value
+
+
+def _scan_hierarchy(lines: list[str], start: int, stop: int, path: str) -> Skeleton:
+    """Check and read lines ``start..stop-1`` (0-based) of the HIERARCHY section."""
+    names: list[str] = []
+    parents: list[int] = []
+    offsets: list[list[float]] = []
+    channels: list[tuple[str, ...]] = []
+    end_sites: dict[int, np.ndarray] = {}
+    seen: dict[str, int] = {}
+    # stack items: joint index, or -2 for an End Site; expect tracks what must come next
+    stack: list[int] = []
+    pending: int | None = None  # joint (or -2 End Site) declared, waiting for its '{'
+    need_offset: int | None = None
+    need_channels: int | None = None
+    roots = 0
+    last_line = start
+    for i in range(start, stop):
+        tokens = lines[i].split()
+        if not tokens:
+            continue
+        line = i + 1
+        last_line = line
+        key = tokens[0]
+        if pending is not None:
+            if key != "{" or len(tokens) != 1:
+                raise BVHError(f"expected '{{' after the joint header, found '{lines[i].strip()}'", path, line)
+            stack.append(pending)
+            if pending >= 0:
+                need_offset = pending
+            else:
+                need_offset = -2
+            pending = None
+            continue
+        if need_offset is not None:
+            if key != "OFFSET":
+                raise BVHError(f"expected OFFSET, found '{key}'", path, line)
+            if len(tokens) != 4:
+                raise BVHError(f"OFFSET needs 3 numbers, found {len(tokens) - 1}", path, line)
+            vec = [_parse_float(t, path, line, "OFFSET") for t in tokens[1:]]
+            if need_offset >= 0:
+                offsets.append(vec)
+                need_channels = need_offset
+            else:
+                end_sites[stack[-2]] = np.array(vec)
+            need_offset = None
+            continue
+        if need_channels is not None:
+            if key != "CHANNELS":
+                raise BVHError(f"expected CHANNELS, found '{key}'", path, line)
+            if len(tokens) < 2:
+                raise BVHError("CHANNELS needs a count", path, line)
+            try:
+                count = int(tokens[1])
+            except ValueError:
+                raise BVHError(f"CHANNELS count '{tokens[1]}' is not an integer", path, line) from None
+            labels = tokens[2:]
+            if count != len(labels):
+                raise BVHError(f"CHANNELS says {count} but lists {len(labels)} channel names", path, line)
+            canon = []
+            for label in labels:
+                c = canonical_channel(label)
+                if c is None:
+                    raise BVHError(f"unknown channel name '{label}'", path, line)
+                if c in canon:
+                    raise BVHError(f"channel '{label}' listed twice", path, line)
+                canon.append(c)
+            channels.append(tuple(canon))
+            need_channels = None
+            continue
+        if key in ("ROOT", "JOINT"):
+            if len(tokens) < 2:
+                raise BVHError(f"{key} without a name", path, line)
+            if key == "ROOT":
+                if stack:
+                    raise BVHError("ROOT inside another joint", path, line)
+                roots += 1
+                if roots > 1:
+                    raise BVHError("more than one ROOT (only one skeleton per file is supported)", path, line)
+            elif not stack or stack[-1] < 0:
+                raise BVHError("JOINT outside a joint", path, line)
+            name = " ".join(tokens[1:])
+            if name in seen:
+                raise BVHError(f"duplicate joint name '{name}' (first at line {seen[name]})", path, line)
+            seen[name] = line
+            names.append(name)
+            parents.append(stack[-1] if stack else -1)
+            pending = len(names) - 1
+        elif key == "End":
+            if len(tokens) != 2 or tokens[1] != "Site":
+                raise BVHError(f"expected 'End Site', found '{lines[i].strip()}'", path, line)
+            if not stack or stack[-1] < 0:
+                raise BVHError("End Site outside a joint", path, line)
+            if stack[-1] in end_sites:
+                raise BVHError("second End Site in one joint", path, line)
+            pending = -2
+        elif key == "}":
+            if len(tokens) != 1:
+                raise BVHError(f"unexpected text after '}}': '{lines[i].strip()}'", path, line)
+            if not stack:
+                raise BVHError("unbalanced braces: '}' without a matching '{'", path, line)
+            stack.pop()
+        elif key == "{":
+            raise BVHError("unexpected '{'", path, line)
+        else:
+            raise BVHError(f"unexpected '{key}' in HIERARCHY", path, line)
+    if pending is not None or need_offset is not None or need_channels is not None:
+        raise BVHError("HIERARCHY ends inside a joint definition", path, last_line)
+    if stack:
+        raise BVHError(f"unbalanced braces: {len(stack)} '{{' not closed before MOTION", path, stop + 1)
+    if not names:
+        raise BVHError("HIERARCHY has no ROOT joint", path, stop + 1)
+    return Skeleton(names, np.array(parents), np.array(offsets), channels, end_sites)
+
+
+def _check_with_bvhio(lines: list[str], stop: int, path: str, skeleton: Skeleton) -> None:
+    """Parse the hierarchy with bvhio and turn its errors into ours.
+
+    bvhio only sees the hierarchy lines followed by an empty MOTION header, so it cannot loop
+    on a truncated file; line numbers are those of the original file.
+    """
+    import bvhio
+
+    fd, tmp = tempfile.mkstemp(suffix=".bvh", prefix="mocap_retarget_hier_")
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8") as fh:
+            fh.write("\n".join(lines[:stop]))
+            fh.write("\nMOTION\nFrames: 0\nFrame Time: 1\n")
+        try:
+            container = bvhio.readAsBvh(tmp, loadKeyFrames=False)
+        except SyntaxError as exc:
+            line = None
+            if isinstance(exc.args[-1], tuple) and len(exc.args[-1]) > 1:
+                line = exc.args[-1][1]
+            raise BVHError(f"bvhio: {exc.args[0]}", path, line) from None
+        except Exception as exc:  # bvhio raises IndexError & co on some malformed files
+            raise BVHError(f"bvhio cannot parse the hierarchy ({type(exc).__name__}: {exc})", path) from None
+    finally:
+        os.unlink(tmp)
+    found: list[tuple[str, tuple[str, ...]]] = []
+    todo = [container.Root]
+    while todo:
+        joint = todo.pop()
+        found.append((joint.Name, tuple(joint.Channels)))
+        todo.extend(reversed(joint.Children))
+    expected = [(n.split()[0], tuple(c.lower() for c in ch)) for n, ch in zip(skeleton.names, skeleton.channels)]
+    got = [(n, tuple(c.lower() for c in ch)) for n, ch in found]
+    if got != expected:
+        raise BVHError("bvhio reads a different joint tree than the file declares", path)
+
+
+def _find_keyword(lines: list[str], start: int, keyword: str) -> int | None:
+    for i in range(start, len(lines)):
+        s = lines[i].strip()
+        if s and s.split()[0] == keyword:
+            return i
+    return None
+
+
+# --------------------------------------------------------------------------- motion
+def _header_value(lines: list[str], i: int, words: tuple[str, ...], path: str) -> tuple[str, int]:
+    """Find the next non-blank line from ``i`` and check it starts with ``words``."""
+    while i < len(lines) and not lines[i].strip():
+        i += 1
+    label = " ".join(words)
+    if i >= len(lines):
+        raise BVHError(f"missing '{label}' line after MOTION", path, len(lines))
+    tokens = lines[i].split()
+    n = len(words)
+    if [t.lower() for t in tokens[:n]] != [w.lower() for w in words] or len(tokens) != n + 1:
+        raise BVHError(f"expected '{label} <value>', found '{lines[i].strip()}'", path, i + 1)
+    return tokens[n], i
+
+
+def _parse_motion(lines: list[str], start: int, n_channels: int, path: str) -> tuple[np.ndarray, float]:
+    """Parse ``Frames:``, ``Frame Time:`` and the frame lines from line ``start`` (0-based)."""
+    token, i = _header_value(lines, start, ("Frames:",), path)
+    try:
+        n_frames = int(token)
+    except ValueError:
+        raise BVHError(f"Frames: '{token}' is not an integer", path, i + 1) from None
+    if n_frames < 0:
+        raise BVHError(f"Frames: {n_frames} is negative", path, i + 1)
+    frames_line = i + 1
+    token, i = _header_value(lines, i + 1, ("Frame", "Time:"), path)
+    frame_time = _parse_float(token, path, i + 1, "Frame Time")
+    if frame_time <= 0:
+        raise BVHError(f"Frame Time {token} must be positive", path, i + 1)
+    first = i + 1
+    rows = [k for k in range(first, len(lines)) if lines[k].strip()] if n_channels else []
+    if len(rows) < n_frames:
+        raise BVHError(f"file ends after {len(rows)} of the {n_frames} frames declared at line {frames_line}",
+                       path, len(lines))
+    if len(rows) > n_frames:
+        raise BVHError(f"more frame lines than the {n_frames} declared at line {frames_line}",
+                       path, rows[n_frames] + 1, frame=n_frames)
+    if n_channels == 0 or n_frames == 0:
+        return np.zeros((n_frames, n_channels)), frame_time
+    values = _parse_values([lines[k] for k in rows], n_channels)
+    if values is None:  # something is wrong: find the first faulty line, slowly
+        for f, k in enumerate(rows):
+            tokens = lines[k].split()
+            if len(tokens) != n_channels:
+                raise BVHError(f"frame has {len(tokens)} values, expected {n_channels}", path, k + 1, frame=f)
+            for t in tokens:
+                _parse_float(t, path, k + 1, "motion value")
+        raise BVHError("motion data cannot be parsed", path, rows[0] + 1)  # pragma: no cover
+    bad = ~np.isfinite(values)
+    if bad.any():
+        f = int(np.flatnonzero(bad.any(axis=1))[0])
+        raise BVHError("motion value is not a finite number", path, rows[f] + 1, frame=f)
+    return values, frame_time
+
+
+def _parse_values(rows: list[str], n_channels: int) -> np.ndarray | None:
+    """Frame lines -> (F, C) float64, or None if any line is malformed."""
+    try:
+        values = np.loadtxt(rows, dtype=np.float64, ndmin=2, comments=None)
+    except ValueError:
+        return None
+    if values.shape != (len(rows), n_channels):
+        return None
+    return values
+
+
+# --------------------------------------------------------------------------- public API
+def parse_bvh(data: bytes | str, path: str | os.PathLike = "<bvh>", check_with_bvhio: bool = True) -> Motion:
+    """Parse BVH text.
+
+    Parameters
+    ----------
+    data : bytes or str
+        The whole file.
+    path : str or PathLike
+        Name used in error messages.
+    check_with_bvhio : bool
+        Also parse the hierarchy with bvhio and report its syntax errors.
+
+    Returns
+    -------
+    Motion
+
+    Raises
+    ------
+    BVHError
+        With the file and line at fault.
+    """
+    path = str(path)
+    text = _decode(data if isinstance(data, bytes) else data.encode("utf-8"), path)
+    lines = text.split("\n")
+    first = next((i for i, s in enumerate(lines) if s.strip()), None)
+    if first is None or lines[first].split()[0] != "HIERARCHY" or len(lines[first].split()) != 1:
+        shown = lines[first].strip()[:40] if first is not None else ""
+        raise BVHError(f"not a BVH file: expected 'HIERARCHY', found '{shown}'", path, (first or 0) + 1)
+    motion_at = _find_keyword(lines, first + 1, "MOTION")
+    if motion_at is None:
+        raise BVHError("no MOTION section", path, len(lines))
+    if lines[motion_at].split() != ["MOTION"]:
+        raise BVHError(f"unexpected text after MOTION: '{lines[motion_at].strip()}'", path, motion_at + 1)
+    skeleton = _scan_hierarchy(lines, first + 1, motion_at, path)
+    if check_with_bvhio:
+        _check_with_bvhio(lines, motion_at, path, skeleton)
+    values, frame_time = _parse_motion(lines, motion_at + 1, skeleton.n_channels, path)
+    return Motion(skeleton, values, frame_time)
+
+
+def read_bvh(path: str | os.PathLike, check_with_bvhio: bool = True) -> Motion:
+    """Read a BVH file.
+
+    Parameters
+    ----------
+    path : str or PathLike
+    check_with_bvhio : bool
+        Also parse the hierarchy with bvhio (the default).
+
+    Returns
+    -------
+    Motion
+        Skeleton, channel values (F, C) float64 and frame time.
+
+    Raises
+    ------
+    BVHError
+        One line naming the file and line at fault.
+    """
+    try:
+        raw = Path(path).read_bytes()
+    except IsADirectoryError:
+        raise BVHError("is a directory, not a BVH file", path) from None
+    except OSError as exc:
+        raise BVHError(f"cannot read: {exc.strerror or exc}", path) from None
+    return parse_bvh(raw, path, check_with_bvhio=check_with_bvhio)
+
+
+def _fmt(x: float) -> str:
+    s = np.format_float_positional(float(x), unique=True, trim="-")
+    return "0" if s in ("-0", "0") else s
+
+
+def _format_hierarchy(skeleton: Skeleton) -> list[str]:
+    out = ["HIERARCHY"]
+    children: list[list[int]] = [[] for _ in range(skeleton.n_joints)]
+    for j, p in enumerate(skeleton.parents):
+        if p >= 0:
+            children[p].append(j)
+
+    def emit(j: int, depth: int) -> None:
+        ind = "\t" * depth
+        out.append(f"{ind}{'ROOT' if skeleton.parents[j] < 0 else 'JOINT'} {skeleton.names[j]}")
+        out.append(f"{ind}{{")
+        out.append(f"{ind}\tOFFSET " + " ".join(_fmt(v) for v in skeleton.offsets[j]))
+        ch = skeleton.channels[j]
+        out.append(f"{ind}\tCHANNELS {len(ch)}" + "".join(" " + c for c in ch))
+        for c in children[j]:
+            emit(c, depth + 1)
+        if j in skeleton.end_sites:
+            out.append(f"{ind}\tEnd Site")
+            out.append(f"{ind}\t{{")
+            out.append(f"{ind}\t\tOFFSET " + " ".join(_fmt(v) for v in skeleton.end_sites[j]))
+            out.append(f"{ind}\t}}")
+        out.append(f"{ind}}}")
+
+    roots = [j for j in range(skeleton.n_joints) if skeleton.parents[j] < 0]
+    if len(roots) != 1:
+        raise ValueError("a BVH file holds exactly one root joint")
+    emit(roots[0], 0)
+    return out
+
+
+def format_values(values: np.ndarray, precision: int = 6) -> str:
+    """Frame lines for values (F, C): one line per frame, ``precision`` decimals."""
+    values = np.asarray(values, dtype=np.float64)
+    n_frames, n_channels = values.shape
+    if n_frames == 0:
+        return ""
+    if n_channels == 0:
+        return "\n" * n_frames
+    # values that print as zero are written as '0.000...' (never '-0.000000'), so a file that
+    # is read and written again is byte-identical
+    values = np.where(np.abs(values) < 0.5 * 10.0 ** -precision, 0.0, values)
+    row = " ".join([f"%.{precision}f"] * n_channels) + "\n"
+    parts = []
+    step = max(1, 200_000 // n_channels)
+    for a in range(0, n_frames, step):
+        block = values[a:a + step]
+        parts.append((row * len(block)) % tuple(block.ravel().tolist()))
+    return "".join(parts)
+
+
+def format_bvh(motion: Motion, precision: int = 6) -> str:
+    """The whole BVH file as text (LF line ends)."""
+    if motion.values.shape[1] != motion.skeleton.n_channels:
+        raise ValueError("motion values do not match the skeleton's channels")
+    if not np.isfinite(motion.values).all():
+        raise ValueError("motion values contain NaN or inf")
+    head = _format_hierarchy(motion.skeleton)
+    head += ["MOTION", f"Frames: {motion.n_frames}", f"Frame Time: {_fmt(motion.frame_time)}"]
+    return "\n".join(head) + "\n" + format_values(motion.values, precision)
+
+
+def atomic_write_text(path: str | os.PathLike, text: str) -> None:
+    """Write ``text`` to ``path`` through a temporary file and a rename."""
+    path = Path(path)
+    fd, tmp = tempfile.mkstemp(dir=path.parent if str(path.parent) else ".", prefix=f".{path.name}.",
+                               suffix=".part")
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8", newline="\n") as fh:
+            fh.write(text)
+        os.replace(tmp, path)
+    except BaseException:
+        try:
+            os.unlink(tmp)
+        except OSError:
+            pass
+        raise
+
+
+def write_bvh(motion: Motion, path: str | os.PathLike, precision: int = 6) -> None:
+    """Write a Motion as a BVH file, atomically.
+
+    Parameters
+    ----------
+    motion : Motion
+    path : str or PathLike
+    precision : int
+        Decimals of the motion values (offsets are written exactly).
+    """
+    atomic_write_text(path, format_bvh(motion, precision))

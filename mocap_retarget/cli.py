@@ -1,0 +1,218 @@
+"""Command line: ``mocap-retarget retarget | info | plot``.
+
+Exit codes: 0 success, 1 bad input data (a bad BVH file, a target that cannot be built),
+2 bad usage (unknown option, missing argument). Errors are one line on stderr.
+Modules are imported when a command needs them, so ``--help`` stays quick.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import time
+from pathlib import Path
+
+EXIT_OK, EXIT_DATA, EXIT_USAGE = 0, 1, 2
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str):  # one line, exit 2
+        sys.stderr.write(f"{self.prog}: error: {message}\n")
+        raise SystemExit(EXIT_USAGE)
+
+
+def _key_value(text: str) -> tuple[str, str]:
+    if "=" not in text:
+        raise argparse.ArgumentTypeError(f"expected NAME=FACTOR, got {text!r}")
+    key, value = text.split("=", 1)
+    if not key:
+        raise argparse.ArgumentTypeError(f"expected NAME=FACTOR, got {text!r}")
+    return key, value
+
+
+def build_parser() -> argparse.ArgumentParser:
+    from . import __version__
+
+    p = _Parser(prog="mocap-retarget",
+                description="Retarget BVH motion capture onto skeletons with other proportions "
+                            "(distance-based method of Mucherino et al., 2017).")
+    p.add_argument("--version", action="version", version=f"mocap-retarget {__version__}")
+    sub = p.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+
+    r = sub.add_parser("retarget", help="retarget one BVH file",
+                       description="Retarget SRC.bvh onto a target skeleton and write OUT.bvh.")
+    r.add_argument("source", metavar="SRC.bvh")
+    r.add_argument("-o", "--output", required=True, metavar="OUT.bvh")
+    _target_options(r)
+    _solve_options(r)
+    r.add_argument("--report", metavar="R.json", help="write per-frame errors and a summary as JSON")
+    r.add_argument("--plot", metavar="P.png", help="draw the per-frame error curves")
+    r.add_argument("--quiet", action="store_true", help="no progress bar, no summary line")
+
+    i = sub.add_parser("info", help="print a BVH file's structure",
+                       description="Joints, parents, offsets, channels, frames, frame time, body-part "
+                                   "groups and bone lengths of a BVH file.")
+    i.add_argument("file", metavar="FILE.bvh")
+    i.add_argument("--json", action="store_true", help="print JSON")
+    i.add_argument("--up", default=None, help="up axis (x, y, z, -y...); detected when omitted")
+
+    pl = sub.add_parser("plot", help="redraw the curves of a report", description="Draw a report's curves.")
+    pl.add_argument("report", metavar="R.json")
+    pl.add_argument("-o", "--output", required=True, metavar="P.png")
+    return p
+
+
+def _target_options(r: argparse.ArgumentParser) -> None:
+    g = r.add_argument_group("target skeleton")
+    g.add_argument("--scale", action="append", type=_key_value, default=[], metavar="GROUP=FACTOR",
+                   help="scale a body-part group: spine, legs, arms, head, hips, shoulders, all (repeatable)")
+    g.add_argument("--scale-bone", action="append", type=_key_value, default=[], metavar="JOINT=FACTOR",
+                   help="scale the bone that ends at JOINT (repeatable)")
+    g.add_argument("--target", metavar="T.bvh", help="take bone offsets from another file with the same joints")
+
+
+def _solve_options(r: argparse.ArgumentParser) -> None:
+    g = r.add_argument_group("method")
+    g.add_argument("--mode", choices=("rotations", "positions"), default="rotations",
+                   help="rotations fitted on the target skeleton (default) or solved positions")
+    g.add_argument("--method", choices=("distance", "copy"), default="distance",
+                   help="distance-geometry method (default) or plain rotation copy")
+    g.add_argument("--solver", choices=("spectral", "lbfgs"), default="spectral",
+                   help="per-frame minimiser (spectral: the paper's non-monotone spectral gradient)")
+    g.add_argument("--tol", type=float, default=1e-6, help="relative gradient tolerance (default 1e-6)")
+    g.add_argument("--max-iter", type=int, default=2000, help="iteration cap per frame (default 2000)")
+    g.add_argument("--start", choices=("warm", "source"), default="warm",
+                   help="warm: previous solution moved by the source motion; source: each frame from the "
+                        "source posture")
+    g.add_argument("--jobs", type=int, default=None, help="solver threads (default: all cores on long clips)")
+    g.add_argument("--up", default=None, help="up axis (x, y, z, -y...); detected when omitted")
+
+
+# ------------------------------------------------------------------------------ commands
+def _same_file(a: Path, b: Path) -> bool:
+    try:
+        return a.exists() and b.exists() and os.path.samefile(a, b)
+    except OSError:
+        return False
+
+
+def _check_output(path: str, inputs: list[str], what: str) -> Path:
+    from .errors import MocapError
+
+    out = Path(path)
+    for src in inputs:
+        if src and (_same_file(out, Path(src)) or out.resolve() == Path(src).resolve()):
+            raise MocapError(f"{path}: {what} would overwrite the input {src}")
+    parent = out.parent if str(out.parent) else Path(".")
+    if not parent.is_dir():
+        raise MocapError(f"{path}: directory {parent} does not exist")
+    if out.is_dir():
+        raise MocapError(f"{path}: is a directory")
+    return out
+
+
+def cmd_retarget(args: argparse.Namespace) -> int:
+    from .pipeline import run_retarget
+
+    inputs = [args.source] + ([args.target] if args.target else [])
+    _check_output(args.output, inputs, "output")
+    for extra, what in ((args.report, "report"), (args.plot, "plot")):
+        if extra:
+            _check_output(extra, inputs + [args.output], what)
+    summary = run_retarget(
+        args.source, args.output, scales=dict(args.scale), bone_scales=dict(args.scale_bone),
+        target_path=args.target, mode=args.mode, method=args.method, solver=args.solver, tol=args.tol,
+        max_iter=args.max_iter, start=args.start, n_jobs=args.jobs, up=args.up, report_path=args.report,
+        plot_path=args.plot, quiet=args.quiet, command=["mocap-retarget"] + sys.argv[1:])
+    if not args.quiet:
+        s = summary["summary"]
+        sys.stderr.write(
+            f"{args.output}: {s['frames']} frames, distance error median {s['distance_error']['median']:.4g}, "
+            f"bone error max {s['bone_error']['max']:.2g}, {s.get('frames_per_second', 0):.0f} frames/s\n")
+        for w in summary.get("warnings", []):
+            sys.stderr.write(f"warning: {w}\n")
+    return EXIT_OK
+
+
+def cmd_info(args: argparse.Namespace) -> int:
+    from .pipeline import describe
+
+    info = describe(args.file, up=args.up)
+    if args.json:
+        sys.stdout.write(json.dumps(info, indent=1, allow_nan=False) + "\n")
+        return EXIT_OK
+    out = [f"{args.file}: {info['joints']} joints, {info['channels']} channels, {info['frames']} frames, "
+           f"frame time {info['frame_time']:g} s ({info['frame_rate']:.4g} fps), up axis {info['up']}"]
+    out.append(f"{'joint':<28} {'parent':<22} {'bone':>9}  {'offset':<30} channels")
+    for j in info["joint_list"]:
+        off = " ".join(f"{v:.4g}" for v in j["offset"])
+        out.append(f"{j['name']:<28} {str(j['parent']):<22} {j['bone_length']:>9.4g}  {off:<30} "
+                   f"{' '.join(j['channels'])}" + ("  [moving link]" if j["moving"] else "")
+                   + ("  [End Site]" if j["end_site"] is not None else ""))
+    out.append("groups:")
+    for g, names in info["groups"].items():
+        out.append(f"  {g:<10} {', '.join(names) if names else '(none)'}")
+    sys.stdout.write("\n".join(out) + "\n")
+    return EXIT_OK
+
+
+def cmd_plot(args: argparse.Namespace) -> int:
+    from .errors import MocapError
+    from .plot import plot_report
+
+    try:
+        report = json.loads(Path(args.report).read_text(encoding="utf-8"))
+    except OSError as exc:
+        raise MocapError(f"{args.report}: cannot read: {exc.strerror or exc}") from None
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        line = getattr(exc, "lineno", None)
+        raise MocapError(f"{args.report}" + (f":{line}" if line else "") + f": not a JSON report ({exc})") from None
+    if not isinstance(report, dict) or not isinstance(report.get("per_frame"), dict):
+        raise MocapError(f"{args.report}: not a mocap-retarget report (no 'per_frame')")
+    _check_output(args.output, [args.report], "plot")
+    plot_report(report, args.output)
+    return EXIT_OK
+
+
+COMMANDS = {"retarget": cmd_retarget, "info": cmd_info, "plot": cmd_plot}
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of ``mocap-retarget``; returns the exit code."""
+    parser = build_parser()
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as exc:
+        return int(exc.code or 0)
+    if not args.command:
+        parser.print_help(sys.stderr)
+        return EXIT_USAGE
+    from .errors import MocapError
+
+    try:
+        return COMMANDS[args.command](args)
+    except MocapError as exc:
+        sys.stderr.write(f"mocap-retarget: error: {exc}\n")
+        return exc.exit_code
+    except KeyboardInterrupt:
+        sys.stderr.write("mocap-retarget: interrupted\n")
+        return 130
+    except MemoryError:
+        sys.stderr.write("mocap-retarget: error: out of memory\n")
+        return EXIT_DATA
+    except Exception as exc:  # never a traceback for the user; MOCAP_RETARGET_DEBUG=1 shows it
+        if os.environ.get("MOCAP_RETARGET_DEBUG"):
+            raise
+        sys.stderr.write(f"mocap-retarget: internal error: {type(exc).__name__}: {exc} "
+                         "(set MOCAP_RETARGET_DEBUG=1 for a traceback)\n")
+        return EXIT_DATA
+
+
+def run() -> None:
+    sys.exit(main())
+
+
+if __name__ == "__main__":  # pragma: no cover
+    run()

@@ -1,0 +1,253 @@
+"""Vectorised rotations, forward kinematics and rotation fitting.
+
+Conventions (those of BVH): angles in degrees, intrinsic, applied in CHANNELS order, so a joint
+with ``Zrotation Xrotation Yrotation`` has local rotation ``Rz @ Rx @ Ry``. A joint's local
+transform is ``T(t) @ R`` where ``t`` is its OFFSET with any position channel replacing that
+component. Every function is batched over leading axes (frames first).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+_AXIS = {"X": 0, "Y": 1, "Z": 2}
+
+
+def axis_matrices(angles: np.ndarray, axis: str) -> np.ndarray:
+    """Rotation matrices about one axis.
+
+    Parameters
+    ----------
+    angles : ndarray, shape (...)
+        Angles in radians.
+    axis : {'X', 'Y', 'Z'}
+
+    Returns
+    -------
+    ndarray, shape (..., 3, 3)
+    """
+    angles = np.asarray(angles, dtype=np.float64)
+    c, s = np.cos(angles), np.sin(angles)
+    out = np.zeros(angles.shape + (3, 3))
+    i = _AXIS[axis]
+    j, k = (i + 1) % 3, (i + 2) % 3
+    out[..., i, i] = 1.0
+    out[..., j, j] = c
+    out[..., k, k] = c
+    out[..., j, k] = -s
+    out[..., k, j] = s
+    return out
+
+
+def euler_to_matrix(angles_deg: np.ndarray, order: str) -> np.ndarray:
+    """Intrinsic Euler angles (degrees, in ``order``) to matrices.
+
+    Parameters
+    ----------
+    angles_deg : ndarray, shape (..., k)
+        One angle per letter of ``order``.
+    order : str
+        Axes in application order, e.g. ``"ZXY"``; any length, repeats allowed.
+
+    Returns
+    -------
+    ndarray, shape (..., 3, 3)
+    """
+    angles = np.deg2rad(np.asarray(angles_deg, dtype=np.float64))
+    out = np.broadcast_to(np.eye(3), angles.shape[:-1] + (3, 3)).copy()
+    for n, axis in enumerate(order):
+        out = out @ axis_matrices(angles[..., n], axis)
+    return out
+
+
+def matrix_to_euler(matrices: np.ndarray, order: str, near_deg: np.ndarray | None = None) -> np.ndarray:
+    """Matrices to intrinsic Euler angles in degrees.
+
+    Parameters
+    ----------
+    matrices : ndarray, shape (..., 3, 3)
+    order : str
+        Three distinct axes, e.g. ``"ZXY"``.
+    near_deg : ndarray, shape (..., 3), optional
+        Reference angles: of the two Euler solutions, and of their 360 degree shifts, return the
+        one nearest to these (keeps curves continuous and close to the source's).
+
+    Returns
+    -------
+    ndarray, shape (..., 3)
+    """
+    if len(order) != 3 or len(set(order)) != 3:
+        raise ValueError(f"rotation order {order!r}: three distinct axes are needed")
+    R = np.asarray(matrices, dtype=np.float64)
+    i, j, k = (_AXIS[a] for a in order)
+    sign = 1.0 if (j - i) % 3 == 1 else -1.0
+    sb = np.clip(sign * R[..., i, k], -1.0, 1.0)
+    beta = np.arcsin(sb)
+    cb = np.sqrt(np.maximum(0.0, 1.0 - sb * sb))
+    regular = cb > 1e-9
+    alpha = np.arctan2(-sign * R[..., j, k], R[..., k, k])
+    gamma = np.arctan2(-sign * R[..., i, j], R[..., i, i])
+    if not regular.all():  # gimbal lock: put everything on alpha
+        alpha_lock = np.arctan2(sign * R[..., k, j], R[..., j, j])
+        alpha = np.where(regular, alpha, alpha_lock)
+        gamma = np.where(regular, gamma, 0.0)
+    sol = np.stack([alpha, beta, gamma], axis=-1)
+    if near_deg is None:
+        return np.rad2deg(sol)
+    ref = np.deg2rad(np.asarray(near_deg, dtype=np.float64))
+    alt = np.stack([alpha + np.pi, np.pi - beta, gamma + np.pi], axis=-1)
+    two_pi = 2.0 * np.pi
+    sol = sol + two_pi * np.round((ref - sol) / two_pi)
+    alt = alt + two_pi * np.round((ref - alt) / two_pi)
+    use_alt = (np.abs(alt - ref).sum(-1) < np.abs(sol - ref).sum(-1)) & regular
+    return np.rad2deg(np.where(use_alt[..., None], alt, sol))
+
+
+def forward_kinematics(parents: np.ndarray, local_rotations: np.ndarray,
+                       local_translations: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """World rotations and positions of every joint.
+
+    Parameters
+    ----------
+    parents : ndarray, shape (J,)
+        Parent of each joint (-1 for roots), ``parents[j] < j``.
+    local_rotations : ndarray, shape (F, J, 3, 3)
+    local_translations : ndarray, shape (F, J, 3)
+
+    Returns
+    -------
+    world_rotations : ndarray, shape (F, J, 3, 3)
+    positions : ndarray, shape (F, J, 3)
+    """
+    world_r = np.empty_like(local_rotations)
+    pos = np.empty_like(local_translations)
+    for j, p in enumerate(parents):
+        if p < 0:
+            world_r[:, j] = local_rotations[:, j]
+            pos[:, j] = local_translations[:, j]
+        else:
+            world_r[:, j] = world_r[:, p] @ local_rotations[:, j]
+            pos[:, j] = pos[:, p] + np.einsum("fab,fb->fa", world_r[:, p], local_translations[:, j])
+    return world_r, pos
+
+
+def minimal_rotation(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Smallest rotations turning directions ``a`` onto ``b``.
+
+    Parameters
+    ----------
+    a, b : ndarray, shape (..., 3)
+        Non-zero vectors (normalised here).
+
+    Returns
+    -------
+    ndarray, shape (..., 3, 3)
+        For opposite vectors, a half turn about an axis perpendicular to ``a``.
+    """
+    a = a / np.linalg.norm(a, axis=-1, keepdims=True)
+    b = b / np.linalg.norm(b, axis=-1, keepdims=True)
+    v = np.cross(a, b)
+    c = np.sum(a * b, axis=-1)
+    # Rodrigues with k = v/|v|, sin = |v|, cos = c: R = I + [v]x + [v]x^2 / (1 + c)
+    vx = np.zeros(v.shape[:-1] + (3, 3))
+    vx[..., 0, 1], vx[..., 0, 2] = -v[..., 2], v[..., 1]
+    vx[..., 1, 0], vx[..., 1, 2] = v[..., 2], -v[..., 0]
+    vx[..., 2, 0], vx[..., 2, 1] = -v[..., 1], v[..., 0]
+    opposite = c < -1.0 + 1e-10
+    denom = np.where(opposite, 1.0, 1.0 + c)
+    R = np.eye(3) + vx + (vx @ vx) / denom[..., None, None]
+    if opposite.any():
+        ax = np.where(np.abs(a[..., :1]) < 0.9, np.array([1.0, 0.0, 0.0]), np.array([0.0, 1.0, 0.0]))
+        k = np.cross(a, ax)
+        k /= np.linalg.norm(k, axis=-1, keepdims=True)
+        half = 2.0 * k[..., :, None] * k[..., None, :] - np.eye(3)
+        R = np.where(opposite[..., None, None], half, R)
+    return R
+
+
+def wahba_rotation(a: np.ndarray, b: np.ndarray, weights: np.ndarray, prior: float = 1e-10) -> np.ndarray:
+    """Rotations Q minimising sum_c w_c |Q a_c - b_c|^2, nudged towards the identity.
+
+    Parameters
+    ----------
+    a, b : ndarray, shape (..., K, 3)
+        Unit directions before and after.
+    weights : ndarray, shape (K,)
+    prior : float
+        Weight of the identity as an extra observation (fixes the rotation about a single
+        direction, or several collinear ones, to the smallest one).
+
+    Returns
+    -------
+    ndarray, shape (..., 3, 3)
+    """
+    B = np.einsum("k,...ki,...kj->...ij", weights, b, a) + prior * float(np.sum(weights)) * np.eye(3)
+    U, _, Vt = np.linalg.svd(B)
+    d = np.sign(np.linalg.det(U @ Vt))
+    D = np.ones(U.shape[:-1])
+    D[..., 2] = d
+    return (U * D[..., None, :]) @ Vt
+
+
+def fit_rotations(parents: np.ndarray, offsets: np.ndarray, positions: np.ndarray,
+                  reference_local: np.ndarray, fit_mask: np.ndarray | None = None,
+                  root_positions: np.ndarray | None = None,
+                  translations: np.ndarray | None = None) -> np.ndarray:
+    """Local rotations that make forward kinematics follow given joint positions.
+
+    Each joint starts from its reference local rotation (the source's, which fixes the twist
+    about a bone) and is turned by the smallest rotation that points its bones at the target
+    positions of its children (several children: a weighted Wahba fit).
+
+    Parameters
+    ----------
+    parents : ndarray, shape (J,)
+    offsets : ndarray, shape (J, 3)
+        Target skeleton's offsets (bone vectors in the parent's frame).
+    positions : ndarray, shape (F, J, 3)
+        Positions to follow.
+    reference_local : ndarray, shape (F, J, 3, 3)
+        Local rotations to start from.
+    fit_mask : ndarray, shape (J,), bool, optional
+        Joints whose rotation may be changed (default: all).
+    translations : ndarray, shape (F, J, 3), optional
+        Local translations to use instead of ``offsets`` (joints with moving position channels).
+
+    Returns
+    -------
+    ndarray, shape (F, J, 3, 3)
+        Local rotations.
+    """
+    n_frames, n_joints = positions.shape[:2]
+    if fit_mask is None:
+        fit_mask = np.ones(n_joints, dtype=bool)
+    trans = np.broadcast_to(offsets, (n_frames, n_joints, 3)) if translations is None else translations
+    children: list[list[int]] = [[] for _ in range(n_joints)]
+    for j, p in enumerate(parents):
+        if p >= 0:
+            children[p].append(j)
+    scale = max(float(np.abs(offsets).max()) if offsets.size else 1.0, 1e-12)
+    local = reference_local.copy()
+    world = np.empty_like(reference_local)
+    for j in range(n_joints):
+        p = parents[j]
+        w = reference_local[:, j] if p < 0 else world[:, p] @ reference_local[:, j]
+        kids = [c for c in children[j]
+                if np.linalg.norm(trans[:, c], axis=-1).min() > 1e-9 * scale]
+        if fit_mask[j] and kids:
+            a = np.einsum("fab,fkb->fka", w, trans[:, kids])
+            b = positions[:, kids] - positions[:, j:j + 1]
+            bn = np.linalg.norm(b, axis=-1)
+            ok = bn > 1e-9 * scale
+            b = np.where(ok[..., None], b, a)
+            if len(kids) == 1:
+                q = minimal_rotation(a[:, 0], b[:, 0])
+            else:
+                lengths = np.linalg.norm(trans[0, kids], axis=-1)
+                an = a / np.linalg.norm(a, axis=-1, keepdims=True)
+                bu = b / np.linalg.norm(b, axis=-1, keepdims=True)
+                q = wahba_rotation(an, bu, lengths)
+            w = q @ w
+            local[:, j] = w if p < 0 else np.swapaxes(world[:, p], -1, -2) @ w
+        world[:, j] = w
+    return local

@@ -1,0 +1,122 @@
+"""The :class:`Motion`: a skeleton, its channel values over time and the frame time."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .kinematics import euler_to_matrix, forward_kinematics
+from .skeleton import Skeleton
+
+_POS_AXIS = {"Xposition": 0, "Yposition": 1, "Zposition": 2}
+
+
+@dataclass(eq=False)
+class Motion:
+    """A BVH clip.
+
+    Attributes
+    ----------
+    skeleton : Skeleton
+    values : ndarray, shape (F, C), float64
+        Channel values of every frame, columns in the skeleton's CHANNELS order.
+    frame_time : float
+        Seconds per frame.
+    """
+
+    skeleton: Skeleton
+    values: np.ndarray
+    frame_time: float
+
+    def __post_init__(self) -> None:
+        self.values = np.asarray(self.values, dtype=np.float64).reshape(-1, self.skeleton.n_channels)
+        self.frame_time = float(self.frame_time)
+
+    @property
+    def n_frames(self) -> int:
+        """Number of frames F."""
+        return int(self.values.shape[0])
+
+    @property
+    def frame_rate(self) -> float:
+        return 1.0 / self.frame_time
+
+    # -- channel access ----------------------------------------------------------------
+    def rotation_angles(self, j: int) -> np.ndarray:
+        """Rotation channel values of joint ``j`` in CHANNELS order, shape (F, k) degrees."""
+        cols = self.skeleton.channel_columns(j)
+        return self.values[:, [c for n, c in cols.items() if n.endswith("rotation")]]
+
+    def local_translations(self, offsets: np.ndarray | None = None) -> np.ndarray:
+        """Local translation of every joint: OFFSET with position channels replacing it.
+
+        Returns
+        -------
+        ndarray, shape (F, J, 3)
+        """
+        sk = self.skeleton
+        off = sk.offsets if offsets is None else offsets
+        t = np.broadcast_to(off, (self.n_frames, sk.n_joints, 3)).copy()
+        for j in range(sk.n_joints):
+            for name, col in sk.channel_columns(j).items():
+                if name in _POS_AXIS:
+                    t[:, j, _POS_AXIS[name]] = self.values[:, col]
+        return t
+
+    def local_rotations(self) -> np.ndarray:
+        """Local rotation matrices, shape (F, J, 3, 3)."""
+        sk = self.skeleton
+        out = np.empty((self.n_frames, sk.n_joints, 3, 3))
+        by_order: dict[str, list[int]] = {}
+        for j in range(sk.n_joints):
+            by_order.setdefault(sk.rotation_order(j), []).append(j)
+        for order, joints in by_order.items():
+            if not order:
+                out[:, joints] = np.eye(3)
+                continue
+            cols = [[c for n, c in sk.channel_columns(j).items() if n.endswith("rotation")] for j in joints]
+            angles = self.values[:, np.array(cols)]  # (F, len(joints), k)
+            out[:, joints] = euler_to_matrix(angles, order)
+        return out
+
+    def world(self) -> tuple[np.ndarray, np.ndarray]:
+        """World rotations (F, J, 3, 3) and positions (F, J, 3) of every joint."""
+        return forward_kinematics(self.skeleton.parents, self.local_rotations(), self.local_translations())
+
+    def positions(self) -> np.ndarray:
+        """World positions of every joint, shape (F, J, 3)."""
+        return self.world()[1]
+
+    def end_site_positions(self) -> dict[int, np.ndarray]:
+        """World positions of the End Sites, joint index -> (F, 3)."""
+        rot, pos = self.world()
+        return {j: pos[:, j] + rot[:, j] @ off for j, off in self.skeleton.end_sites.items()}
+
+    # -- what the motion realises ----------------------------------------------------------
+    def moving_links(self, rtol: float = 1e-6) -> np.ndarray:
+        """Joints whose local translation changes over the clip, shape (J,) bool.
+
+        The root always counts as moving. A non-root joint whose position channels vary is not
+        joined to its parent by a bone (Bandai's ``Hips`` under a static ``joint_Root``).
+        """
+        sk = self.skeleton
+        moving = sk.parents < 0
+        if self.n_frames == 0:
+            return moving
+        t = self.local_translations()
+        scale = max(float(np.abs(sk.offsets).max()), 1e-12)
+        spread = (t.max(axis=0) - t.min(axis=0)).max(axis=-1)
+        return moving | (spread > rtol * max(scale, 1.0))
+
+    def realised_offsets(self) -> np.ndarray:
+        """Offsets as the motion realises them, shape (J, 3).
+
+        Constant position channels replace the OFFSET (the first frame's value is used).
+        """
+        if self.n_frames == 0:
+            return self.skeleton.offsets.copy()
+        return self.local_translations()[0]
+
+    def copy(self) -> "Motion":
+        return Motion(self.skeleton, self.values.copy(), self.frame_time)

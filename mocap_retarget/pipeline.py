@@ -1,0 +1,135 @@
+"""File-level jobs shared by the command line and the batch runner.
+
+``run_retarget`` reads a BVH, builds the target, retargets, writes the BVH atomically, reads
+it back to measure the report on the written output, and writes the report and the plot.
+Everything that can fail on bad input fails before the first output file is written.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+
+def _progress_bar(total: int, quiet: bool, desc: str):
+    """A tqdm bar on stderr for clips long enough to wait for (None otherwise)."""
+    if quiet or total < 2000:
+        return None
+    try:
+        from tqdm import tqdm
+    except ImportError:  # pragma: no cover
+        return None
+    return tqdm(total=total, desc=desc, unit="frame", file=sys.stderr, leave=False, disable=None)
+
+
+def run_retarget(source_path: str, output_path: str, *, scales: dict[str, str] | None = None,
+                 bone_scales: dict[str, str] | None = None, target_path: str | None = None,
+                 mode: str = "rotations", method: str = "distance", solver: str = "spectral",
+                 tol: float = 1e-6, max_iter: int = 2000, start: str = "warm", n_jobs: int | None = None,
+                 up: str | None = None, report_path: str | None = None, plot_path: str | None = None,
+                 quiet: bool = True, command: list[str] | None = None, precision: int = 6) -> dict[str, Any]:
+    """Retarget one file; returns the report (also written to ``report_path`` if given)."""
+    from .bvh import format_bvh, parse_bvh, read_bvh
+    from .bvh import atomic_write_text
+    from .report import dumps, evaluate, make_report
+    from .retarget import RetargetOptions, analyse, make_target, retarget
+
+    t0 = time.perf_counter()
+    motion = read_bvh(source_path)
+    other = read_bvh(target_path) if target_path else None
+    options = RetargetOptions(mode=mode, method=method, solver=solver, tol=tol, max_iter=max_iter,
+                              start=start, n_jobs=n_jobs, up=up)
+    info = analyse(motion, up=up)
+    target = make_target(motion, scales=scales, bone_scales=bone_scales, target=other, analysis=info)
+    warnings = check_target(motion, target, info)
+    bar = _progress_bar(motion.n_frames, quiet, Path(source_path).name)
+    try:
+        result = retarget(motion, target, mode=mode, options=options,
+                          progress=(bar.update if bar is not None else None), analysis=info)
+    finally:
+        if bar is not None:
+            bar.close()
+    text = format_bvh(result.motion, precision)
+    written = parse_bvh(text, output_path, check_with_bvhio=False)  # exactly what the file holds
+    metrics = evaluate(motion, written, result)
+    n_bad = int((~metrics["converged"]).sum())
+    if n_bad:
+        warnings.append(f"{n_bad} frame(s) did not converge within {max_iter} iterations (see per_frame.converged)")
+    atomic_write_text(output_path, text)
+    seconds = time.perf_counter() - t0
+    report = make_report(motion, written, result, command=command, input_path=str(source_path),
+                         output_path=str(output_path), options={**options.__dict__, "scales": scales or {},
+                                                                "bone_scales": bone_scales or {},
+                                                                "target": target_path},
+                         seconds=seconds, warnings=warnings, metrics=metrics)
+    if report_path:
+        atomic_write_text(report_path, dumps(report))
+    if plot_path:
+        from .plot import plot_report
+
+        plot_report(report, plot_path)
+    return report
+
+
+def check_target(motion, target, info) -> list[str]:
+    """Warnings about results that may not be meaningful."""
+    warnings = []
+    if motion.n_frames == 0:
+        warnings.append("the clip has 0 frames: the output holds the target skeleton only")
+    src_len = np.linalg.norm(info.offsets, axis=1)
+    tgt_len = np.linalg.norm(target.offsets, axis=1)
+    scale = float(src_len.max()) if src_len.size else 0.0
+    tiny = info.bones & (src_len > 1e-9 * scale) & (tgt_len < 1e-3 * np.maximum(src_len, 1e-300))
+    if tiny.any():
+        names = [motion.skeleton.names[j] for j in np.flatnonzero(tiny)]
+        warnings.append("bones scaled to (near) zero length: " + ", ".join(names[:8]))
+    if motion.skeleton.n_joints == 1:
+        warnings.append("a single-joint skeleton has no bones: only the root trajectory is retargeted")
+    return warnings
+
+
+def describe(path: str, up: str | None = None) -> dict[str, Any]:
+    """The structure of a BVH file as a JSON-ready dict (what ``info`` prints)."""
+    from .bvh import read_bvh
+    from .retarget import analyse
+
+    motion = read_bvh(path)
+    sk = motion.skeleton
+    info = analyse(motion, up=up)
+    lengths = np.where(info.bones, np.linalg.norm(info.offsets, axis=1), 0.0)
+    up_vec = info.parts.up
+    axis = "xyz"[int(np.argmax(np.abs(up_vec)))]
+    up_name = ("-" if up_vec.sum() < 0 else "") + axis
+    joints = []
+    for j in range(sk.n_joints):
+        p = int(sk.parents[j])
+        joints.append({
+            "name": sk.names[j],
+            "parent": sk.names[p] if p >= 0 else None,
+            "offset": [float(v) for v in sk.offsets[j]],
+            "realised_offset": [float(v) for v in info.offsets[j]],
+            "bone_length": float(lengths[j]),
+            "channels": list(sk.channels[j]),
+            "moving": bool(info.moving[j] and p >= 0),
+            "end_site": [float(v) for v in sk.end_sites[j]] if j in sk.end_sites else None,
+        })
+    groups = {g: [sk.names[j] for j in js] for g, js in info.parts.groups.items()}
+    return {
+        "file": str(path),
+        "joints": sk.n_joints,
+        "channels": sk.n_channels,
+        "frames": motion.n_frames,
+        "frame_time": motion.frame_time,
+        "frame_rate": motion.frame_rate,
+        "up": up_name,
+        "pelvis": sk.names[info.parts.pelvis] if info.parts.pelvis is not None else None,
+        "chest": sk.names[info.parts.chest] if info.parts.chest is not None else None,
+        "joint_list": joints,
+        "groups": groups,
+        "names": list(sk.names),
+        "parents": [int(p) for p in sk.parents],
+    }

@@ -1,0 +1,121 @@
+"""The JSON report of a run: per-frame errors measured on the written output, and a summary."""
+
+from __future__ import annotations
+
+import json
+import platform
+import sys
+from typing import Any
+
+import numpy as np
+
+from . import __version__
+from .metrics import bone_error, distance_error, summarize
+from .motion import Motion
+
+PER_FRAME_KEYS = ("stress", "bone_error", "distance_error", "iterations")
+
+
+def evaluate(source: Motion, output: Motion, result) -> dict[str, np.ndarray]:
+    """Per-frame metrics of ``output`` (as written and read back) against ``source``.
+
+    Parameters
+    ----------
+    source : Motion
+    output : Motion
+        The retargeted clip, ideally re-read from the file written.
+    result : RetargetResult
+        What :func:`~mocap_retarget.retarget.retarget` returned (target, analysis, problem).
+
+    Returns
+    -------
+    dict of str to ndarray, shape (F,)
+        ``bone_error``, ``distance_error``, ``stress``, ``iterations``, ``converged``.
+    """
+    from . import distances
+    from .metrics import stress as stress_of
+
+    info = result.analysis
+    target = result.target
+    problem = result.problem
+    if problem is None:
+        parents_d = np.where(info.bones, source.skeleton.parents, -1)
+        len1 = np.where(info.bones, np.linalg.norm(info.offsets, axis=1), 0.0)
+        len2 = np.where(info.bones, np.linalg.norm(target.offsets, axis=1), 0.0)
+        problem = distances.build_problem(parents_d, len1, len2)
+    pm = problem.points
+    out_pos = output.positions()
+    src_pos = source.positions()
+    tgt_len = np.where(info.bones, np.linalg.norm(target.offsets, axis=1), 0.0)
+    metrics = {
+        "bone_error": bone_error(out_pos, source.skeleton.parents, tgt_len, info.bones),
+        "distance_error": distance_error(pm.to_points(out_pos), pm.to_points(src_pos), problem.ratio, problem.pi),
+        "iterations": np.asarray(result.iterations, dtype=np.int64),
+        "converged": np.asarray(result.converged, dtype=bool),
+    }
+    if result.problem is None:  # rotation copy: no solve, report the stress of the output
+        metrics["stress"] = stress_of(pm.to_points(out_pos), pm.to_points(src_pos), problem.ratio, problem.pi)
+    else:
+        metrics["stress"] = np.asarray(result.stress, dtype=np.float64)
+    return metrics
+
+
+def _versions() -> dict[str, str]:
+    from importlib import metadata
+
+    out = {"mocap_retarget": __version__, "python": platform.python_version(), "numpy": np.__version__}
+    for dist in ("scipy", "numba", "bvhio", "matplotlib", "tqdm"):
+        try:
+            out[dist] = metadata.version(dist)
+        except metadata.PackageNotFoundError:
+            pass
+    return out
+
+
+def _clean(values: np.ndarray) -> list:
+    v = np.asarray(values)
+    if v.dtype == bool:
+        return [bool(x) for x in v]
+    if np.issubdtype(v.dtype, np.integer):
+        return [int(x) for x in v]
+    v = np.where(np.isfinite(v), v, 0.0)
+    return [float(x) for x in v]
+
+
+def make_report(source: Motion, output: Motion, result, *, command: list[str] | None = None,
+                input_path: str | None = None, output_path: str | None = None,
+                options: dict[str, Any] | None = None, seconds: float | None = None,
+                warnings: list[str] | None = None, metrics: dict[str, np.ndarray] | None = None) -> dict:
+    """The report as a JSON-ready dict (no NaN, no inf)."""
+    m = metrics if metrics is not None else evaluate(source, output, result)
+    F = source.n_frames
+    solve_s = float(result.seconds.get("solve", 0.0))
+    summary: dict[str, Any] = {k: summarize(m[k]) for k in PER_FRAME_KEYS}
+    summary["frames"] = F
+    summary["unconverged_frames"] = int((~m["converged"]).sum())
+    summary["solve_seconds"] = solve_s
+    if seconds is not None:
+        summary["total_seconds"] = float(seconds)
+        summary["frames_per_second"] = float(F / seconds) if seconds > 0 else 0.0
+    report = {
+        "tool": "mocap_retarget",
+        "versions": _versions(),
+        "command": list(command) if command is not None else list(sys.argv),
+        "input": input_path,
+        "output": output_path,
+        "frames": F,
+        "frame_time": source.frame_time,
+        "joints": source.skeleton.n_joints,
+        "leg_ratio": float(result.leg_ratio),
+        "options": options or {},
+        "seconds": {k: float(v) for k, v in result.seconds.items()},
+        "summary": summary,
+        "per_frame": {k: _clean(m[k]) for k in (*PER_FRAME_KEYS, "converged")},
+        "warnings": list(warnings or []),
+    }
+    return report
+
+
+def dumps(report: dict) -> str:
+    """JSON text of a report; refuses NaN and inf."""
+    return json.dumps(report, indent=1, allow_nan=False) + "\n"

@@ -1,0 +1,493 @@
+"""The per-clip pipeline: target skeleton, per-frame distance solve, placement, rotation fit.
+
+``retarget(motion, target)`` runs, for a whole clip at once (arrays batched over frames):
+
+1. forward kinematics of the source: joint positions (F, J, 3), local rotations;
+2. the skeleton-independent distance problem (:mod:`.distances`): zero-length bones merged,
+   links that move over time (a root's child carrying the translation) cut from the tree;
+3. the per-frame weighted-stress solve (:mod:`.solver`), frame 0 from the source posture, each
+   next frame from the previous solution moved by the source's frame-to-frame motion;
+4. placement: the root follows the source's root trajectory scaled by the leg-length ratio,
+   the posture is turned (rigidly, about the root) to the source's orientation;
+5. output: rotations fitted on the target skeleton (``mode="rotations"``: bone lengths exact)
+   or the solved positions as position channels on every joint (``mode="positions"``).
+
+``method="copy"`` is plain rotation copy (the source's rotation channels on the target's
+offsets, root translation scaled by the leg ratio): the baseline the method is measured against.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+from typing import Callable
+
+import numpy as np
+
+from .errors import SkeletonMismatchError, TargetError
+from .kinematics import euler_to_matrix, fit_rotations, forward_kinematics, matrix_to_euler
+from .motion import Motion
+from .skeleton import GROUP_NAMES, POSITION_CHANNELS, BodyParts, Skeleton, find_body_parts, leg_length
+
+__all__ = ["RetargetOptions", "make_target", "retarget", "rotation_copy", "SourceAnalysis", "analyse"]
+
+MODES = ("rotations", "positions")
+METHODS = ("distance", "copy")
+
+
+@dataclass
+class RetargetOptions:
+    """Options of :func:`retarget`.
+
+    Attributes
+    ----------
+    mode : {'rotations', 'positions'}
+        Rotation channels fitted on the target skeleton (bones exact), or the solved positions.
+    method : {'distance', 'copy'}
+        The distance-geometry method, or plain rotation copy.
+    solver : {'spectral', 'lbfgs'}
+        'spectral' is the paper's non-monotone spectral gradient method.
+    tol : float
+        Relative gradient tolerance of each frame's solve.
+    max_iter : int
+        Iteration cap per frame; a frame that hits it is re-solved by the fallback method and,
+        if still not converged, flagged in the report.
+    start : {'warm', 'source'}
+        'warm': previous frame's solution moved by the source's frame-to-frame motion (frame 0
+        from the source posture); 'source': every frame from the source posture (the paper).
+    n_jobs : int or None
+        Threads for the solve (None: both cores on long clips).
+    up : str or None
+        Up axis ('y', 'z', ...); detected from the motion when None.
+    """
+
+    mode: str = "rotations"
+    method: str = "distance"
+    solver: str = "spectral"
+    tol: float = 1e-6
+    max_iter: int = 2000
+    start: str = "warm"
+    n_jobs: int | None = None
+    up: str | None = None
+
+    def __post_init__(self) -> None:
+        if self.mode not in MODES:
+            raise TargetError(f"mode {self.mode!r}: use one of {', '.join(MODES)}")
+        if self.method not in METHODS:
+            raise TargetError(f"method {self.method!r}: use one of {', '.join(METHODS)}")
+        if not (self.tol > 0 and math.isfinite(self.tol)):
+            raise TargetError(f"tolerance {self.tol!r} must be a positive number")
+        if self.max_iter < 1:
+            raise TargetError(f"max_iter {self.max_iter!r} must be at least 1")
+        if self.start not in ("warm", "source"):
+            raise TargetError(f"start {self.start!r}: use 'warm' or 'source'")
+
+
+# ------------------------------------------------------------------------------ source analysis
+@dataclass
+class SourceAnalysis:
+    """What a clip's motion says about its skeleton.
+
+    Attributes
+    ----------
+    offsets : ndarray, shape (J, 3)
+        Offsets as the motion realises them (constant position channels replace OFFSET).
+    bones : ndarray, shape (J,), bool
+        Joints that end a real bone: not a root, not a link whose translation moves.
+    moving : ndarray, shape (J,), bool
+        Roots and joints whose position channels change over time.
+    parts : BodyParts
+    """
+
+    offsets: np.ndarray
+    bones: np.ndarray
+    moving: np.ndarray
+    parts: BodyParts
+
+
+def analyse(motion: Motion, up: str | None = None) -> SourceAnalysis:
+    """Realised offsets, real bones and body parts of a clip."""
+    sk = motion.skeleton
+    offsets = motion.realised_offsets()
+    moving = motion.moving_links()
+    bones = ~moving
+    pose = None
+    if motion.n_frames:
+        pose = motion.positions()[0] if motion.n_frames < 3 else motion.positions()[motion.n_frames // 2]
+    parts = find_body_parts(sk, offsets, up=up, bones=bones, pose=pose)
+    return SourceAnalysis(offsets, bones, moving, parts)
+
+
+# ------------------------------------------------------------------------------ target skeleton
+def _check_factor(label: str, value) -> float:
+    try:
+        f = float(value)
+    except (TypeError, ValueError):
+        raise TargetError(f"scale factor for {label!r} is not a number: {value!r}") from None
+    if not (math.isfinite(f) and f > 0):
+        raise TargetError(f"scale factor for {label!r} must be a positive number, got {value!r}")
+    return f
+
+
+def make_target(motion: Motion, scales: dict[str, float] | None = None,
+                bone_scales: dict[str, float] | None = None, target: Motion | Skeleton | None = None,
+                analysis: SourceAnalysis | None = None) -> Skeleton:
+    """The target skeleton: the source's, with other bone lengths.
+
+    Parameters
+    ----------
+    motion : Motion
+        The source clip.
+    scales : dict of str to float
+        Factor per body-part group (``spine``, ``legs``, ``arms``, ``head``, ``hips``,
+        ``shoulders``, ``all``); factors of overlapping groups multiply.
+    bone_scales : dict of str to float
+        Factor per bone, named by the joint the bone ends at.
+    target : Motion or Skeleton, optional
+        Take every offset from another file's skeleton with the same joint names and tree.
+    analysis : SourceAnalysis, optional
+        Reuse an earlier :func:`analyse` of ``motion``.
+
+    Returns
+    -------
+    Skeleton
+        Source joint names, tree and channels, with the target's offsets (as the target's
+        motion realises them) and End Sites.
+
+    Raises
+    ------
+    TargetError, SkeletonMismatchError
+    """
+    sk = motion.skeleton
+    info = analysis or analyse(motion)
+    offsets = info.offsets.copy()
+    end_sites = {k: v.copy() for k, v in sk.end_sites.items()}
+    if target is not None:
+        tsk = target.skeleton if isinstance(target, Motion) else target
+        only_src = sorted(set(sk.names) - set(tsk.names))
+        only_tgt = sorted(set(tsk.names) - set(sk.names))
+        if only_src or only_tgt:
+            parts = []
+            if only_src:
+                parts.append("only in source: " + ", ".join(only_src[:12]) + (" ..." if len(only_src) > 12 else ""))
+            if only_tgt:
+                parts.append("only in target: " + ", ".join(only_tgt[:12]) + (" ..." if len(only_tgt) > 12 else ""))
+            raise SkeletonMismatchError("target skeleton's joints differ from the source's (" + "; ".join(parts) + ")")
+        order = [tsk.index(n) for n in sk.names]
+        tparent = [tsk.parents[k] for k in order]
+        for j, (n, tp) in enumerate(zip(sk.names, tparent)):
+            src_parent = sk.names[sk.parents[j]] if sk.parents[j] >= 0 else None
+            tgt_parent = tsk.names[tp] if tp >= 0 else None
+            if src_parent != tgt_parent:
+                raise SkeletonMismatchError(
+                    f"joint {n!r} has parent {src_parent!r} in the source but {tgt_parent!r} in the target")
+        toff = target.realised_offsets() if isinstance(target, Motion) else tsk.offsets
+        toff = toff[order]
+        keep = info.moving  # roots and moving links: their offsets are not bones
+        offsets = np.where(keep[:, None], offsets, toff)
+        end_sites = {}
+        for j in sk.end_sites:
+            k = order[j]
+            end_sites[j] = tsk.end_sites.get(k, sk.end_sites[j]).copy()
+    factor = np.ones(sk.n_joints)
+    for group, value in (scales or {}).items():
+        g = group.lower()
+        f = _check_factor(group, value)
+        if g not in GROUP_NAMES:
+            raise TargetError(f"unknown group {group!r}: use one of {', '.join(GROUP_NAMES)}")
+        joints = info.parts.groups.get(g, [])
+        if not joints:
+            found = [n for n in GROUP_NAMES if info.parts.groups.get(n)]
+            raise TargetError(f"this skeleton has no {g!r} group (found: {', '.join(found) or 'none'}; "
+                              "use --scale-bone JOINT=FACTOR)")
+        factor[joints] *= f
+    for name, value in (bone_scales or {}).items():
+        f = _check_factor(name, value)
+        if name not in sk.names:
+            raise TargetError(f"unknown joint {name!r} for --scale-bone")
+        j = sk.index(name)
+        if not info.bones[j]:
+            raise TargetError(f"joint {name!r} does not end a bone (it is a root or moves freely)")
+        factor[j] *= f
+    factor[info.moving] = 1.0
+    offsets = offsets * factor[:, None]
+    # roots and moving links are no bones: their OFFSET stays as written (channels replace it)
+    offsets[info.moving] = sk.offsets[info.moving]
+    for j in end_sites:
+        end_sites[j] = end_sites[j] * factor[j]
+    return Skeleton(list(sk.names), sk.parents.copy(), offsets, list(sk.channels), end_sites)
+
+
+# ------------------------------------------------------------------------------ helpers
+def _angles(matrices: np.ndarray, order: str, near: np.ndarray) -> np.ndarray:
+    """Euler angles for a joint's rotation channels, near the source's values."""
+    if len(order) == 3 and len(set(order)) == 3:
+        return matrix_to_euler(matrices, order, near_deg=near)
+    # fewer (or repeated) axes: complete to three distinct axes, keep the channels' ones
+    full = "".join(dict.fromkeys(order + "ZXY"))[:3]
+    full_near = np.zeros(matrices.shape[:-2] + (3,))
+    for k, a in enumerate(order):
+        if a in full:
+            full_near[..., full.index(a)] = near[..., k]
+    ang = matrix_to_euler(matrices, full, near_deg=full_near)
+    return np.stack([ang[..., full.index(a)] for a in order], axis=-1)
+
+
+def _kabsch_about(points: np.ndarray, reference: np.ndarray, centre: int) -> np.ndarray:
+    """Rotate each frame of ``points`` about point ``centre`` onto ``reference`` (least squares).
+
+    points, reference : (F, n, 3). Returns the rotated points, shape (F, n, 3).
+    """
+    a = points - points[:, centre:centre + 1]
+    b = reference - reference[:, centre:centre + 1]
+    H = np.einsum("fni,fnj->fij", b, a)
+    U, _, Vt = np.linalg.svd(H)
+    d = np.sign(np.linalg.det(U @ Vt))
+    D = np.ones(U.shape[:-1])
+    D[:, 2] = np.where(d == 0, 1.0, d)
+    R = (U * D[:, None, :]) @ Vt
+    return points[:, centre:centre + 1] + np.einsum("fij,fnj->fni", R, a)
+
+
+def _channel_values(motion: Motion, out_sk: Skeleton, local_r: np.ndarray, trans: np.ndarray,
+                    mode: str) -> tuple[Skeleton, np.ndarray]:
+    """Channel values of the output, from local rotations (F, J, 3, 3) and translations (F, J, 3).
+
+    In ``rotations`` mode the source layout is kept: root and moving links get ``trans``,
+    other position channels the target offset. In ``positions`` mode every joint carries
+    position channels and ``trans`` is recomputed from the rotations as written.
+    """
+    src = motion.skeleton
+    F = motion.n_frames
+    if mode == "positions":
+        channels = []
+        for j in range(src.n_joints):
+            rot = tuple(c for c in src.channels[j] if c.endswith("rotation"))
+            channels.append(POSITION_CHANNELS + rot)
+        out_sk = out_sk.with_channels(channels)
+    values = np.zeros((F, out_sk.n_channels))
+    written_r = np.empty_like(local_r)
+    for j in range(src.n_joints):
+        order = src.rotation_order(j)
+        cols = out_sk.channel_columns(j)
+        if order:
+            ang = _angles(local_r[:, j], order, motion.rotation_angles(j))
+            for k, a in enumerate(order):
+                values[:, cols[a + "rotation"]] = ang[:, k]
+            written_r[:, j] = euler_to_matrix(ang, order)
+        else:
+            written_r[:, j] = np.eye(3)
+    if mode == "positions":
+        # translations from the rotations as written, so FK of the file gives the positions
+        pass
+    for j in range(src.n_joints):
+        cols = out_sk.channel_columns(j)
+        for axis, name in enumerate(POSITION_CHANNELS):
+            if name in cols:
+                values[:, cols[name]] = trans[:, j, axis]
+    return out_sk, values, written_r
+
+
+# ------------------------------------------------------------------------------ pipeline
+@dataclass
+class RetargetResult:
+    """Output of :func:`retarget`: the new clip and what the solve did.
+
+    Attributes
+    ----------
+    motion : Motion
+    iterations : ndarray, shape (F,), int
+    stress : ndarray, shape (F,)
+    converged : ndarray, shape (F,), bool
+    seconds : dict of str to float
+        Wall time of each stage.
+    problem : object
+        The :class:`~mocap_retarget.distances.DistanceProblem` (None for rotation copy).
+    """
+
+    motion: Motion
+    iterations: np.ndarray
+    stress: np.ndarray
+    converged: np.ndarray
+    seconds: dict[str, float] = field(default_factory=dict)
+    problem: object = None
+    leg_ratio: float = 1.0
+    analysis: SourceAnalysis | None = None
+    target: Skeleton | None = None
+
+
+def _leg_ratio(motion: Motion, info: SourceAnalysis, target: Skeleton) -> float:
+    src = leg_length(motion.skeleton, info.parts, info.offsets)
+    tgt = leg_length(motion.skeleton, info.parts, target.offsets)
+    return tgt / src if src > 0 else 1.0
+
+
+def rotation_copy(motion: Motion, target: Skeleton, analysis: SourceAnalysis | None = None) -> RetargetResult:
+    """The baseline: source rotations on the target's offsets, translation scaled by the leg ratio."""
+    info = analysis or analyse(motion)
+    ratio = _leg_ratio(motion, info, target)
+    values = motion.values.copy()
+    sk = motion.skeleton
+    for j in range(sk.n_joints):
+        cols = sk.channel_columns(j)
+        for axis, name in enumerate(POSITION_CHANNELS):
+            if name in cols:
+                if info.moving[j]:
+                    values[:, cols[name]] *= ratio
+                else:
+                    values[:, cols[name]] = target.offsets[j, axis]
+    out = Motion(target, values, motion.frame_time)
+    F = motion.n_frames
+    return RetargetResult(out, np.zeros(F, dtype=np.int64), np.zeros(F), np.ones(F, dtype=bool),
+                          leg_ratio=ratio, analysis=info, target=target)
+
+
+def retarget(motion: Motion, target: Skeleton, mode: str = "rotations",
+             options: RetargetOptions | None = None,
+             progress: Callable[[int], None] | None = None,
+             analysis: SourceAnalysis | None = None) -> RetargetResult:
+    """Retarget a clip onto a target skeleton.
+
+    Parameters
+    ----------
+    motion : Motion
+        Source clip.
+    target : Skeleton
+        Target skeleton from :func:`make_target` (same joints and channels as the source).
+    mode : {'rotations', 'positions'}
+        Output kind (overrides ``options.mode``).
+    options : RetargetOptions, optional
+    progress : callable, optional
+        Called with the number of frames finished since the last call.
+    analysis : SourceAnalysis, optional
+        Reuse an earlier :func:`analyse` of ``motion``.
+
+    Returns
+    -------
+    RetargetResult
+        ``.motion`` is the retargeted clip; iterations, stress and convergence per frame.
+    """
+    from . import distances, solver
+
+    opts = options or RetargetOptions()
+    if mode != opts.mode:
+        opts = RetargetOptions(**{**opts.__dict__, "mode": mode})
+    times: dict[str, float] = {}
+    t0 = time.perf_counter()
+    info = analysis or analyse(motion, up=opts.up)
+    if opts.method == "copy":
+        res = rotation_copy(motion, target, info)
+        if progress:
+            progress(motion.n_frames)
+        return res
+    sk = motion.skeleton
+    F, J = motion.n_frames, sk.n_joints
+    src_r_local = motion.local_rotations()
+    src_t_local = motion.local_translations()
+    src_r_world, src_pos = forward_kinematics(sk.parents, src_r_local, src_t_local)
+    times["fk"] = time.perf_counter() - t0
+
+    # distance problem over real bones: moving links are cut from the tree
+    parents_d = np.where(info.bones, sk.parents, -1)
+    len1 = np.where(info.bones, np.linalg.norm(info.offsets, axis=1), 0.0)
+    len2 = np.where(info.bones, np.linalg.norm(target.offsets, axis=1), 0.0)
+    problem = distances.build_problem(parents_d, len1, len2)
+    pm = problem.points
+    ratio = _leg_ratio(motion, info, target)
+
+    # rotation copy on the target skeleton: the reference for placement and orientation
+    copy_t = src_t_local.copy()
+    static = info.bones
+    copy_t[:, static] = target.offsets[static]
+    copy_t[:, info.moving] *= ratio
+    _, copy_pos = forward_kinematics(sk.parents, src_r_local, copy_t)
+
+    t1 = time.perf_counter()
+    src_pts = np.ascontiguousarray(pm.to_points(src_pos))
+    sol = solver.solve_sequence(src_pts, problem.ratio, problem.pi, tol=opts.tol, max_iter=opts.max_iter,
+                                method=opts.solver, mode="warm" if opts.start == "warm" else "start",
+                                n_jobs=opts.n_jobs)
+    times["solve"] = time.perf_counter() - t1
+    if progress:
+        progress(F)
+
+    t2 = time.perf_counter()
+    pts = sol.X
+    ref_pts = pm.to_points(copy_pos)
+    # the main body: the tree (component) with the most points; others follow rotation copy
+    comp = _components(pm.point_parents)
+    main = np.bincount(comp).argmax() if comp.size else 0
+    in_main = comp == main
+    centre_point = int(np.flatnonzero(in_main)[0])
+    body = _kabsch_about(pts[:, in_main], ref_pts[:, in_main], int(np.flatnonzero(np.flatnonzero(in_main) == centre_point)[0]))
+    pts = ref_pts.copy()
+    pts[:, in_main] = body + (ref_pts[:, centre_point:centre_point + 1] - body[:, :1])
+    solved = pm.to_joints(pts)
+    times["place"] = time.perf_counter() - t2
+
+    t3 = time.perf_counter()
+    # local translations: target offsets on bones; moving links and roots follow the solution
+    trans = np.broadcast_to(target.offsets, (F, J, 3)).copy()
+    fit_mask = np.ones(J, dtype=bool)
+    local_r = fit_rotations(sk.parents, target.offsets, solved, src_r_local,
+                            translations=_moving_translations(sk, solved, src_r_local, trans, info, target))
+    world_r, _ = forward_kinematics(sk.parents, local_r, trans)
+    for j in np.flatnonzero(info.moving):
+        p = sk.parents[j]
+        if p < 0:
+            trans[:, j] = solved[:, j]
+        else:
+            trans[:, j] = np.einsum("fba,fb->fa", world_r[:, p], solved[:, j] - solved[:, p])
+    out_sk = target
+    out_sk, values, written_r = _channel_values(motion, out_sk, local_r, trans, opts.mode)
+    if opts.mode == "positions":
+        w_r, _ = forward_kinematics(sk.parents, written_r, trans)
+        for j in range(J):
+            p = sk.parents[j]
+            t = solved[:, j] if p < 0 else np.einsum("fba,fb->fa", w_r[:, p], solved[:, j] - solved[:, p])
+            cols = out_sk.channel_columns(j)
+            for axis, name in enumerate(POSITION_CHANNELS):
+                values[:, cols[name]] = t[:, axis]
+    else:
+        # moving links were fitted with the rotations as computed; refresh with those written
+        w_r, _ = forward_kinematics(sk.parents, written_r, trans)
+        for j in np.flatnonzero(info.moving):
+            p = sk.parents[j]
+            if p >= 0:
+                t = np.einsum("fba,fb->fa", w_r[:, p], solved[:, j] - solved[:, p])
+                cols = out_sk.channel_columns(j)
+                for axis, name in enumerate(POSITION_CHANNELS):
+                    if name in cols:
+                        values[:, cols[name]] = t[:, axis]
+    times["fit"] = time.perf_counter() - t3
+    out = Motion(out_sk, values, motion.frame_time)
+    return RetargetResult(out, sol.iterations, sol.stress, sol.converged, times, problem, ratio, info, target)
+
+
+def _moving_translations(sk: Skeleton, solved: np.ndarray, ref_local: np.ndarray, trans: np.ndarray,
+                         info: SourceAnalysis, target: Skeleton) -> np.ndarray:
+    """Local translations used while fitting: target offsets, with moving links as solved."""
+    if not info.moving[1:].any():
+        return trans
+    out = trans.copy()
+    _, _ = None, None
+    world_ref, _ = forward_kinematics(sk.parents, ref_local, trans)
+    for j in np.flatnonzero(info.moving):
+        p = sk.parents[j]
+        if p >= 0:
+            out[:, j] = np.einsum("fba,fb->fa", world_ref[:, p], solved[:, j] - solved[:, p])
+    return out
+
+
+def _components(parents: np.ndarray) -> np.ndarray:
+    """Component (tree) index of each node of a forest, shape (n,)."""
+    comp = np.empty(parents.size, dtype=np.int64)
+    k = 0
+    for i, p in enumerate(parents):
+        if p < 0:
+            comp[i] = k
+            k += 1
+        else:
+            comp[i] = comp[p]
+    return comp

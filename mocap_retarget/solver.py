@@ -1,0 +1,766 @@
+"""Per-frame weighted-stress solver (numba).
+
+Each frame minimises the weighted stress
+
+    sigma(X) = 1/2 sum_{u<v} W_uv (||x_u - x_v|| - delta_uv)^2,    X: (n, 3)
+
+with ``delta_f = ratio * ||x_u - x_v||`` of the source frame ``f`` (computed on
+the fly, never stored as an (F, n, n) array).
+
+Methods
+-------
+``"spectral"``
+    The paper's non-monotone spectral gradient (Barzilai-Borwein step
+    ``s's / s'y`` clipped to [1e-10, 1e10], GLL non-monotone Armijo test over
+    the last ``memory`` (=10) values with gamma = 1e-4, backtracking by
+    safeguarded quadratic interpolation in [0.1 t, 0.9 t], halving when the
+    interpolation is not defined).
+``"lbfgs"``
+    L-BFGS (two-loop recursion, ``lbfgs_m`` pairs, initial scaling
+    ``s'y / y'y``) with a monotone Armijo backtracking line search (same
+    safeguarded quadratic interpolation, unit initial step).
+
+Stopping rule (both methods): the *relative gradient*
+
+    grel = ||grad sigma(X)||_F / (max(W) * ||X - centroid(X)||_F) <= tol
+
+which is invariant to the length unit, to the scale of ``W`` and to rigid
+motions; it is roughly the residual force on a point relative to the size of
+the posture.  A frame that reaches ``max_iter`` (or whose line search fails)
+is continued with the other method (``fallback=True``) for up to
+``fallback_max_iter`` more iterations; it is reported with
+``converged=False`` if that also fails, and ``fell_back=True`` in any case.
+"""
+from __future__ import annotations
+
+import os
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass
+
+import numpy as np
+from numba import njit
+
+__all__ = [
+    "SolveResult",
+    "stress",
+    "stress_gradient",
+    "relative_gradient",
+    "solve_frame",
+    "align_rotation",
+    "solve_sequence",
+    "METHODS",
+    "MODES",
+]
+
+METHODS = {"spectral": 0, "lbfgs": 1}
+#: starting-point modes of :func:`solve_sequence`
+MODES = {"warm": 0, "start": 1, "warm_start": 2, "blend": 3}
+
+_FM = True  # fastmath
+
+
+# ----------------------------------------------------------------------------
+# numpy reference implementations
+# ----------------------------------------------------------------------------
+def _pdist(X: np.ndarray) -> np.ndarray:
+    diff = X[:, None, :] - X[None, :, :]
+    return np.sqrt((diff * diff).sum(-1))
+
+
+def stress(X: np.ndarray, delta: np.ndarray, W: np.ndarray) -> float:
+    """Weighted stress ``1/2 sum_{u<v} W_uv (||x_u - x_v|| - delta_uv)^2``.
+
+    Parameters
+    ----------
+    X : (n, 3) float array
+    delta : (n, n) float array, symmetric
+    W : (n, n) float array, symmetric, zero diagonal
+
+    Returns
+    -------
+    float
+    """
+    X = np.asarray(X, dtype=np.float64)
+    d = _pdist(X)
+    r = d - np.asarray(delta, dtype=np.float64)
+    return float(0.5 * np.triu(np.asarray(W, dtype=np.float64) * r * r, 1).sum())
+
+
+def stress_gradient(X: np.ndarray, delta: np.ndarray, W: np.ndarray) -> np.ndarray:
+    """Gradient of :func:`stress`: ``diag(C.sum(1)) X - C X``, ``C = W (1 - delta/d)``.
+
+    Pairs with ``d = 0`` contribute 0.
+
+    Parameters
+    ----------
+    X : (n, 3) float array
+    delta, W : (n, n) float arrays, symmetric
+
+    Returns
+    -------
+    grad : (n, 3) float array (its rows sum to zero)
+    """
+    X = np.asarray(X, dtype=np.float64)
+    d = _pdist(X)
+    W = np.asarray(W, dtype=np.float64)
+    delta = np.asarray(delta, dtype=np.float64)
+    pos = d > 0
+    C = np.where(pos, W * (1.0 - delta / np.where(pos, d, 1.0)), 0.0)
+    np.fill_diagonal(C, 0.0)
+    return C.sum(1)[:, None] * X - C @ X
+
+
+def relative_gradient(X: np.ndarray, delta: np.ndarray, W: np.ndarray) -> float:
+    """The stopping measure ``||grad||_F / (max(W) ||X - centroid||_F)``."""
+    X = np.asarray(X, dtype=np.float64)
+    g = stress_gradient(X, delta, W)
+    s = np.linalg.norm(X - X.mean(0))
+    wmax = float(np.max(W)) if np.size(W) else 0.0
+    gn = np.linalg.norm(g)
+    if s <= 0 or wmax <= 0:
+        return 0.0 if gn == 0 else np.inf
+    return float(gn / (wmax * s))
+
+
+# ----------------------------------------------------------------------------
+# numba kernels
+# ----------------------------------------------------------------------------
+@njit(cache=True, fastmath=_FM, nogil=True)
+def _fg(x, pu, pv, w, dl, g):
+    """Stress and gradient (into g) over the pair list."""
+    n = x.shape[0]
+    for i in range(n):
+        g[i, 0] = 0.0
+        g[i, 1] = 0.0
+        g[i, 2] = 0.0
+    f = 0.0
+    for p in range(pu.size):
+        i = pu[p]
+        j = pv[p]
+        dx = x[i, 0] - x[j, 0]
+        dy = x[i, 1] - x[j, 1]
+        dz = x[i, 2] - x[j, 2]
+        d = np.sqrt(dx * dx + dy * dy + dz * dz)
+        r = d - dl[p]
+        f += w[p] * r * r
+        if d > 0.0:
+            c = w[p] * r / d
+            g[i, 0] += c * dx
+            g[i, 1] += c * dy
+            g[i, 2] += c * dz
+            g[j, 0] -= c * dx
+            g[j, 1] -= c * dy
+            g[j, 2] -= c * dz
+    return 0.5 * f
+
+
+@njit(cache=True, fastmath=_FM, nogil=True)
+def _dot(a, b):
+    s = 0.0
+    for i in range(a.shape[0]):
+        s += a[i, 0] * b[i, 0] + a[i, 1] * b[i, 1] + a[i, 2] * b[i, 2]
+    return s
+
+
+@njit(cache=True, fastmath=_FM, nogil=True)
+def _grel(x, g, wmax):
+    n = x.shape[0]
+    c0 = 0.0
+    c1 = 0.0
+    c2 = 0.0
+    for i in range(n):
+        c0 += x[i, 0]
+        c1 += x[i, 1]
+        c2 += x[i, 2]
+    c0 /= n
+    c1 /= n
+    c2 /= n
+    s2 = 0.0
+    for i in range(n):
+        a = x[i, 0] - c0
+        b = x[i, 1] - c1
+        c = x[i, 2] - c2
+        s2 += a * a + b * b + c * c
+    g2 = _dot(g, g)
+    if g2 == 0.0:
+        return 0.0
+    if s2 <= 0.0 or wmax <= 0.0:
+        return 1e300
+    return np.sqrt(g2) / (wmax * np.sqrt(s2))
+
+
+@njit(cache=True, fastmath=_FM, nogil=True)
+def _interp_step(t, f0, slope, ft):
+    """Safeguarded quadratic interpolation of phi(t) with phi(0)=f0, phi'(0)=slope<0."""
+    denom = 2.0 * (ft - f0 - slope * t)
+    if denom > 0.0:
+        tn = -slope * t * t / denom
+    else:
+        tn = 0.5 * t
+    lo = 0.1 * t
+    hi = 0.9 * t
+    if not (tn >= lo):  # also catches NaN
+        tn = lo
+    if tn > hi:
+        tn = hi
+    return tn
+
+
+@njit(cache=True, fastmath=_FM, nogil=True)
+def _spectral(x, pu, pv, w, dl, tol, max_iter, wmax, alpha0, M, gamma,
+              g, xn, gn, fhist):
+    """Non-monotone spectral gradient in place on x. Returns (iters, f, converged, grel)."""
+    n = x.shape[0]
+    f = _fg(x, pu, pv, w, dl, g)
+    gr = _grel(x, g, wmax)
+    if gr <= tol:
+        return 0, f, True, gr
+    for k in range(M):
+        fhist[k] = -np.inf
+    fhist[0] = f
+    alpha = alpha0
+    it = 0
+    conv = False
+    while it < max_iter:
+        fmax = fhist[0]
+        for k in range(1, M):
+            if fhist[k] > fmax:
+                fmax = fhist[k]
+        gg = _dot(g, g)
+        t = alpha
+        ok = False
+        fn = f
+        for _ls in range(60):
+            for i in range(n):
+                xn[i, 0] = x[i, 0] - t * g[i, 0]
+                xn[i, 1] = x[i, 1] - t * g[i, 1]
+                xn[i, 2] = x[i, 2] - t * g[i, 2]
+            fn = _fg(xn, pu, pv, w, dl, gn)
+            if fn <= fmax - gamma * t * gg:
+                ok = True
+                break
+            t = _interp_step(t, f, -gg, fn)
+        if not ok:
+            break
+        ss = 0.0
+        sy = 0.0
+        for i in range(n):
+            for c in range(3):
+                s = xn[i, c] - x[i, c]
+                y = gn[i, c] - g[i, c]
+                ss += s * s
+                sy += s * y
+                x[i, c] = xn[i, c]
+                g[i, c] = gn[i, c]
+        f = fn
+        it += 1
+        fhist[it % M] = f
+        if sy > 0.0:
+            alpha = ss / sy
+        else:
+            alpha = 1e10
+        if alpha < 1e-10:
+            alpha = 1e-10
+        elif alpha > 1e10:
+            alpha = 1e10
+        gr = _grel(x, g, wmax)
+        if gr <= tol:
+            conv = True
+            break
+    return it, f, conv, gr
+
+
+@njit(cache=True, fastmath=_FM, nogil=True)
+def _lbfgs(x, pu, pv, w, dl, tol, max_iter, wmax, alpha0, m, c1,
+           g, xn, gn, d, S, Y, rho, abuf):
+    """L-BFGS with monotone Armijo backtracking, in place on x. Returns (iters, f, converged, grel)."""
+    n = x.shape[0]
+    f = _fg(x, pu, pv, w, dl, g)
+    gr = _grel(x, g, wmax)
+    if gr <= tol:
+        return 0, f, True, gr
+    k = 0  # stored pairs
+    head = 0  # index of the next slot
+    h0 = alpha0
+    it = 0
+    conv = False
+    fails = 0
+    while it < max_iter:
+        # two-loop recursion: d = -H g
+        for i in range(n):
+            d[i, 0] = g[i, 0]
+            d[i, 1] = g[i, 1]
+            d[i, 2] = g[i, 2]
+        for q in range(k):
+            idx = (head - 1 - q) % m
+            a = rho[idx] * _dot(S[idx], d)
+            abuf[idx] = a
+            for i in range(n):
+                for c in range(3):
+                    d[i, c] -= a * Y[idx, i, c]
+        for i in range(n):
+            for c in range(3):
+                d[i, c] *= h0
+        for q in range(k - 1, -1, -1):
+            idx = (head - 1 - q) % m
+            b = rho[idx] * _dot(Y[idx], d)
+            a = abuf[idx]
+            for i in range(n):
+                for c in range(3):
+                    d[i, c] += (a - b) * S[idx, i, c]
+        for i in range(n):
+            for c in range(3):
+                d[i, c] = -d[i, c]
+        gd = _dot(g, d)
+        gg = _dot(g, g)
+        if not (gd < -1e-12 * np.sqrt(gg * _dot(d, d))):
+            # not a descent direction: reset to steepest descent
+            k = 0
+            head = 0
+            h0 = alpha0
+            for i in range(n):
+                for c in range(3):
+                    d[i, c] = -alpha0 * g[i, c]
+            gd = -alpha0 * gg
+        t = 1.0
+        ok = False
+        fn = f
+        for _ls in range(60):
+            for i in range(n):
+                xn[i, 0] = x[i, 0] + t * d[i, 0]
+                xn[i, 1] = x[i, 1] + t * d[i, 1]
+                xn[i, 2] = x[i, 2] + t * d[i, 2]
+            fn = _fg(xn, pu, pv, w, dl, gn)
+            if fn <= f + c1 * t * gd:
+                ok = True
+                break
+            t = _interp_step(t, f, gd, fn)
+        if not ok:
+            if k == 0:
+                break
+            # retry once from steepest descent
+            k = 0
+            head = 0
+            h0 = alpha0
+            fails += 1
+            if fails > 3:
+                break
+            continue
+        ss = 0.0
+        sy = 0.0
+        yy = 0.0
+        for i in range(n):
+            for c in range(3):
+                s = xn[i, c] - x[i, c]
+                y = gn[i, c] - g[i, c]
+                S[head, i, c] = s
+                Y[head, i, c] = y
+                ss += s * s
+                sy += s * y
+                yy += y * y
+                x[i, c] = xn[i, c]
+                g[i, c] = gn[i, c]
+        f = fn
+        it += 1
+        if sy > 1e-12 * np.sqrt(ss * yy) and yy > 0.0:
+            rho[head] = 1.0 / sy
+            head = (head + 1) % m
+            if k < m:
+                k += 1
+            h0 = sy / yy
+        gr = _grel(x, g, wmax)
+        if gr <= tol:
+            conv = True
+            break
+    return it, f, conv, gr
+
+
+@njit(cache=True, nogil=True)
+def _solve_range(src, pu, pv, w, rp, dlf, use_dlf, start, has_start, mode, blend,
+                 f0, f1, method, fallback, tol, max_iter, fb_max_iter, M, gamma, m_lbfgs,
+                 X, iters, fval, conv, fell, grel):
+    """Solve frames f0..f1-1; outputs are indexed f - f0.
+
+    Frame f0 starts from start[f0] (has_start) or src[f0]; later frames per ``mode``.
+    """
+    n = src.shape[1]
+    P = pu.size
+    wmax = 0.0
+    for p in range(P):
+        if w[p] > wmax:
+            wmax = w[p]
+    rows = np.zeros(n)
+    for p in range(P):
+        rows[pu[p]] += w[p]
+        rows[pv[p]] += w[p]
+    rmax = 0.0
+    for i in range(n):
+        if rows[i] > rmax:
+            rmax = rows[i]
+    alpha0 = 1.0 / rmax if rmax > 0.0 else 1.0
+    dl = np.zeros(P)
+    x = np.zeros((n, 3))
+    g = np.zeros((n, 3))
+    xn = np.zeros((n, 3))
+    gn = np.zeros((n, 3))
+    d = np.zeros((n, 3))
+    fhist = np.zeros(max(M, 1))
+    S = np.zeros((m_lbfgs, n, 3))
+    Y = np.zeros((m_lbfgs, n, 3))
+    rho = np.zeros(m_lbfgs)
+    abuf = np.zeros(m_lbfgs)
+    for f in range(f0, f1):
+        o = f - f0
+        if use_dlf:
+            for p in range(P):
+                dl[p] = dlf[f, p]
+        else:
+            for p in range(P):
+                i = pu[p]
+                j = pv[p]
+                a = src[f, i, 0] - src[f, j, 0]
+                b = src[f, i, 1] - src[f, j, 1]
+                c = src[f, i, 2] - src[f, j, 2]
+                dl[p] = rp[p] * np.sqrt(a * a + b * b + c * c)
+        if f == f0 or mode == 1:
+            for i in range(n):
+                for c in range(3):
+                    x[i, c] = start[f, i, c] if has_start else src[f, i, c]
+        elif mode == 0 or (mode == 2 and not has_start):
+            for i in range(n):
+                for c in range(3):
+                    x[i, c] = X[o - 1, i, c] + src[f, i, c] - src[f - 1, i, c]
+        elif mode == 2:
+            for i in range(n):
+                for c in range(3):
+                    x[i, c] = X[o - 1, i, c] + start[f, i, c] - start[f - 1, i, c]
+        else:
+            for i in range(n):
+                for c in range(3):
+                    wv = X[o - 1, i, c] + src[f, i, c] - src[f - 1, i, c]
+                    sv = start[f, i, c] if has_start else src[f, i, c]
+                    x[i, c] = blend * wv + (1.0 - blend) * sv
+        if method == 0:
+            it, fv, ok, gr = _spectral(x, pu, pv, w, dl, tol, max_iter, wmax, alpha0, M, gamma,
+                                       g, xn, gn, fhist)
+        else:
+            it, fv, ok, gr = _lbfgs(x, pu, pv, w, dl, tol, max_iter, wmax, alpha0, m_lbfgs, gamma,
+                                    g, xn, gn, d, S, Y, rho, abuf)
+        fb = False
+        if not ok and fallback:
+            fb = True
+            if method == 0:
+                it2, fv, ok, gr = _lbfgs(x, pu, pv, w, dl, tol, fb_max_iter, wmax, alpha0, m_lbfgs,
+                                         gamma, g, xn, gn, d, S, Y, rho, abuf)
+            else:
+                it2, fv, ok, gr = _spectral(x, pu, pv, w, dl, tol, fb_max_iter, wmax, alpha0, M,
+                                            gamma, g, xn, gn, fhist)
+            it += it2
+        for i in range(n):
+            for c in range(3):
+                X[o, i, c] = x[i, c]
+        iters[o] = it
+        fval[o] = fv
+        conv[o] = ok
+        fell[o] = fb
+        grel[o] = gr
+
+
+# ----------------------------------------------------------------------------
+# Python API
+# ----------------------------------------------------------------------------
+def align_rotation(X: np.ndarray, ref: np.ndarray, W: np.ndarray | None = None) -> np.ndarray:
+    """Rotate each posture about its own centroid to best match a reference (Kabsch).
+
+    The stress is invariant to rigid motions, so this only removes the
+    orientation drift that warm starts accumulate along nearly flat directions.
+    Proper rotations only (no reflection); the centroid of ``X`` is kept.
+
+    Parameters
+    ----------
+    X : (F, n, 3) float array  solved postures
+    ref : (F, n, 3) float array  reference postures (e.g. the source frames)
+    W : (n,) float array, optional  per-point weights of the fit
+
+    Returns
+    -------
+    (F, n, 3) float array
+    """
+    X = np.asarray(X, dtype=np.float64)
+    ref = np.asarray(ref, dtype=np.float64)
+    if X.shape[0] == 0:
+        return X.copy()
+    cx = X.mean(1, keepdims=True)
+    a = X - cx
+    b = ref - ref.mean(1, keepdims=True)
+    if W is not None:
+        a_w = a * np.asarray(W, dtype=np.float64)[None, :, None]
+    else:
+        a_w = a
+    H = np.einsum("fni,fnj->fij", a_w, b)
+    U, _, Vt = np.linalg.svd(H)
+    det = np.linalg.det(U @ Vt)
+    U[:, :, 2] *= np.where(det < 0, -1.0, 1.0)[:, None]
+    R = U @ Vt  # a @ R ~ b
+    return np.einsum("fni,fij->fnj", a, R) + cx
+
+
+@dataclass
+class SolveResult:
+    """Result of :func:`solve_sequence`.
+
+    Attributes
+    ----------
+    X : (F, n, 3) float64  solved point positions
+    iterations : (F,) int64  iterations per frame (primary + fallback)
+    stress : (F,) float64  final stress sigma per frame
+    converged : (F,) bool  relative gradient <= tol reached
+    fell_back : (F,) bool  the primary method failed and the fallback ran
+    grad_rel : (F,) float64  final relative gradient
+    method : str
+    mode : str
+    n_jobs : int
+    """
+
+    X: np.ndarray
+    iterations: np.ndarray
+    stress: np.ndarray
+    converged: np.ndarray
+    fell_back: np.ndarray
+    grad_rel: np.ndarray
+    method: str = "spectral"
+    mode: str = "warm"
+    n_jobs: int = 1
+
+    @property
+    def all_converged(self) -> bool:
+        return bool(np.all(self.converged))
+
+
+def _pairs(W: np.ndarray, ratio: np.ndarray | None):
+    W = np.asarray(W, dtype=np.float64)
+    n = W.shape[0]
+    if W.shape != (n, n):
+        raise ValueError(f"W must be square, got {W.shape}")
+    if not np.all(np.isfinite(W)) or np.any(W < 0):
+        raise ValueError("W must be finite and >= 0")
+    iu, ju = np.triu_indices(n, 1)
+    keep = W[iu, ju] > 0
+    if ratio is not None:
+        ratio = np.asarray(ratio, dtype=np.float64)
+        if ratio.shape != (n, n):
+            raise ValueError(f"ratio has shape {ratio.shape}, expected {(n, n)}")
+        if not np.all(np.isfinite(ratio)):
+            raise ValueError("ratio must be finite")
+    pu = np.ascontiguousarray(iu[keep], dtype=np.int64)
+    pv = np.ascontiguousarray(ju[keep], dtype=np.int64)
+    w = np.ascontiguousarray(W[pu, pv])
+    rp = np.ascontiguousarray(ratio[pu, pv]) if ratio is not None else np.zeros(pu.size)
+    return pu, pv, w, rp
+
+
+def _as_frames(a, name, n=None) -> np.ndarray:
+    a = np.ascontiguousarray(a, dtype=np.float64)
+    if a.ndim != 3 or a.shape[2] != 3 or (n is not None and a.shape[1] != n):
+        raise ValueError(f"{name} must have shape (F, n, 3), got {a.shape}")
+    if not np.all(np.isfinite(a)):
+        raise ValueError(f"{name} contains NaN or inf")
+    return a
+
+
+def _run(src, pu, pv, w, rp, dlf, use_dlf, start, has_start, mode, blend, method, fallback, tol,
+         max_iter, fb_max_iter, memory, lbfgs_m, n_jobs, overlap):
+    F, n, _ = src.shape
+    X = np.empty((F, n, 3))
+    iters = np.zeros(F, dtype=np.int64)
+    fval = np.zeros(F)
+    conv = np.zeros(F, dtype=np.bool_)
+    fell = np.zeros(F, dtype=np.bool_)
+    grel = np.zeros(F)
+    args = (pu, pv, w, rp, dlf, use_dlf, start, has_start, mode, blend)
+    tail = (method, fallback, tol, max_iter, fb_max_iter, memory, 1e-4, lbfgs_m)
+
+    def work(bounds):
+        a, b = bounds
+        # warm-up frames before a chunk start (mode depends on the previous solution)
+        aw = a if (a == 0 or mode == 1) else max(0, a - overlap)
+        m = b - aw
+        Xc = np.empty((m, n, 3))
+        ic = np.zeros(m, dtype=np.int64)
+        fc = np.zeros(m)
+        cc = np.zeros(m, dtype=np.bool_)
+        bc = np.zeros(m, dtype=np.bool_)
+        gc = np.zeros(m)
+        _solve_range(src, *args, aw, b, *tail, Xc, ic, fc, cc, bc, gc)
+        s = a - aw
+        X[a:b] = Xc[s:]
+        iters[a:b] = ic[s:]
+        fval[a:b] = fc[s:]
+        conv[a:b] = cc[s:]
+        fell[a:b] = bc[s:]
+        grel[a:b] = gc[s:]
+
+    if F == 0:
+        return X, iters, fval, conv, fell, grel
+    n_jobs = max(1, min(int(n_jobs), F))
+    edges = np.linspace(0, F, n_jobs + 1).round().astype(int)
+    bounds = [(int(edges[k]), int(edges[k + 1])) for k in range(n_jobs) if edges[k + 1] > edges[k]]
+    if len(bounds) == 1:
+        work(bounds[0])
+    else:
+        with ThreadPoolExecutor(max_workers=len(bounds)) as ex:
+            list(ex.map(work, bounds))
+    return X, iters, fval, conv, fell, grel
+
+
+def _default_jobs(F: int, parallel_min_frames: int) -> int:
+    if F < parallel_min_frames:
+        return 1
+    try:
+        ncpu = len(os.sched_getaffinity(0))
+    except AttributeError:  # pragma: no cover
+        ncpu = os.cpu_count() or 1
+    return max(1, ncpu)
+
+
+def solve_sequence(
+    src: np.ndarray,
+    ratio: np.ndarray,
+    W: np.ndarray,
+    tol: float = 1e-6,
+    max_iter: int = 2000,
+    method: str = "spectral",
+    start: np.ndarray | None = None,
+    mode: str | None = None,
+    blend: float = 0.5,
+    n_jobs: int | None = None,
+    overlap: int = 10,
+    fallback: bool = True,
+    fallback_max_iter: int | None = None,
+    memory: int = 10,
+    lbfgs_m: int = 8,
+    parallel_min_frames: int = 2000,
+    align: bool = False,
+) -> SolveResult:
+    """Solve the retargeting distance problem for every frame.
+
+    Parameters
+    ----------
+    src : (F, n, 3) float array
+        Source point positions (e.g. ``PointModel.to_points(joint_positions)``).
+    ratio : (n, n) float array
+        ``tau2 / tau1`` (``DistanceProblem.ratio``); ``delta_f = ratio * ||src_u - src_v||``.
+    W : (n, n) float array
+        Priorities (``DistanceProblem.pi``); symmetric, zero diagonal.  Only the
+        strict upper triangle is read; pairs with ``W = 0`` are ignored.
+    tol : float
+        Relative-gradient tolerance (see module docstring).
+    max_iter : int
+        Iteration cap of the primary method per frame.
+    method : {"spectral", "lbfgs"}
+    start : (F, n, 3) float array, optional
+        Per-frame starting postures (e.g. rotation copy on the target skeleton).
+    mode : {"warm", "start", "warm_start", "blend"}, optional
+        Starting point of frame f > 0 (frame 0, and the first frame of a
+        parallel chunk's warm-up, always use ``start[f]`` if given, else ``src[f]``):
+
+        - ``"warm"``: ``X[f-1] + (src[f] - src[f-1])`` (default);
+        - ``"start"``: ``start[f]`` (``src[f]`` without ``start``: the paper's choice);
+        - ``"warm_start"``: ``X[f-1] + (start[f] - start[f-1])``;
+        - ``"blend"``: ``blend * warm + (1 - blend) * start[f]``.
+    blend : float
+        Weight of the warm start in ``"blend"`` mode.
+    n_jobs : int, optional
+        Number of contiguous chunks solved in parallel threads (numba kernels
+        release the GIL).  Default: all available cores if ``F >=
+        parallel_min_frames``, else 1.
+    overlap : int
+        Warm-up frames solved (and discarded) before each chunk start, so a
+        chunk's warm-start track joins the serial one; ignored in ``"start"`` mode.
+    fallback : bool
+        Continue non-converged frames with the other method.
+    fallback_max_iter : int, optional
+        Iteration cap of the fallback (default ``max_iter``).
+    memory : int
+        GLL memory M of the spectral method.
+    lbfgs_m : int
+        Number of L-BFGS correction pairs.
+    parallel_min_frames : int
+        Frame count from which ``n_jobs=None`` uses all cores.
+    align : bool
+        Rotate every solved posture about its centroid onto ``start[f]`` (or
+        ``src[f]``) with :func:`align_rotation` afterwards (stress unchanged).
+        Removes the orientation drift of warm starts (a few degrees on a real
+        walk) and makes chunked and serial results agree in positions too.
+
+    Returns
+    -------
+    SolveResult
+    """
+    if method not in METHODS:
+        raise ValueError(f"method must be one of {sorted(METHODS)}, got {method!r}")
+    if mode is None:
+        mode = "warm"
+    if mode not in MODES:
+        raise ValueError(f"mode must be one of {sorted(MODES)}, got {mode!r}")
+    src = _as_frames(src, "src")
+    F, n, _ = src.shape
+    pu, pv, w, rp = _pairs(W, ratio)
+    has_start = start is not None
+    if has_start:
+        start = _as_frames(start, "start", n)
+        if start.shape[0] != F:
+            raise ValueError(f"start has {start.shape[0]} frames, src has {F}")
+    else:
+        start = np.zeros((1, n, 3))
+    if n_jobs is None:
+        n_jobs = _default_jobs(F, parallel_min_frames)
+    fb_max = int(max_iter if fallback_max_iter is None else fallback_max_iter)
+    out = _run(src, pu, pv, w, rp, np.zeros((1, pu.size)), False, start, has_start, MODES[mode],
+               float(blend), METHODS[method], bool(fallback), float(tol), int(max_iter), fb_max,
+               int(max(memory, 1)), int(max(lbfgs_m, 1)), n_jobs, int(max(overlap, 0)))
+    X, iters, fval, conv, fell, grel = out
+    if align:
+        X = align_rotation(X, start if has_start else src)
+    return SolveResult(X=X, iterations=iters, stress=fval, converged=conv, fell_back=fell,
+                       grad_rel=grel, method=method, mode=mode, n_jobs=int(n_jobs))
+
+
+def solve_frame(
+    x0: np.ndarray,
+    delta: np.ndarray,
+    W: np.ndarray,
+    tol: float = 1e-6,
+    max_iter: int = 2000,
+    method: str = "spectral",
+    fallback: bool = True,
+    memory: int = 10,
+    lbfgs_m: int = 8,
+) -> SolveResult:
+    """Solve one frame with explicit target distances.
+
+    Parameters
+    ----------
+    x0 : (n, 3) float array  starting posture
+    delta : (n, n) float array  target distances (symmetric)
+    W : (n, n) float array  priorities (symmetric, zero diagonal)
+
+    Returns
+    -------
+    SolveResult with F = 1
+    """
+    if method not in METHODS:
+        raise ValueError(f"method must be one of {sorted(METHODS)}, got {method!r}")
+    x0 = _as_frames(np.asarray(x0, dtype=np.float64)[None], "x0")
+    n = x0.shape[1]
+    pu, pv, w, _ = _pairs(W, None)
+    delta = np.asarray(delta, dtype=np.float64)
+    if delta.shape != (n, n) or not np.all(np.isfinite(delta)):
+        raise ValueError(f"delta must be a finite ({n}, {n}) array")
+    dlf = np.ascontiguousarray(delta[pu, pv][None])
+    out = _run(x0, pu, pv, w, np.zeros(pu.size), dlf, True, x0, True, 1, 0.0, METHODS[method],
+               bool(fallback), float(tol), int(max_iter), int(max_iter), int(max(memory, 1)),
+               int(max(lbfgs_m, 1)), 1, 0)
+    X, iters, fval, conv, fell, grel = out
+    return SolveResult(X=X, iterations=iters, stress=fval, converged=conv, fell_back=fell,
+                       grad_rel=grel, method=method, mode="start", n_jobs=1)

@@ -1,0 +1,93 @@
+"""The command line end to end, in a subprocess as a user runs it."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from conftest import shared
+from mocap_retarget.bvh import read_bvh
+
+
+def run(*args, timeout=120):
+    return subprocess.run([sys.executable, "-m", "mocap_retarget", *map(str, args)], capture_output=True,
+                          text=True, timeout=timeout)
+
+
+@pytest.mark.parametrize("mode", ["rotations", "positions"])
+def test_retarget_end_to_end(tmp_path, mode):
+    src = shared("cmu_02_01_walk.bvh")
+    out, rep, png = tmp_path / "out.bvh", tmp_path / "r.json", tmp_path / "p.png"
+    r = run("retarget", src, "-o", out, "--scale", "legs=1.3", "--mode", mode, "--report", rep, "--plot", png)
+    assert r.returncode == 0, r.stderr
+    motion = read_bvh(out)
+    assert motion.n_frames == read_bvh(src).n_frames
+    report = json.loads(rep.read_text())
+    F = motion.n_frames
+    for key in ("stress", "bone_error", "distance_error", "iterations"):
+        assert len(report["per_frame"][key]) == F
+    assert report["command"][:2] == ["mocap-retarget", "retarget"]
+    assert "numpy" in report["versions"]
+    if mode == "rotations":
+        assert report["summary"]["bone_error"]["max"] <= 1e-6
+    assert report["summary"]["distance_error"]["median"] < 0.04
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    png2 = tmp_path / "again.png"
+    r = run("plot", rep, "-o", png2)
+    assert r.returncode == 0, r.stderr
+    assert png2.stat().st_size > 10_000
+
+
+def test_target_file_and_copy_method(tmp_path):
+    out = tmp_path / "o.bvh"
+    r = run("retarget", shared("cmu_02_01_walk.bvh"), "-o", out, "--target", shared("cmu_12_01_walk.bvh"),
+            "--method", "copy", "--quiet")
+    assert r.returncode == 0, r.stderr
+    assert r.stderr == ""
+    tgt = read_bvh(shared("cmu_12_01_walk.bvh")).skeleton
+    got = read_bvh(out).skeleton
+    np.testing.assert_allclose(got.offsets[1:], tgt.offsets[1:])
+
+
+def test_info_json(shared_file):
+    r = run("info", shared_file, "--json")
+    assert r.returncode == 0, r.stderr
+    info = json.loads(r.stdout)
+    motion = read_bvh(shared_file)
+    assert info["joints"] == motion.skeleton.n_joints and info["frames"] == motion.n_frames
+    assert [j["name"] for j in info["joint_list"]] == motion.skeleton.names
+    assert set(info["groups"]) >= {"spine", "legs", "arms", "all"}
+
+
+def test_info_text():
+    r = run("info", shared("cmu_02_01_walk.bvh"))
+    assert r.returncode == 0 and "legs" in r.stdout and "LeftUpLeg" in r.stdout
+
+
+@pytest.mark.parametrize("args, code, fragment", [
+    (["retarget", "MISSING.bvh", "-o", "{tmp}/o.bvh"], 1, "MISSING.bvh"),
+    (["retarget", "{walk}", "-o", "{tmp}/o.bvh", "--scale", "legs=-1"], 1, "positive"),
+    (["retarget", "{walk}", "-o", "{tmp}/o.bvh", "--scale", "wings=1.1"], 1, "unknown group"),
+    (["retarget", "{walk}", "-o", "{tmp}/o.bvh", "--scale", "legs"], 2, "NAME=FACTOR"),
+    (["retarget", "{walk}"], 2, "--output"),
+    (["retarget", "{walk}", "-o", "{walk}"], 1, "overwrite"),
+    (["frobnicate"], 2, "invalid choice"),
+])
+def test_errors_are_one_line(tmp_path, args, code, fragment):
+    walk = shared("cmu_02_01_walk.bvh")
+    args = [a.format(tmp=tmp_path, walk=walk) for a in args]
+    r = run(*args)
+    assert r.returncode == code
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and fragment in lines[0], r.stderr
+    assert "Traceback" not in r.stderr
+    assert not (tmp_path / "o.bvh").exists()
+
+
+def test_help_lists_commands():
+    r = run("--help")
+    assert r.returncode == 0 and "retarget" in r.stdout and "info" in r.stdout

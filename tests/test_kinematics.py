@@ -1,0 +1,77 @@
+"""Rotations, forward kinematics and rotation fitting."""
+
+from __future__ import annotations
+
+import itertools
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+from mocap_retarget.kinematics import (euler_to_matrix, fit_rotations, forward_kinematics, matrix_to_euler,
+                                       minimal_rotation, wahba_rotation)
+
+ORDERS = ["".join(p) for p in itertools.permutations("XYZ")]
+rng = np.random.default_rng(0)
+
+
+@pytest.mark.parametrize("order", ORDERS)
+def test_euler_matches_scipy_intrinsic(order):
+    angles = rng.uniform(-180, 180, size=(200, 3))
+    ours = euler_to_matrix(angles, order)
+    ref = Rotation.from_euler(order, angles, degrees=True).as_matrix()  # upper case: intrinsic
+    np.testing.assert_allclose(ours, ref, atol=1e-12)
+    back = matrix_to_euler(ours, order)
+    np.testing.assert_allclose(euler_to_matrix(back, order), ours, atol=1e-10)
+
+
+@pytest.mark.parametrize("order", ORDERS)
+def test_euler_near_reference_and_gimbal(order):
+    angles = rng.uniform(-170, 170, size=(100, 3))
+    m = euler_to_matrix(angles, order)
+    shifted = angles + 360.0 * rng.integers(-2, 3, size=angles.shape)
+    near = matrix_to_euler(m, order, near_deg=shifted)
+    np.testing.assert_allclose(near, shifted, atol=1e-8)
+    lock = angles.copy()
+    lock[:, 1] = 90.0
+    m = euler_to_matrix(lock, order)
+    np.testing.assert_allclose(euler_to_matrix(matrix_to_euler(m, order), order), m, atol=1e-7)
+
+
+def test_minimal_and_wahba_rotations():
+    a = rng.normal(size=(50, 3))
+    b = rng.normal(size=(50, 3))
+    R = minimal_rotation(a, b)
+    np.testing.assert_allclose(np.einsum("fij,fj->fi", R, a / np.linalg.norm(a, axis=1, keepdims=True)),
+                               b / np.linalg.norm(b, axis=1, keepdims=True), atol=1e-12)
+    np.testing.assert_allclose(R @ np.swapaxes(R, 1, 2), np.broadcast_to(np.eye(3), R.shape), atol=1e-12)
+    R2 = minimal_rotation(a, -a)
+    np.testing.assert_allclose(np.einsum("fij,fj->fi", R2, a), -a, atol=1e-10)
+    Q = Rotation.random(20, random_state=1).as_matrix()
+    dirs = rng.normal(size=(20, 3, 3))
+    dirs /= np.linalg.norm(dirs, axis=-1, keepdims=True)
+    fitted = wahba_rotation(dirs, np.einsum("fij,fkj->fki", Q, dirs), np.ones(3), prior=0.0)
+    np.testing.assert_allclose(fitted, Q, atol=1e-10)
+
+
+def _random_tree_motion(F=30, J=9):
+    parents = np.array([-1, 0, 1, 2, 1, 4, 1, 6, 0])[:J]
+    offsets = rng.normal(size=(J, 3))
+    offsets[0] = 0
+    local = Rotation.random(F * J, random_state=2).as_matrix().reshape(F, J, 3, 3)
+    trans = np.broadcast_to(offsets, (F, J, 3)).copy()
+    trans[:, 0] = rng.normal(size=(F, 3))
+    return parents, offsets, local, trans
+
+
+def test_fit_rotations_reproduces_positions():
+    parents, offsets, local, trans = _random_tree_motion()
+    _, pos = forward_kinematics(parents, local, trans)
+    # start from other rotations: the fit must still point every bone where it belongs
+    ref = Rotation.random(local.shape[0] * local.shape[1], random_state=3).as_matrix().reshape(local.shape)
+    fitted = fit_rotations(parents, offsets, pos, ref)
+    _, pos2 = forward_kinematics(parents, fitted, trans)
+    np.testing.assert_allclose(pos2, pos, atol=1e-8)
+    # with the true rotations as reference, the true rotations come back
+    exact = fit_rotations(parents, offsets, pos, local)
+    np.testing.assert_allclose(exact, local, atol=1e-9)

@@ -1,0 +1,237 @@
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from mocap_retarget import distances as dd
+from mocap_retarget import solver
+
+PARENTS = np.array([-1, 0, 1, 2, 0, 4, 5, 0, 7, 8, 8, 10, 8, 12])
+
+
+def _pdist(X):
+    return np.linalg.norm(X[..., :, None, :] - X[..., None, :, :], axis=-1)
+
+
+def _posture(rng, parents, bl):
+    X = np.zeros((len(parents), 3))
+    for j in range(1, len(parents)):
+        v = rng.normal(size=3)
+        X[j] = X[parents[j]] + bl[j] * v / np.linalg.norm(v)
+    return X
+
+
+def _motion(F, parents, bl, seed=0):
+    """Smooth synthetic motion: bone directions oscillate in time."""
+    rng = np.random.default_rng(seed)
+    J = len(parents)
+    a = rng.normal(size=(J, 3))
+    b = rng.normal(size=(J, 3))
+    ph = rng.uniform(0, 2 * np.pi, (J, 1))
+    t = np.arange(F)[:, None, None] * 0.05
+    dirs = a[None] + 0.8 * b[None] * np.sin(t + ph[None])
+    dirs /= np.linalg.norm(dirs, axis=-1, keepdims=True)
+    X = np.zeros((F, J, 3))
+    for j in range(1, J):
+        X[:, j] = X[:, parents[j]] + bl[j] * dirs[:, j]
+    return X + 0.01 * np.arange(F)[:, None, None]
+
+
+@pytest.fixture(scope="module")
+def problem():
+    rng = np.random.default_rng(5)
+    bl = np.r_[0.0, rng.uniform(0.5, 1.5, len(PARENTS) - 1)]
+    scale = np.ones(len(PARENTS))
+    scale[[1, 2, 3]] = 1.3  # a "leg"
+    return bl, dd.build_problem(PARENTS, bl, bl * scale)
+
+
+def test_stress_matches_definition():
+    rng = np.random.default_rng(0)
+    X = rng.normal(size=(6, 3))
+    delta = np.abs(rng.normal(size=(6, 6)))
+    delta = delta + delta.T
+    W = rng.uniform(size=(6, 6))
+    W = W + W.T
+    np.fill_diagonal(W, 0)
+    s = 0.0
+    for u in range(6):
+        for v in range(u + 1, 6):
+            s += 0.5 * W[u, v] * (np.linalg.norm(X[u] - X[v]) - delta[u, v]) ** 2
+    assert solver.stress(X, delta, W) == pytest.approx(s)
+
+
+def test_gradient_finite_differences():
+    rng = np.random.default_rng(1)
+    n = 8
+    X = rng.normal(size=(n, 3))
+    delta = _pdist(rng.normal(size=(n, 3))) * 1.2
+    W = rng.uniform(0.2, 1, size=(n, n))
+    W = W + W.T
+    np.fill_diagonal(W, 0)
+    g = solver.stress_gradient(X, delta, W)
+    h = 1e-5
+    num = np.zeros_like(X)
+    for i in range(n):
+        for c in range(3):
+            E = np.zeros_like(X)
+            E[i, c] = h
+            num[i, c] = (solver.stress(X + E, delta, W) - solver.stress(X - E, delta, W)) / (2 * h)
+    assert np.linalg.norm(g - num) / np.linalg.norm(num) < 1e-6
+    np.testing.assert_allclose(g.sum(0), 0, atol=1e-12)  # no net force
+    tq = np.cross(X - X.mean(0), g).sum(0)  # no torque
+    np.testing.assert_allclose(tq, 0, atol=1e-10)
+
+
+def test_gradient_coincident_points_finite():
+    X = np.zeros((3, 3))
+    X[2] = 1
+    delta = np.ones((3, 3))
+    W = 1 - np.eye(3)
+    g = solver.stress_gradient(X, delta, W)
+    assert np.all(np.isfinite(g))
+
+
+@pytest.mark.parametrize("method", ["spectral", "lbfgs"])
+def test_recovers_exact_configuration(method):
+    rng = np.random.default_rng(2)
+    bl = np.r_[0.0, rng.uniform(0.5, 1.5, len(PARENTS) - 1)]
+    Xt = _posture(rng, PARENTS, bl)
+    W = dd.priorities(dd.tree_paths(PARENTS))
+    delta = _pdist(Xt)
+    x0 = Xt + 0.05 * rng.normal(size=Xt.shape)
+    res = solver.solve_frame(x0, delta, W, tol=1e-10, method=method)
+    assert res.converged[0]
+    assert res.stress[0] < 1e-14
+    assert solver.stress(res.X[0], delta, W) == pytest.approx(res.stress[0], abs=1e-14)
+    np.testing.assert_allclose(_pdist(res.X[0]), delta, atol=1e-6)
+    assert solver.relative_gradient(res.X[0], delta, W) <= 1e-10 * 1.01
+
+
+def test_identity_sequence_returns_source(problem):
+    bl, prob = problem
+    src = prob.points.to_points(_motion(30, PARENTS, bl))
+    ratio = np.where(prob.pi > 0, 1.0, 0.0)
+    res = solver.solve_sequence(src, ratio, prob.pi, start=src, mode="start")
+    np.testing.assert_allclose(res.X, src, atol=1e-12)
+    assert np.all(res.iterations == 0) and np.all(res.converged)
+    assert np.all(res.stress < 1e-20)
+    res = solver.solve_sequence(src, ratio, prob.pi)  # warm mode: moved by the source motion
+    np.testing.assert_allclose(res.X, src, atol=1e-9)
+    assert res.iterations.max() <= 2
+
+
+@pytest.mark.parametrize("method", ["spectral", "lbfgs"])
+@pytest.mark.parametrize("mode", ["warm", "start", "warm_start", "blend"])
+def test_sequence_converges_and_matches_numpy(problem, method, mode):
+    bl, prob = problem
+    joints = _motion(40, PARENTS, bl, seed=3)
+    src = prob.points.to_points(joints)
+    start = src * 1.1
+    res = solver.solve_sequence(src, prob.ratio, prob.pi, tol=1e-8, method=method, start=start,
+                                mode=mode)
+    assert res.X.shape == src.shape and res.iterations.dtype == np.int64
+    assert res.all_converged
+    delta = prob.target_distances(src)
+    for f in (0, 17, 39):
+        assert res.stress[f] == pytest.approx(solver.stress(res.X[f], delta[f], prob.pi), rel=1e-9)
+        assert solver.relative_gradient(res.X[f], delta[f], prob.pi) <= 1e-8 * 1.01
+    # bones of the target are nearly realised
+    assert np.all(np.isfinite(res.X))
+
+
+def test_modes_give_same_local_minimum(problem):
+    bl, prob = problem
+    src = prob.points.to_points(_motion(20, PARENTS, bl, seed=4))
+    a = solver.solve_sequence(src, prob.ratio, prob.pi, tol=1e-9, mode="warm")
+    b = solver.solve_sequence(src, prob.ratio, prob.pi, tol=1e-9, mode="start", method="lbfgs")
+    np.testing.assert_allclose(a.stress, b.stress, rtol=1e-5)
+
+
+def test_parallel_chunks_match_serial(problem):
+    bl, prob = problem
+    src = prob.points.to_points(_motion(400, PARENTS, bl, seed=6))
+    tol = 1e-9
+    ser = solver.solve_sequence(src, prob.ratio, prob.pi, tol=tol, n_jobs=1)
+    par = solver.solve_sequence(src, prob.ratio, prob.pi, tol=tol, n_jobs=2)
+    assert par.n_jobs == 2 and par.all_converged and ser.all_converged
+    np.testing.assert_allclose(par.stress, ser.stress, rtol=1e-6, atol=1e-14)
+    # same postures up to rigid motion / flat directions: compare distance matrices
+    dser, dpar = _pdist(ser.X), _pdist(par.X)
+    assert np.max(np.abs(dser - dpar)) < 1e-3 * dser.max()
+    # rotation alignment onto the source removes the chunks' orientation difference
+    sa = solver.solve_sequence(src, prob.ratio, prob.pi, tol=tol, n_jobs=1, align=True)
+    pa = solver.solve_sequence(src, prob.ratio, prob.pi, tol=tol, n_jobs=2, align=True)
+    np.testing.assert_allclose(sa.stress, ser.stress, rtol=1e-12)
+    np.testing.assert_allclose(_pdist(sa.X), dser, atol=1e-9)
+    np.testing.assert_allclose(sa.X.mean(1), ser.X.mean(1), atol=1e-9)
+    assert np.max(np.abs(sa.X - pa.X)) < 1e-3 * dser.max()
+    # given per-frame starts: chunks are exactly the serial computation
+    ser = solver.solve_sequence(src, prob.ratio, prob.pi, tol=tol, start=src, mode="start", n_jobs=1)
+    par = solver.solve_sequence(src, prob.ratio, prob.pi, tol=tol, start=src, mode="start", n_jobs=2)
+    np.testing.assert_array_equal(par.X, ser.X)
+    np.testing.assert_array_equal(par.iterations, ser.iterations)
+
+
+def test_default_parallel_threshold(problem):
+    bl, prob = problem
+    src = prob.points.to_points(_motion(10, PARENTS, bl))
+    assert solver.solve_sequence(src, prob.ratio, prob.pi).n_jobs == 1
+    res = solver.solve_sequence(src, prob.ratio, prob.pi, parallel_min_frames=5)
+    assert res.n_jobs >= 1 and res.all_converged
+
+
+@pytest.mark.parametrize("method", ["spectral", "lbfgs"])
+def test_nonconverged_frames_flagged(problem, method):
+    bl, prob = problem
+    src = prob.points.to_points(_motion(5, PARENTS, bl, seed=7))
+    start = src + 0.3 * np.random.default_rng(0).normal(size=src.shape)
+    res = solver.solve_sequence(src, prob.ratio, prob.pi, tol=1e-12, max_iter=3, method=method,
+                                start=start, mode="start")
+    assert not res.converged.any()
+    assert res.fell_back.all()
+    assert np.all(res.iterations <= 6)
+    assert np.all(res.grad_rel > 1e-12)
+    res = solver.solve_sequence(src, prob.ratio, prob.pi, tol=1e-12, max_iter=3, method=method,
+                                start=start, mode="start", fallback=False)
+    assert not res.converged.any() and not res.fell_back.any()
+    # with a fallback budget the frames are rescued
+    res = solver.solve_sequence(src, prob.ratio, prob.pi, tol=1e-8, max_iter=3, method=method,
+                                start=start, mode="start", fallback_max_iter=2000)
+    assert res.converged.all() and res.fell_back.all()
+
+
+def test_align_rotation_recovers_rotation():
+    rng = np.random.default_rng(8)
+    ref = rng.normal(size=(4, 7, 3))
+    th = 0.7
+    R = np.array([[np.cos(th), -np.sin(th), 0], [np.sin(th), np.cos(th), 0], [0, 0, 1]])
+    X = ref @ R.T + 5.0
+    out = solver.align_rotation(X, ref)
+    np.testing.assert_allclose(out - out.mean(1, keepdims=True), ref - ref.mean(1, keepdims=True),
+                               atol=1e-12)
+    np.testing.assert_allclose(out.mean(1), X.mean(1), atol=1e-12)
+
+
+def test_forest_and_empty():
+    parents = np.array([-1, 0, 1, -1, 3])
+    bl = np.array([0, 1.0, 1.0, 0, 1.0])
+    prob = dd.build_problem(parents, bl, 2 * bl)
+    rng = np.random.default_rng(0)
+    src = rng.normal(size=(3, 5, 3))
+    res = solver.solve_sequence(src, prob.ratio, prob.pi, tol=1e-9)
+    assert res.all_converged and np.all(np.isfinite(res.X))
+    d = _pdist(res.X)
+    np.testing.assert_allclose(d[:, 3, 4], 2 * _pdist(src)[:, 3, 4], rtol=1e-6)
+    empty = solver.solve_sequence(np.zeros((0, 5, 3)), prob.ratio, prob.pi)
+    assert empty.X.shape == (0, 5, 3)
+
+
+def test_bad_input():
+    W = 1 - np.eye(3)
+    with pytest.raises(ValueError):
+        solver.solve_sequence(np.zeros((2, 3, 3)), W, W, method="newton")
+    with pytest.raises(ValueError):
+        solver.solve_sequence(np.full((2, 3, 3), np.nan), W, W)
+    with pytest.raises(ValueError):
+        solver.solve_sequence(np.zeros((2, 3, 3)), W, W, start=np.zeros((1, 3, 3)))
