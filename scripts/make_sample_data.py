@@ -38,9 +38,10 @@ How the walk is made
     * The root translation written to the file is then recomputed from the package's forward
       kinematics (``Motion.positions``), as one would do on motion without a foot plan: with the
       root at the origin, the root's horizontal position is integrated from the displacement of
-      the stance foot's contact point (the ankle until heel off, then the toe; the foot whose
-      contact point is behind takes over during a short double-support blend), and the root
-      height puts the lowest foot point (ankle, toe, toe End Site) on y = 0.
+      the stance foot's contact point (the ankle until heel off, then the toe; in double
+      support the foot behind hands over to the one ahead with a smoothstep blend), and the
+      root height puts the lowest foot point (ankle, toe, toe End Site) on y = 0, rounded up to
+      the file's 6 decimals.
     * The script checks the result before writing: Table I bone lengths exact, horizontal toe
       speed in stance < 0.002 leg lengths per frame, lowest foot point at 0 (never below).
 
@@ -52,6 +53,7 @@ Usage
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from pathlib import Path
 
@@ -70,6 +72,7 @@ WALK_FILE = "table1_walk.bvh"
 TARGET_FILE = "table1_tall_target.bvh"
 
 FPS = 60
+DECIMALS = 6  # of the motion values in the file (write_bvh's precision)
 N_FRAMES = 360
 PERIOD = 1.1  # s, one gait cycle (two steps)
 
@@ -129,7 +132,7 @@ def table1_skeleton(factors: dict[str, float] | None = None) -> Skeleton:
 def standing_height(sk: Skeleton) -> float:
     """Root height of the rest pose when the lowest foot point is on y = 0."""
     rest = sk.rest_positions() - sk.rest_positions()[0]
-    return float(-rest[:, 1].min())
+    return round(float(-rest[:, 1].min()), 12)
 
 
 def rest_motion(sk: Skeleton) -> Motion:
@@ -167,27 +170,36 @@ def wave(phase, amp, at=0.0, harmonic=1):
 
 
 # ------------------------------------------------------------------------------ the gait plan
-STRIDE = 1.24                 # m per cycle (two steps): speed 1.13 m/s
+STRIDE = 1.12                 # m per cycle (two steps): speed 1.02 m/s
 FOOT_WIDTH = 0.11             # m, lateral distance of the foot from the body's midline
 TOE_OUT = 5.0                 # deg
 PH_FLAT = 0.07                # leg phase: heel strike at 0, foot flat at PH_FLAT
-PH_HEEL_OFF = 0.38            # heel rises (rotation about the toe joint)
+PH_HEEL_OFF = 0.34            # heel rises (rotation about the toe joint)
 PH_TOE_OFF = 0.62             # toe leaves the floor; swing until 1
 HEEL_STRIKE_PITCH = -12.0     # deg of foot pitch at heel strike (toe up)
-TOE_OFF_PITCH = 38.0          # deg of foot pitch at toe off (toe down)
+TOE_OFF_PITCH = 50.0          # deg of foot pitch at toe off (toe down)
 MIN_KNEE = 4.0                # deg, least knee flexion of a stance leg
-CLEARANCE = 0.045             # m, swing bump added to the ankle height curve
+CLEARANCE = 0.030             # m, early-swing bump added to the ankle height curve
+SWING_LEAD = 0.10             # m, swing bump added to the ankle's forward progression
+SWING_DORSI = 12.0            # deg, swing bump of dorsiflexion (toe up) of the foot
+HIP_OVER_ANKLE = 0.22         # leg phase at which the pelvis passes over the stance ankle
+SWAY = 0.025                  # m, lateral pelvis sway amplitude
+SMOOTH_FRAMES = 4             # radius of the pelvis height smoothing
+START_PHASE = 0.3             # right leg phase of frame 0 (right mid-stance)
 
 
-def foot_plan(phase: np.ndarray, side: float, cycle: np.ndarray, length: dict[str, float]):
+def foot_plan(phase: np.ndarray, side: float, cycle: np.ndarray, length: dict[str, float],
+              z_shift: float = 0.0):
     """Planned ankle position, foot pitch, toe-segment pitch (world) and contact of one foot.
 
     ``phase`` in [0, 1) is the leg phase (0: heel strike), ``cycle`` the index of the current
-    cycle; positions are in the ground frame (z forward). Returns ankle (F, 3), foot pitch (F,),
-    toe pitch (F,), contact point (F, 3), and the contact flags (F,) with 0 swing, 1 ankle, 2 toe.
+    cycle; positions are in the ground frame (z forward). Returns a dict: ``ankle`` (F, 3),
+    ``pitch`` and ``toe_pitch`` (F,) world pitch of the foot and toe segments in degrees (positive:
+    toe down), ``yaw`` (toe out, degrees) and ``contact`` (F,): 0 swing, 1 on the ankle (heel
+    strike, foot flat), 2 on the toe joint (heel off).
     """
     toe_len = length["toe"]
-    yaw = -side * TOE_OUT * -1.0  # right foot (side -1) turns its toe to -X, left to +X
+    yaw = side * TOE_OUT  # right foot (side -1) turns its toe to -X, left to +X
     dir_fwd = np.array([np.sin(np.deg2rad(yaw)), 0.0, np.cos(np.deg2rad(yaw))])
 
     def toe_vec(pitch):
@@ -198,7 +210,7 @@ def foot_plan(phase: np.ndarray, side: float, cycle: np.ndarray, length: dict[st
                          toe_len * c * dir_fwd[2]], axis=-1)
 
     heel = np.stack([np.full_like(phase, side * FOOT_WIDTH), np.zeros_like(phase),
-                     cycle * STRIDE], axis=-1)  # ankle on the floor during this cycle's stance
+                     cycle * STRIDE + z_shift], axis=-1)  # ankle on the floor during this cycle's stance
     n = phase.shape[0]
     ankle = np.zeros((n, 3))
     pitch = np.zeros(n)
@@ -230,20 +242,21 @@ def foot_plan(phase: np.ndarray, side: float, cycle: np.ndarray, length: dict[st
     p_to = TOE_OFF_PITCH
     dp_to = 2 * TOE_OFF_PITCH / (PH_TOE_OFF - PH_HEEL_OFF) * span  # d pitch / d s at toe off
     start = heel[d] + toe_vec(np.zeros(d.sum())) - toe_vec(np.full(d.sum(), p_to))
-    # velocity of the ankle at toe off (rotating about the toe), per unit s
-    eps = 1e-6
-    v_start = (toe_vec(np.full(1, p_to)) - toe_vec(np.full(1, p_to + eps)))[0] / eps * dp_to
+    # velocity of the ankle at toe off (rotating about the toe joint), per unit s
+    pr = np.deg2rad(p_to)
+    v_start = toe_len * np.array([np.sin(pr) * dir_fwd[0], np.cos(pr), np.sin(pr) * dir_fwd[2]])
+    v_start *= np.deg2rad(dp_to)
     end = heel[d] + np.array([0.0, 0.0, STRIDE])
-    dp_hs = -6.0 * HEEL_STRIKE_PITCH / (PH_FLAT * 4.0) * span * 0.0  # land with zero pitch rate
     for k in (0, 2):
         ankle[d, k] = hermite(s, start[:, k], end[:, k], v_start[k], 0.0)
-    ankle[d, 1] = hermite(s, start[:, 1], 0.0, v_start[1], 0.0) + CLEARANCE * 16 * s**2 * (1 - s)**2
-    pitch[d] = hermite(s, p_to, HEEL_STRIKE_PITCH, dp_to * 0.6, dp_hs)
+    ankle[d, 2] += SWING_LEAD * 16 * s**2 * (1 - s)**2  # the foot comes forward early
+    ankle[d, 1] = (hermite(s, start[:, 1], 0.0, v_start[1], 0.0)
+                   + CLEARANCE * s**2 * (1 - s)**3 / 0.03456)  # bump peaking at s = 0.4
+    pitch[d] = (hermite(s, p_to, HEEL_STRIKE_PITCH, dp_to * 0.6, 0.0)  # land with zero pitch rate
+                - SWING_DORSI * 16 * s**2 * (1 - s)**2)
     # toe segment: flat at toe off, then follows the foot (toe joint back to 0) in early swing
-    toe_pitch[d] = pitch[d] - (1 - smoothstep(s / 0.45)) * p_to * (pitch[d] / p_to)
     toe_pitch[d] = pitch[d] * smoothstep(s / 0.45)
-    contact = np.where(contact_kind[:, None] == 2, heel + toe_vec(np.zeros(n)), ankle)
-    return ankle, pitch, toe_pitch, yaw, contact, contact_kind
+    return {"ankle": ankle, "pitch": pitch, "toe_pitch": toe_pitch, "yaw": yaw, "contact": contact_kind}
 
 
 def upper_body_and_pelvis(phase: np.ndarray) -> dict[str, np.ndarray]:
@@ -254,13 +267,13 @@ def upper_body_and_pelvis(phase: np.ndarray) -> dict[str, np.ndarray]:
     # pelvis: yaw forward with the swinging leg (right hip forward at right heel strike),
     # roll (drop on the swing side), a little anterior tilt
     yaw = wave(phase, 4.0, at=0.0)            # + about Y turns the right (-X) hip forward
-    roll = wave(phase, 3.0, at=0.12, harmonic=1) * 0 + 2.5 * np.sin(2 * np.pi * (phase - 0.05))
-    tilt = 4.0 + wave(phase, 1.0, at=0.1, harmonic=2)
+    roll = -3.0 * np.sin(2 * np.pi * (phase - 0.02))  # + about Z raises the left (+X) hip
+    tilt = 2.0 + wave(phase, 1.0, at=0.1, harmonic=2)
     out["Hips"] = np.stack([roll, tilt, yaw], axis=-1)
     # torso counter-rotation (spine yaw opposite to the pelvis), slight lateral and lean
     for name, share in (("Chest", 0.35), ("Chest2", 0.45), ("Chest3", 0.4)):
         cz = -roll * share * 0.8
-        cx = np.full(n, -0.8) + wave(phase, 0.6, at=0.1, harmonic=2) * share
+        cx = np.full(n, 0.4) + wave(phase, 0.6, at=0.1, harmonic=2) * share  # slight lean
         cy = -yaw * share * 2.0
         out[name] = np.stack([cz, cx, cy], axis=-1)
     # arm swing, opposite to the legs: right arm back at right heel strike
@@ -279,47 +292,37 @@ def upper_body_and_pelvis(phase: np.ndarray) -> dict[str, np.ndarray]:
 
 def generate_walk(sk: Skeleton) -> np.ndarray:
     """Channel values (F, C) of the walk on ``sk``."""
-    J = sk.n_joints
     idx = {n: j for j, n in enumerate(sk.names)}
-    t = np.arange(N_FRAMES) / FPS
-    cyc_r = t / PERIOD + 0.3           # start in right mid-stance, left mid-swing
+    cyc_r = right_cycle()
     length = {"thigh": float(np.linalg.norm(sk.offsets[idx["RightKnee"]])),
               "shin": float(np.linalg.norm(sk.offsets[idx["RightAnkle"]])),
               "toe": float(np.linalg.norm(sk.offsets[idx["RightToe"]]))}
-    speed = STRIDE / PERIOD
     # ground-frame foot plans
     plans = {}
     for side_name, side, shift in (("Right", RIGHT, 0.0), ("Left", LEFT, 0.5)):
         c = cyc_r - shift
-        plans[side_name] = foot_plan(c - np.floor(c), side, np.floor(c), length)
+        plans[side_name] = foot_plan(c - np.floor(c), side, np.floor(c), length, shift * STRIDE)
     angles = upper_body_and_pelvis(cyc_r - np.floor(cyc_r))
     # pelvis frame per frame
     hips = angles["Hips"]
     R_pelvis = zxy(hips[:, 0], hips[:, 1], hips[:, 2])
-    root_z = speed * (t + 0.3 * PERIOD) - 0.5 * STRIDE * 0.5 + 0.06   # pelvis slightly ahead of the mid-stance foot
+    root_z = (cyc_r - HIP_OVER_ANKLE) * STRIDE  # constant speed
     ph = cyc_r - np.floor(cyc_r)
-    sway = -0.025 * np.cos(2 * np.pi * (ph - 0.3)) * 1.0   # over the right foot (-X) at right mid-stance
+    sway = -SWAY * np.cos(2 * np.pi * (ph - 0.3))  # over the right foot (-X) in right mid-stance
     # pelvis height: as high as the stance legs allow (knees >= MIN_KNEE), smoothed
     reach = np.sqrt(length["thigh"] ** 2 + length["shin"] ** 2
                     + 2 * length["thigh"] * length["shin"] * np.cos(np.deg2rad(MIN_KNEE)))
     off_hip = {s: sk.offsets[idx[f"{s}Hip"]] for s in ("Right", "Left")}
     allowed = np.full(N_FRAMES, np.inf)
     for s in ("Right", "Left"):
-        ankle, *_ , kind = plans[s]
-        on = kind > 0
+        ankle = plans[s]["ankle"]
         hip_rel = np.einsum("fij,j->fi", R_pelvis, off_hip[s])   # hip joint rel. to the root
         dx = ankle[:, 0] - (sway + hip_rel[:, 0])
         dz = ankle[:, 2] - (root_z + hip_rel[:, 2])
         h2 = reach ** 2 - dx ** 2 - dz ** 2
         top = np.sqrt(np.maximum(h2, 0.0)) + ankle[:, 1] - hip_rel[:, 1]
-        allowed = np.where(on, np.minimum(allowed, top), allowed)
-    # smooth envelope under the allowed height: periodic fit of the lower envelope
-    phase2 = 2 * np.pi * 2 * ph
-    basis = np.stack([np.ones_like(ph), np.cos(phase2), np.sin(phase2), np.cos(2 * phase2),
-                      np.sin(2 * phase2)], axis=-1)
-    coef, *_ = np.linalg.lstsq(basis, allowed, rcond=None)
-    height = basis @ coef
-    height -= max(0.0, float((height - allowed).max())) + 0.002
+        allowed = np.minimum(allowed, top)
+    height = smooth_below(allowed, SMOOTH_FRAMES)
     root = np.stack([sway, height, root_z], axis=-1)
 
     values = np.zeros((N_FRAMES, sk.n_channels))
@@ -328,7 +331,7 @@ def generate_walk(sk: Skeleton) -> np.ndarray:
         values[:, cols[name]] = ang
     # legs by inverse kinematics
     for s in ("Right", "Left"):
-        ankle, pitch, toe_pitch, yaw, _, _ = plans[s]
+        ankle, pitch, toe_pitch, yaw = (plans[s][k] for k in ("ankle", "pitch", "toe_pitch", "yaw"))
         hip_w = root + np.einsum("fij,j->fi", R_pelvis, off_hip[s])
         vec = ankle - hip_w
         dist = np.linalg.norm(vec, axis=-1)
@@ -359,8 +362,23 @@ def generate_walk(sk: Skeleton) -> np.ndarray:
     values[:, cols["Head"]] = -0.4 * trunk_ang + np.array([0.0, 2.0, 0.0])
     # root rotation, then the root translation from the feet (see the module docstring)
     values[:, 3:6] = hips
-    values[:, 0:3] = root_from_feet(sk, values, plans)
+    values = np.round(values, DECIMALS)  # the angles as the file holds them
+    values[:, 0:3] = root_from_feet(sk, values, plans, ph)
     return values
+
+
+def smooth_below(x: np.ndarray, r: int) -> np.ndarray:
+    """A smooth curve that never exceeds ``x``: erosion over +-r frames, then a Hann average."""
+    pad = np.pad(x, r, mode="edge")
+    eroded = np.min(np.lib.stride_tricks.sliding_window_view(pad, 2 * r + 1), axis=-1)
+    kernel = np.hanning(2 * r + 3)[1:-1]
+    kernel /= kernel.sum()
+    return np.convolve(np.pad(eroded, r, mode="edge"), kernel, mode="valid")
+
+
+def right_cycle() -> np.ndarray:
+    """Gait cycles of the right leg at each frame (integer part: cycle, fraction: phase)."""
+    return np.arange(N_FRAMES) / FPS / PERIOD + START_PHASE
 
 
 def _frame(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -384,27 +402,18 @@ def foot_points(sk: Skeleton, motion: Motion) -> dict[str, np.ndarray]:
     return out
 
 
-def root_from_feet(sk: Skeleton, values: np.ndarray, plans) -> np.ndarray:
+def root_from_feet(sk: Skeleton, values: np.ndarray, plans, ph_r: np.ndarray) -> np.ndarray:
     """Root translation (F, 3) keeping the stance foot fixed and the lowest foot point at y = 0."""
     v = values.copy()
     v[:, 0:3] = 0.0
     pts = foot_points(sk, Motion(sk, v, 1.0 / FPS))
-    # contact point of each foot: the ankle until heel off, then the toe joint
-    anchor, weight = {}, {}
-    for s in ("Right", "Left"):
-        kind = plans[s][5]
-        anchor[s] = np.where((kind == 2)[:, None], pts[f"{s}Toe"], pts[f"{s}Ankle"])
-        anchor_toe = pts[f"{s}Toe"]
-        anchor[s + "_next"] = np.where((kind == 2)[:, None], anchor_toe, pts[f"{s}Ankle"])
     # weights: the foot in contact whose contact point is behind hands over to the other one
     # during double support (a smoothstep across the double-support window)
+    weight = {}
     w_r = np.zeros(N_FRAMES)
-    k_r, k_l = plans["Right"][5], plans["Left"][5]
+    k_r, k_l = plans["Right"]["contact"], plans["Left"]["contact"]
     both = (k_r > 0) & (k_l > 0)
     w_r[(k_r > 0) & ~both] = 1.0
-    t = np.arange(N_FRAMES) / FPS
-    ph_r = t / PERIOD + 0.3
-    ph_r = ph_r - np.floor(ph_r)
     ds = PH_TOE_OFF - 0.5  # double-support length, in phase
     # right heel strike: right phase in [0, ds) -> weight goes 0 -> 1; left heel strike: right
     # phase in [0.5, 0.5 + ds) -> weight goes 1 -> 0
@@ -412,19 +421,21 @@ def root_from_feet(sk: Skeleton, values: np.ndarray, plans) -> np.ndarray:
     w_r = np.where(both & (ph_r >= 0.5), 1.0 - smoothstep((ph_r - 0.5) / ds), w_r)
     weight["Right"], weight["Left"] = w_r, 1.0 - w_r
     root = np.zeros((N_FRAMES, 3))
-    root[0, 0] = 0.0
+    # the contact point of each foot: the ankle until heel off, then the toe joint
     for f in range(1, N_FRAMES):
         step = np.zeros(3)
         for s in ("Right", "Left"):
-            kind = plans[s][5][f - 1]
+            kind = plans[s]["contact"][f - 1]
             name = f"{s}Toe" if kind == 2 else f"{s}Ankle"
             step += weight[s][f - 1] * (pts[name][f] - pts[name][f - 1])
         root[f, [0, 2]] = root[f - 1, [0, 2]] - step[[0, 2]]
     lowest = np.min(np.stack([p[:, 1] for p in pts.values()]), axis=0)
-    root[:, 1] = -lowest
-    # start the clip near the origin, x centred on the midline
-    root[:, 0] -= 0.0
-    root[:, 2] -= root[0, 2]
+    # x = 0 is the midline between the feet (the clip starts in right mid-stance, pelvis swayed)
+    root[:, 0] += -SWAY * np.cos(2 * np.pi * (ph_r[0] - 0.3))
+    root = np.round(root, DECIMALS)
+    # height rounded up to the file's precision: the lowest point is on the floor, never below
+    scale = 10.0 ** DECIMALS
+    root[:, 1] = np.ceil(np.round(-lowest * scale, 3)) / scale
     return root
 
 
@@ -446,38 +457,56 @@ def measure(motion: Motion) -> dict[str, float]:
     pts = foot_points(sk, motion)
     leg = sum(float(np.linalg.norm(sk.offsets[sk.index(n)])) for n in ("RightKnee", "RightAnkle", "RightToe"))
     stance = stance_frames(motion)
-    worst_toe, worst_ankle_flat = 0.0, 0.0
+    worst_toe, worst_contact = 0.0, 0.0
     for s, frames in stance.items():
         toe = pts[f"{s}Toe"][:, [0, 2]]
         speed = np.linalg.norm(toe[frames + 1] - toe[frames], axis=-1) / leg
         worst_toe = max(worst_toe, float(speed.max()))
-        ank = pts[f"{s}Ankle"]
-        flat = frames[(ank[frames, 1] < 1e-6) & (ank[frames + 1, 1] < 1e-6)]
-        sp = np.linalg.norm(ank[flat + 1][:, [0, 2]] - ank[flat][:, [0, 2]], axis=-1) / leg
-        worst_ankle_flat = max(worst_ankle_flat, float(sp.max()))
+        for point in (f"{s}Ankle", f"{s}Toe"):  # a point on the floor in two frames must not slide
+            p = pts[point]
+            on = frames[(p[frames, 1] < 1e-5) & (p[frames + 1, 1] < 1e-5)]
+            sp = np.linalg.norm(p[on + 1][:, [0, 2]] - p[on][:, [0, 2]], axis=-1) / leg
+            worst_contact = max(worst_contact, float(sp.max()))
     floor = float(np.min([p[:, 1].min() for p in pts.values()]))
     per_frame_lowest = np.min(np.stack([p[:, 1] for p in pts.values()]), axis=0)
     return {"leg_length": leg, "stance_frames": int(sum(len(v) for v in stance.values())),
-            "max_toe_speed_stance": worst_toe, "max_ankle_speed_foot_flat": worst_ankle_flat,
+            "max_toe_speed_stance": worst_toe, "max_contact_point_speed": worst_contact,
             "min_foot_height": floor, "max_lowest_point": float(per_frame_lowest.max())}
 
 
+def check(sk: Skeleton, figures: dict[str, float]) -> None:
+    """Raise RuntimeError unless the bone lengths are Table I's and the feet are clean."""
+    lengths = sk.bone_lengths()
+    for name, _, length, _ in TABLE_I[1:]:
+        if abs(lengths[sk.index(name)] - length) > 1e-12:
+            raise RuntimeError(f"bone {name}: length {lengths[sk.index(name)]!r}, Table I says {length}")
+    if not figures["max_toe_speed_stance"] < 0.002:
+        raise RuntimeError(f"foot skating: {figures}")
+    if not figures["min_foot_height"] >= -1e-6:
+        raise RuntimeError(f"a foot goes below the floor: {figures}")
+
+
 def make(out_dir: Path) -> dict[str, float]:
+    """Write both files into ``out_dir``; returns the figures measured on the written walk."""
     out_dir.mkdir(parents=True, exist_ok=True)
     sk = table1_skeleton()
     walk = Motion(sk, generate_walk(sk), 1.0 / FPS)
     tall = rest_motion(table1_skeleton(TALL))
-    figures = measure(walk)
-    lengths = sk.bone_lengths()
-    for name, _, length, _ in TABLE_I[1:]:
-        assert abs(lengths[sk.index(name)] - length) < 1e-12, name
-    assert figures["max_toe_speed_stance"] < 0.002, figures
-    assert figures["min_foot_height"] >= -1e-6, figures
-    write_bvh(walk, out_dir / WALK_FILE)
-    write_bvh(tall, out_dir / TARGET_FILE)
-    for name in (WALK_FILE, TARGET_FILE):
-        read_bvh(out_dir / name)
+    check(sk, measure(walk))
+    for motion, name in ((walk, WALK_FILE), (tall, TARGET_FILE)):
+        write_bvh(motion, out_dir / name, precision=DECIMALS)
+        os.chmod(out_dir / name, 0o666 & ~_umask())  # write_bvh's temporary file is 0600
+    written = read_bvh(out_dir / WALK_FILE)
+    read_bvh(out_dir / TARGET_FILE)
+    figures = measure(written)  # what the file holds
+    check(written.skeleton, figures)
     return figures
+
+
+def _umask() -> int:
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
 
 
 def main(argv: list[str] | None = None) -> int:
