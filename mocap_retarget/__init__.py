@@ -22,6 +22,21 @@ _EXPORTS = {
 __all__ = sorted(_EXPORTS) + ["__version__"]
 
 
+class _Package(__import__("types").ModuleType):
+    """Importing the submodule ``mocap_retarget.retarget`` binds the name ``retarget`` in this
+    package to the module, hiding the function of the same name that the API exports
+    (``from mocap_retarget import retarget`` then gave the module): keep the function."""
+
+    def __setattr__(self, name, value):
+        if (name in _EXPORTS and _EXPORTS[name] == name and isinstance(value, __import__("types").ModuleType)
+                and value.__name__ == f"{__name__}.{name}"):
+            value = getattr(value, name)
+        super().__setattr__(name, value)
+
+
+__import__("sys").modules[__name__].__class__ = _Package
+
+
 def __getattr__(name: str):
     if name in _EXPORTS:
         import importlib

@@ -8,10 +8,28 @@ Reading
     truncated file. The motion values are parsed by vectorised code of our own.
 
 Accepted
-    LF, CRLF, CR-only and mixed line endings; a UTF-8 byte-order mark; tabs; blank lines in the
-    hierarchy and between frames; channel names in any letter case; any subset and order of the
-    six channels on any joint; ``Frame Time: .0083333``; exponents such as ``e-007``; 0 frames.
-    One frame per line: a frame split over two lines, or several frames on one line, is refused.
+    LF, CRLF, CR-only and mixed line endings, with or without a final newline; a UTF-8
+    byte-order mark (other text must be UTF-8, or latin-1 without control characters); tabs;
+    blank lines in the hierarchy and between frames; channel names in any letter case; any
+    subset and order of the six channels on any joint (6 channels on every joint, rotations
+    before positions, a root without position channels); rotation orders that differ per
+    joint; joint names with ``:`` or spaces; ``Frame Time: .0083333``; ASCII decimal numbers
+    with exponents such as ``e-007`` and ``-0``; 0 frames (the skeleton alone); any number of
+    joints. Tests: tests/fixtures/ (written by make_fixtures.py), tests/test_input_layouts.py.
+
+Refused, with one line naming the file and the line (and the frame, in the motion data)
+    An empty, binary (NUL or control bytes) or non-UTF-8 file; no ``HIERARCHY`` first or no
+    ``MOTION``; unbalanced braces; ``ROOT``/``JOINT`` without a name; a second ``ROOT``;
+    duplicate joint names; ``CHANNELS`` counts that disagree with the names listed; unknown or
+    repeated channel names; OFFSETs without three finite numbers; ``Frames:`` not a
+    non-negative integer; ``Frame Time`` not a positive finite number; fewer or more frame lines
+    than ``Frames:`` declares (a huge declared count costs nothing: lines are counted before
+    anything is allocated); a frame line with the wrong number of values; values that are not
+    ASCII decimal numbers (``0x1F``, ``1_000``, ``0,5``, non-ASCII digits) or not finite
+    (NaN, inf, ``1e999``). **One frame per line**: a frame split over two lines, or several
+    frames on one line, is refused with the line and a hint, because a reader cannot tell a
+    split frame from a truncated one. Tests: tests/test_bad_input.py (the command line),
+    tests/test_fuzz_reader.py (mutations: every case reads or raises :class:`BVHError`).
 
 Writing
     :func:`write_bvh` writes the whole file to a temporary file beside the target and renames
@@ -22,6 +40,7 @@ from __future__ import annotations
 
 import math
 import os
+import sys
 import tempfile
 from pathlib import Path
 
@@ -49,11 +68,33 @@ def _decode(raw: bytes, path: str) -> str:
         bad = [c for c in text if ord(c) < 32 and c not in "\t\r\n\f\v"]
         if bad or sum(1 for c in text[:4096] if ord(c) >= 0x80) > 64:
             raise BVHError("not a text file (invalid UTF-8)", path, _line_of(raw, exc.start)) from None
-    bad = next((i for i, c in enumerate(text) if ord(c) < 32 and c not in "\t\r\n\f\v"), None)
+    bad = None
+    if raw.translate(None, _PLAIN_BYTES):  # a control byte (C speed); find its character slowly
+        bad = next((i for i, c in enumerate(text) if ord(c) < 32 and c not in "\t\r\n\f\v"), None)
     if bad is not None:
         raise BVHError(f"control character {ord(text[bad]):#04x}, not a BVH text file", path,
                        text.count("\n", 0, bad) + text.count("\r", 0, bad) - text.count("\r\n", 0, bad) + 1)
     return text.replace("\r\n", "\n").replace("\r", "\n")
+
+
+# every byte but the control characters other than \t \n \v \f \r: in UTF-8 (and latin-1) a byte
+# below 0x20 is always that character itself, so deleting these leaves the control characters
+_PLAIN_BYTES = bytes(b for b in range(256) if not (b < 32 and chr(b) not in "\t\r\n\f\v"))
+
+#: data size (bytes) from which the compiled parser/formatter pays for importing numba (about
+#: 0.3 s + 0.3 s to load the first compiled kernel); below it they are used only once numba is loaded
+_COMPILED_MIN_BYTES = 16_000_000
+
+
+def _compiled(n_bytes: int):
+    """The compiled motion parser/formatter module (:mod:`._fastio`), or None where numpy is cheaper."""
+    if "numba" not in sys.modules and n_bytes < _COMPILED_MIN_BYTES:
+        return None
+    try:
+        from . import _fastio
+    except ImportError:  # pragma: no cover - numba missing
+        return None
+    return _fastio
 
 
 def _line_of(raw: bytes, pos: int) -> int:
@@ -62,11 +103,24 @@ def _line_of(raw: bytes, pos: int) -> int:
 
 
 # --------------------------------------------------------------------------- hierarchy
+# an ASCII decimal number, as numpy reads the motion values: Python's float() also takes
+# '1_000' and non-ASCII digits, which no BVH writer produces and the motion parser refuses
+import re as _re  # noqa: E402  (kept here, beside its only use)
+
+_NUMBER = _re.compile(r"[+-]?(?:(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?|nan|inf|infinity)", _re.IGNORECASE | _re.ASCII)
+
+
+def _is_number(token: str) -> bool:
+    return _NUMBER.fullmatch(token) is not None
+
+
 def _parse_float(token: str, path: str, line: int, what: str) -> float:
     try:
+        if not _is_number(token):
+            raise ValueError(token)
         value = float(token)
     except ValueError:
-        raise BVHError(f"{what}: '{token}' is not a number", path, line) from None
+        raise BVHError(f"{what}: '{token[:40]}' is not a number", path, line) from None
     if not math.isfinite(value):
         raise BVHError(f"{what}: '{token}' is not a finite number", path, line)
     return value
@@ -221,6 +275,11 @@ def _check_with_bvhio(lines: list[str], stop: int, path: str, skeleton: Skeleton
         raise BVHError("bvhio reads a different joint tree than the file declares", path)
 
 
+def _last_line(lines: list[str]) -> int:
+    """1-based number of the last line that holds text (1 for a blank file)."""
+    return next((i + 1 for i in range(len(lines) - 1, -1, -1) if lines[i].strip()), 1)
+
+
 def _find_keyword(lines: list[str], start: int, keyword: str) -> int | None:
     for i in range(start, len(lines)):
         s = lines[i].strip()
@@ -236,7 +295,7 @@ def _header_value(lines: list[str], i: int, words: tuple[str, ...], path: str) -
         i += 1
     label = " ".join(words)
     if i >= len(lines):
-        raise BVHError(f"missing '{label}' line after MOTION", path, len(lines))
+        raise BVHError(f"missing '{label}' line after MOTION", path, _last_line(lines))
     tokens = lines[i].split()
     n = len(words)
     if [t.lower() for t in tokens[:n]] != [w.lower() for w in words] or len(tokens) != n + 1:
@@ -260,9 +319,16 @@ def _parse_motion(lines: list[str], start: int, n_channels: int, path: str) -> t
         raise BVHError(f"Frame Time {token} must be positive", path, i + 1)
     first = i + 1
     rows = [k for k in range(first, len(lines)) if lines[k].strip()] if n_channels else []
+    if len(rows) != n_frames:  # a line with the wrong number of values says more than the count
+        for f, k in enumerate(rows[:n_frames + 1]):
+            n = len(lines[k].split())
+            if n != n_channels:
+                hint = (" (one frame per line: several frames on one line?)" if n > n_channels and n % n_channels == 0
+                        else " (one frame per line: a frame split over lines?)" if n < n_channels else "")
+                raise BVHError(f"frame has {n} values, expected {n_channels}{hint}", path, k + 1, frame=f)
     if len(rows) < n_frames:
         raise BVHError(f"file ends after {len(rows)} of the {n_frames} frames declared at line {frames_line}",
-                       path, len(lines))
+                       path, _last_line(lines))
     if len(rows) > n_frames:
         raise BVHError(f"more frame lines than the {n_frames} declared at line {frames_line}",
                        path, rows[n_frames] + 1, frame=n_frames)
@@ -275,7 +341,8 @@ def _parse_motion(lines: list[str], start: int, n_channels: int, path: str) -> t
             if len(tokens) != n_channels:
                 raise BVHError(f"frame has {len(tokens)} values, expected {n_channels}", path, k + 1, frame=f)
             for t in tokens:
-                _parse_float(t, path, k + 1, "motion value")
+                if not _is_number(t):
+                    raise BVHError(f"motion value '{t[:40]}' is not a number", path, k + 1, frame=f)
         raise BVHError("motion data cannot be parsed", path, rows[0] + 1)  # pragma: no cover
     bad = ~np.isfinite(values)
     if bad.any():
@@ -286,6 +353,11 @@ def _parse_motion(lines: list[str], start: int, n_channels: int, path: str) -> t
 
 def _parse_values(rows: list[str], n_channels: int) -> np.ndarray | None:
     """Frame lines -> (F, C) float64, or None if any line is malformed."""
+    fast = _compiled(len(rows) * 8 * max(n_channels, 1))
+    if fast is not None:  # same values as np.loadtxt, bit for bit; None: let numpy decide
+        values = fast.parse_rows(rows, n_channels)
+        if values is not None:
+            return values
     try:
         values = np.loadtxt(rows, dtype=np.float64, ndmin=2, comments=None)
     except ValueError:
@@ -326,7 +398,7 @@ def parse_bvh(data: bytes | str, path: str | os.PathLike = "<bvh>", check_with_b
         raise BVHError(f"not a BVH file: expected 'HIERARCHY', found '{shown}'", path, (first or 0) + 1)
     motion_at = _find_keyword(lines, first + 1, "MOTION")
     if motion_at is None:
-        raise BVHError("no MOTION section", path, len(lines))
+        raise BVHError("no MOTION section", path, _last_line(lines))
     if lines[motion_at].split() != ["MOTION"]:
         raise BVHError(f"unexpected text after MOTION: '{lines[motion_at].strip()}'", path, motion_at + 1)
     skeleton = _scan_hierarchy(lines, first + 1, motion_at, path)
@@ -410,6 +482,11 @@ def format_values(values: np.ndarray, precision: int = 6) -> str:
     # values that print as zero are written as '0.000...' (never '-0.000000'), so a file that
     # is read and written again is byte-identical
     values = np.where(np.abs(values) < 0.5 * 10.0 ** -precision, 0.0, values)
+    fast = _compiled(values.size * 10)
+    if fast is not None:  # the same text as the %-format below, byte for byte
+        text = fast.format_rows(values, precision)
+        if text is not None:
+            return text
     row = " ".join([f"%.{precision}f"] * n_channels) + "\n"
     parts = []
     step = max(1, 200_000 // n_channels)
@@ -430,12 +507,24 @@ def format_bvh(motion: Motion, precision: int = 6) -> str:
     return "\n".join(head) + "\n" + format_values(motion.values, precision)
 
 
+def _umask_mode() -> int:
+    """Permissions a plain ``open(path, 'w')`` would give (0o666 less the umask)."""
+    mask = os.umask(0)
+    os.umask(mask)
+    return 0o666 & ~mask
+
+
 def atomic_write_text(path: str | os.PathLike, text: str) -> None:
-    """Write ``text`` to ``path`` through a temporary file and a rename."""
+    """Write ``text`` to ``path`` through a temporary file and a rename.
+
+    The temporary file (``.NAME.*.part`` beside the target) gets the permissions a plain
+    ``open`` would give, and never stays behind on failure.
+    """
     path = Path(path)
     fd, tmp = tempfile.mkstemp(dir=path.parent if str(path.parent) else ".", prefix=f".{path.name}.",
                                suffix=".part")
     try:
+        os.fchmod(fd, _umask_mode())
         with os.fdopen(fd, "w", encoding="utf-8", newline="\n") as fh:
             fh.write(text)
         os.replace(tmp, path)

@@ -1,4 +1,4 @@
-"""Command line: ``mocap-retarget retarget | info | plot``.
+"""Command line: ``mocap-retarget retarget | info | plot | batch``.
 
 Exit codes: 0 success, 1 bad input data (a bad BVH file, a target that cannot be built),
 2 bad usage (unknown option, missing argument). Errors are one line on stderr.
@@ -58,6 +58,24 @@ def build_parser() -> argparse.ArgumentParser:
     i.add_argument("--json", action="store_true", help="print JSON")
     i.add_argument("--up", default=None, help="up axis (x, y, z, -y...); detected when omitted")
 
+    b = sub.add_parser("batch", help="retarget every BVH file of a folder tree",
+                       description="Retarget every *.bvh file under IN_DIR (recursively, any suffix case) "
+                                   "into the same tree under OUT_DIR, on local worker processes or on a "
+                                   "Dask cluster. Up-to-date outputs are skipped; bad files are reported "
+                                   "and skipped. Exit code 0 when every file succeeded, 1 when some failed.")
+    b.add_argument("in_dir", metavar="IN_DIR")
+    b.add_argument("out_dir", metavar="OUT_DIR")
+    _target_options(b)
+    _solve_options(b)
+    b.add_argument("--workers", type=int, default=None, metavar="N",
+                   help="local worker processes (default: all cores)")
+    b.add_argument("--scheduler", metavar="ADDRESS",
+                   help="run the files on the Dask cluster at ADDRESS (tcp://HOST:PORT); paths must be "
+                        "shared by the workers")
+    b.add_argument("--report", metavar="BATCH.json", help="write one entry per file as JSON")
+    b.add_argument("--force", action="store_true", help="convert again files whose output is up to date")
+    b.add_argument("--quiet", action="store_true", help="no progress bar, no summary line")
+
     pl = sub.add_parser("plot", help="redraw the curves of a report", description="Draw a report's curves.")
     pl.add_argument("report", metavar="R.json")
     pl.add_argument("-o", "--output", required=True, metavar="P.png")
@@ -88,6 +106,26 @@ def _solve_options(r: argparse.ArgumentParser) -> None:
                         "source posture")
     g.add_argument("--jobs", type=int, default=None, help="solver threads (default: all cores on long clips)")
     g.add_argument("--up", default=None, help="up axis (x, y, z, -y...); detected when omitted")
+    q = r.add_argument_group("looking like the source (each part can be switched off; see README)")
+    q.add_argument("--anchor", type=float, default=0.2, metavar="W",
+                   help="weight holding each joint near the rotation copy where no distance asks otherwise "
+                        "(0: off; default 0.2)")
+    q.add_argument("--bone-weight", type=float, default=5.0, metavar="W",
+                   help="priority of bones relative to the paper's (1: the paper; default 5)")
+    q.add_argument("--contact-weight", type=float, default=5.0, metavar="W",
+                   help="extra priority of pairs the source holds in contact (0: off; default 5)")
+    q.add_argument("--smooth", type=float, default=0.1, metavar="SECONDS",
+                   help="time scale of the low-pass on the method's correction of rotation copy (0: off; "
+                        "default 0.1)")
+    q.add_argument("--no-foot-lock", dest="foot_lock", action="store_false",
+                   help="do not hold planted feet still nor keep feet above the floor")
+    q.add_argument("--foot-strength", type=float, default=1.0, metavar="F",
+                   help="fraction of the planted-foot sliding removed (default 1)")
+
+
+def _quality_options(args: argparse.Namespace) -> dict:
+    return {"anchor": args.anchor, "bone_weight": args.bone_weight, "contact_weight": args.contact_weight,
+            "smooth": args.smooth, "foot_lock": args.foot_lock, "foot_strength": args.foot_strength}
 
 
 # ------------------------------------------------------------------------------ commands
@@ -125,7 +163,8 @@ def cmd_retarget(args: argparse.Namespace) -> int:
         args.source, args.output, scales=dict(args.scale), bone_scales=dict(args.scale_bone),
         target_path=args.target, mode=args.mode, method=args.method, solver=args.solver, tol=args.tol,
         max_iter=args.max_iter, start=args.start, n_jobs=args.jobs, up=args.up, report_path=args.report,
-        plot_path=args.plot, quiet=args.quiet, command=["mocap-retarget"] + sys.argv[1:])
+        plot_path=args.plot, quiet=args.quiet, command=["mocap-retarget"] + sys.argv[1:],
+        extra_options=_quality_options(args))
     if not args.quiet:
         s = summary["summary"]
         sys.stderr.write(
@@ -176,7 +215,36 @@ def cmd_plot(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
-COMMANDS = {"retarget": cmd_retarget, "info": cmd_info, "plot": cmd_plot}
+def cmd_batch(args: argparse.Namespace) -> int:
+    from .batch import run_batch, summary_line
+    from .errors import UsageError
+
+    if args.workers is not None and args.workers < 1:
+        raise UsageError(f"--workers must be >= 1, got {args.workers}")
+    if args.workers is not None and args.scheduler:
+        raise UsageError("--workers and --scheduler are exclusive (the cluster has its own workers)")
+    if args.report:
+        rep = Path(args.report).resolve()
+        if Path(args.in_dir).resolve() in rep.parents:
+            raise UsageError(f"{args.report}: the batch never writes inside IN_DIR {args.in_dir}")
+        _check_output(args.report, [args.target] if args.target else [], "report")
+    res = run_batch(args.in_dir, args.out_dir, scales=dict(args.scale), bone_scales=dict(args.scale_bone),
+                    target_path=args.target, mode=args.mode, method=args.method, solver=args.solver,
+                    tol=args.tol, max_iter=args.max_iter, start=args.start, up=args.up, n_jobs=args.jobs,
+                    extra_options=_quality_options(args), workers=args.workers, scheduler=args.scheduler, force=args.force, report_path=args.report,
+                    quiet=args.quiet, command=["mocap-retarget"] + sys.argv[1:])
+    failed = res.failed
+    for e in failed:  # always listed, even with --quiet: they are the result
+        sys.stderr.write(f"failed: {e['error']}\n")
+    if not args.quiet:
+        sys.stderr.write(summary_line(res.report) + "\n")
+    if failed:
+        sys.stderr.write(f"mocap-retarget: {len(failed)} of {len(res.entries)} file(s) failed\n")
+        return EXIT_DATA
+    return EXIT_OK
+
+
+COMMANDS = {"retarget": cmd_retarget, "info": cmd_info, "plot": cmd_plot, "batch": cmd_batch}
 
 
 def main(argv: list[str] | None = None) -> int:

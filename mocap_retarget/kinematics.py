@@ -8,9 +8,34 @@ component. Every function is batched over leading axes (frames first).
 
 from __future__ import annotations
 
+import sys
+
 import numpy as np
 
 _AXIS = {"X": 0, "Y": 1, "Z": 2}
+
+#: batch size (frames x joints) from which the compiled kernels (:mod:`._fastkin`) are used once
+#: numba is loaded; numba is never imported here just for them
+_COMPILED_MIN_ITEMS = 256
+
+
+def _compiled(n_items: int):
+    """The compiled kernels (:mod:`._fastkin`), or None (numba not loaded, or a small batch)."""
+    if n_items < _COMPILED_MIN_ITEMS or "numba" not in sys.modules:
+        return None
+    try:
+        from . import _fastkin
+    except ImportError:  # pragma: no cover - numba missing
+        return None
+    return _fastkin
+
+
+def _matmul(A: np.ndarray, B: np.ndarray, transpose_a: bool = False) -> np.ndarray:
+    """``A @ B`` (``A^T @ B``) for (F, 3, 3) stacks, compiled when worth it."""
+    fast = _compiled(A.shape[0]) if A.ndim == 3 and B.ndim == 3 else None
+    if fast is not None:
+        return fast.matmul33(A, B, transpose_a)
+    return (np.swapaxes(A, -1, -2) if transpose_a else A) @ B
 
 
 def axis_matrices(angles: np.ndarray, axis: str) -> np.ndarray:
@@ -54,6 +79,9 @@ def euler_to_matrix(angles_deg: np.ndarray, order: str) -> np.ndarray:
     ndarray, shape (..., 3, 3)
     """
     angles = np.deg2rad(np.asarray(angles_deg, dtype=np.float64))
+    fast = _compiled(angles.size // max(len(order), 1)) if order else None
+    if fast is not None:
+        return fast.compose_axes(np.cos(angles), np.sin(angles), np.array([_AXIS[a] for a in order]))
     out = np.broadcast_to(np.eye(3), angles.shape[:-1] + (3, 3)).copy()
     for n, axis in enumerate(order):
         out = out @ axis_matrices(angles[..., n], axis)
@@ -119,6 +147,9 @@ def forward_kinematics(parents: np.ndarray, local_rotations: np.ndarray,
     world_rotations : ndarray, shape (F, J, 3, 3)
     positions : ndarray, shape (F, J, 3)
     """
+    fast = _compiled(local_rotations.shape[0] * local_rotations.shape[1]) if local_rotations.ndim == 4 else None
+    if fast is not None:
+        return fast.forward_kinematics(parents, local_rotations, local_translations)
     world_r = np.empty_like(local_rotations)
     pos = np.empty_like(local_translations)
     for j, p in enumerate(parents):
@@ -129,6 +160,15 @@ def forward_kinematics(parents: np.ndarray, local_rotations: np.ndarray,
             world_r[:, j] = world_r[:, p] @ local_rotations[:, j]
             pos[:, j] = pos[:, p] + np.einsum("fab,fb->fa", world_r[:, p], local_translations[:, j])
     return world_r, pos
+
+
+def fk_positions(parents: np.ndarray, local_rotations: np.ndarray, local_translations: np.ndarray) -> np.ndarray:
+    """World positions of every joint, shape (F, J, 3): :func:`forward_kinematics` without the
+    (F, J, 3, 3) world rotations (the compiled path never holds them)."""
+    fast = _compiled(local_rotations.shape[0] * local_rotations.shape[1]) if local_rotations.ndim == 4 else None
+    if fast is not None:
+        return fast.fk_positions(parents, local_rotations, local_translations)
+    return forward_kinematics(parents, local_rotations, local_translations)[1]
 
 
 def minimal_rotation(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -219,6 +259,8 @@ def fit_rotations(parents: np.ndarray, offsets: np.ndarray, positions: np.ndarra
         Local rotations.
     """
     n_frames, n_joints = positions.shape[:2]
+    if n_frames == 0:  # a clip of 0 frames: nothing to fit
+        return np.array(reference_local, dtype=np.float64, copy=True)
     if fit_mask is None:
         fit_mask = np.ones(n_joints, dtype=bool)
     trans = np.broadcast_to(offsets, (n_frames, n_joints, 3)) if translations is None else translations
@@ -231,7 +273,7 @@ def fit_rotations(parents: np.ndarray, offsets: np.ndarray, positions: np.ndarra
     world = np.empty_like(reference_local)
     for j in range(n_joints):
         p = parents[j]
-        w = reference_local[:, j] if p < 0 else world[:, p] @ reference_local[:, j]
+        w = reference_local[:, j] if p < 0 else _matmul(world[:, p], reference_local[:, j])
         kids = [c for c in children[j]
                 if np.linalg.norm(trans[:, c], axis=-1).min() > 1e-9 * scale]
         if fit_mask[j] and kids:
@@ -247,7 +289,7 @@ def fit_rotations(parents: np.ndarray, offsets: np.ndarray, positions: np.ndarra
                 an = a / np.linalg.norm(a, axis=-1, keepdims=True)
                 bu = b / np.linalg.norm(b, axis=-1, keepdims=True)
                 q = wahba_rotation(an, bu, lengths)
-            w = q @ w
-            local[:, j] = w if p < 0 else np.swapaxes(world[:, p], -1, -2) @ w
+            w = _matmul(q, w)
+            local[:, j] = w if p < 0 else _matmul(world[:, p], w, transpose_a=True)
         world[:, j] = w
     return local

@@ -117,3 +117,174 @@ def summarize(values: np.ndarray) -> dict[str, float]:
     if v.size == 0:
         return {"median": 0.0, "mean": 0.0, "max": 0.0}
     return {"median": float(np.median(v)), "mean": float(np.mean(v)), "max": float(np.max(v))}
+
+
+# ------------------------------------------------------------------------------ motion quality
+#: a source foot is planted while its lowest joint is within PLANT_HEIGHT leg lengths of the
+#: clip's floor and moves slower than PLANT_SPEED leg lengths per second
+PLANT_HEIGHT = 0.1
+PLANT_SPEED = 0.5
+#: contacts: pairs at least CONTACT_BONES bones apart whose source D is below CONTACT_D
+CONTACT_D = 0.1
+CONTACT_BONES = 3
+
+
+def foot_joints(skeleton, parts) -> list[list[int]]:
+    """For each leg, the joints from the ankle down (ankle, foot, toes)."""
+    feet = []
+    lengths = skeleton.bone_lengths()
+    for chain in parts.leg_chains:
+        ends = [j for j in chain[1:] if lengths[j] > 0] or chain[1:]
+        if len(ends) >= 2:
+            feet.append(chain[chain.index(ends[1]):])
+        elif ends:
+            feet.append([ends[-1]])
+    return feet
+
+
+def heights(positions: np.ndarray, up: np.ndarray) -> np.ndarray:
+    """Height of every joint along ``up``, shape (F, J)."""
+    return positions @ up
+
+
+def floor_level(positions: np.ndarray, feet: list[list[int]], up: np.ndarray) -> float:
+    """Floor of a clip: the 2nd percentile over frames of the lowest foot joint's height."""
+    if not feet or positions.shape[0] == 0:
+        return 0.0
+    h = heights(positions, up)
+    lowest = np.min(np.stack([h[:, f].min(axis=1) for f in feet], axis=1), axis=1)
+    return float(np.percentile(lowest, 2))
+
+
+def planted(positions: np.ndarray, feet: list[list[int]], up: np.ndarray, leg: float,
+            frame_time: float, floor: float | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Planted frames of each foot, from the source.
+
+    Returns
+    -------
+    planted : ndarray, shape (F, K), bool
+        Foot k's lowest joint is within PLANT_HEIGHT x leg of the floor and its speed is below
+        PLANT_SPEED x leg per second.
+    lowest : ndarray, shape (F, K), int
+        Index of foot k's lowest joint in frame f.
+    """
+    F = positions.shape[0]
+    K = len(feet)
+    if F == 0 or K == 0 or leg <= 0:
+        return np.zeros((F, K), dtype=bool), np.zeros((F, K), dtype=np.int64)
+    floor = floor_level(positions, feet, up) if floor is None else floor
+    h = heights(positions, up)
+    out = np.zeros((F, K), dtype=bool)
+    lowest = np.zeros((F, K), dtype=np.int64)
+    for k, joints in enumerate(feet):
+        idx = np.array(joints)[np.argmin(h[:, joints], axis=1)]
+        lowest[:, k] = idx
+        p = positions[np.arange(F), idx]
+        v = np.zeros(F)
+        if F > 1:
+            step = np.linalg.norm(np.diff(positions[:, joints], axis=0), axis=-1).max(axis=1) / frame_time
+            v[:-1] = step
+            v[1:] = np.maximum(v[1:], step)
+        out[:, k] = (p @ up - floor < PLANT_HEIGHT * leg) & (v < PLANT_SPEED * leg)
+    return out, lowest
+
+
+def foot_skating(positions: np.ndarray, planted_mask: np.ndarray, lowest: np.ndarray, up: np.ndarray,
+                 leg: float, frame_time: float) -> tuple[np.ndarray, float]:
+    """Horizontal speed of planted feet, in leg lengths per second.
+
+    Parameters
+    ----------
+    positions : ndarray, shape (F, J, 3)
+        Output positions.
+    planted_mask, lowest : ndarray, shape (F, K)
+        From :func:`planted` on the source.
+
+    Returns
+    -------
+    per_frame : ndarray, shape (F,)
+        Mean over the feet planted in frames f and f+1 of the horizontal speed of the joint that
+        is the source's lowest in frame f (0 where no foot is planted).
+    mean : float
+        Mean over every planted (frame, foot).
+    """
+    F, K = planted_mask.shape
+    per_frame = np.zeros(F)
+    if F < 2 or K == 0 or leg <= 0:
+        return per_frame, 0.0
+    both = planted_mask[:-1] & planted_mask[1:]
+    f_idx = np.arange(F - 1)
+    speeds = np.zeros((F - 1, K))
+    for k in range(K):
+        j = lowest[:-1, k]
+        d = positions[f_idx + 1, j] - positions[f_idx, j]
+        d = d - (d @ up)[:, None] * up
+        speeds[:, k] = np.linalg.norm(d, axis=-1) / frame_time / leg
+    count = both.sum(axis=1)
+    per_frame[:-1] = np.divide((speeds * both).sum(axis=1), count, out=np.zeros(F - 1), where=count > 0)
+    total = both.sum()
+    return per_frame, float((speeds * both).sum() / total) if total else 0.0
+
+
+def jitter(positions: np.ndarray, leg: float, frame_time: float) -> tuple[np.ndarray, float]:
+    """Mean norm of the second difference of joint positions, in leg lengths per second squared.
+
+    Returns the per-frame values (F,) (0 at both ends) and their mean over inner frames.
+    """
+    F = positions.shape[0]
+    per_frame = np.zeros(F)
+    if F < 3 or leg <= 0:
+        return per_frame, 0.0
+    acc = positions[2:] - 2.0 * positions[1:-1] + positions[:-2]
+    per_frame[1:-1] = np.linalg.norm(acc, axis=-1).mean(axis=1) / (frame_time ** 2) / leg
+    return per_frame, float(per_frame[1:-1].mean())
+
+
+def floor_penetration(positions: np.ndarray, feet: list[list[int]], up: np.ndarray, floor: float,
+                      leg: float) -> tuple[np.ndarray, float]:
+    """Depth of the lowest foot joint below the floor, in leg lengths (per frame, and the max)."""
+    F = positions.shape[0]
+    if F == 0 or not feet or leg <= 0:
+        return np.zeros(F), 0.0
+    h = heights(positions, up)
+    lowest = np.min(np.stack([h[:, f].min(axis=1) for f in feet], axis=1), axis=1)
+    depth = np.maximum(0.0, floor - lowest) / leg
+    return depth, float(depth.max())
+
+
+def contact_error(out_points: np.ndarray, src_points: np.ndarray, tau1: np.ndarray, tau2: np.ndarray,
+                  counts: np.ndarray) -> tuple[np.ndarray, float, int]:
+    """Mean |D_out - D_src| over the source's contacts.
+
+    Contacts are the pairs at least CONTACT_BONES bones apart (``counts >= CONTACT_BONES + 1``
+    joints on the path) whose source normalized distance D_src is below CONTACT_D. D_out is
+    normalized by the target's path lengths.
+
+    Returns
+    -------
+    per_frame : ndarray, shape (F,)
+        Mean over that frame's contacts (0 where there is none).
+    mean : float
+        Mean over every (frame, contact).
+    n_contacts : int
+        Number of (frame, pair) contacts.
+    """
+    F = out_points.shape[0]
+    per_frame = np.zeros(F)
+    iu = np.triu_indices(tau1.shape[0], 1)
+    keep = (counts[iu] >= CONTACT_BONES + 1) & (tau1[iu] > 0) & (tau2[iu] > 0)
+    if F == 0 or not keep.any():
+        return per_frame, 0.0, 0
+    a, b = iu[0][keep], iu[1][keep]
+    t1, t2 = tau1[a, b], tau2[a, b]
+    total, n = 0.0, 0
+    for s in range(0, F, CHUNK):
+        ds = np.linalg.norm(src_points[s:s + CHUNK, a] - src_points[s:s + CHUNK, b], axis=-1) / t1
+        do = np.linalg.norm(out_points[s:s + CHUNK, a] - out_points[s:s + CHUNK, b], axis=-1) / t2
+        touch = ds < CONTACT_D
+        err = np.abs(do - ds) * touch
+        cnt = touch.sum(axis=1)
+        per_frame[s:s + CHUNK] = np.divide(err.sum(axis=1), cnt, out=np.zeros(cnt.size), where=cnt > 0)
+        total += float(err.sum())
+        n += int(cnt.sum())
+    return per_frame, (total / n if n else 0.0), n

@@ -6,7 +6,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .kinematics import euler_to_matrix, forward_kinematics
+from .kinematics import euler_to_matrix, fk_positions, forward_kinematics
 from .skeleton import Skeleton
 
 _POS_AXIS = {"Xposition": 0, "Yposition": 1, "Zposition": 2}
@@ -86,7 +86,7 @@ class Motion:
 
     def positions(self) -> np.ndarray:
         """World positions of every joint, shape (F, J, 3)."""
-        return self.world()[1]
+        return fk_positions(self.skeleton.parents, self.local_rotations(), self.local_translations())
 
     def end_site_positions(self) -> dict[int, np.ndarray]:
         """World positions of the End Sites, joint index -> (F, 3)."""
@@ -98,7 +98,9 @@ class Motion:
         """Joints whose local translation changes over the clip, shape (J,) bool.
 
         The root always counts as moving. A non-root joint whose position channels vary is not
-        joined to its parent by a bone (Bandai's ``Hips`` under a static ``joint_Root``).
+        joined to its parent by a bone where no joint above it varies (Bandai's ``Hips`` under a
+        static ``joint_Root``) or where its length changes by more than 25%; below a moving joint,
+        a varying link of nearly constant length is a bone (a positions-mode output).
         """
         sk = self.skeleton
         moving = sk.parents < 0
@@ -107,7 +109,18 @@ class Motion:
         t = self.local_translations()
         scale = max(float(np.abs(sk.offsets).max()), 1e-12)
         spread = (t.max(axis=0) - t.min(axis=0)).max(axis=-1)
-        return moving | (spread > rtol * max(scale, 1.0))
+        varying = spread > rtol * max(scale, 1.0)
+        # A varying translation is a free link where it carries the body: below a root (and
+        # links) that stay still, as Bandai's Hips. Below a joint that moves, a varying link of
+        # nearly constant length is a bone whose length the file does not keep exactly (our
+        # own positions-mode output, fed back as a source); one that stretches freely is not.
+        length = np.linalg.norm(t, axis=-1)
+        stretchy = np.ptp(length, axis=0) > 0.25 * np.maximum(length.mean(axis=0), 1e-12)
+        for j in range(sk.n_joints):
+            p = sk.parents[j]
+            if p >= 0 and varying[j] and (not varying[sk.path_to_root(p)].any() or stretchy[j]):
+                moving[j] = True
+        return moving
 
     def realised_offsets(self) -> np.ndarray:
         """Offsets as the motion realises them, shape (J, 3).

@@ -31,10 +31,16 @@ def run_retarget(source_path: str, output_path: str, *, scales: dict[str, str] |
                  mode: str = "rotations", method: str = "distance", solver: str = "spectral",
                  tol: float = 1e-6, max_iter: int = 2000, start: str = "warm", n_jobs: int | None = None,
                  up: str | None = None, report_path: str | None = None, plot_path: str | None = None,
-                 quiet: bool = True, command: list[str] | None = None, precision: int = 6) -> dict[str, Any]:
-    """Retarget one file; returns the report (also written to ``report_path`` if given)."""
+                 quiet: bool = True, command: list[str] | None = None, precision: int = 6,
+                 extra_options: dict[str, Any] | None = None) -> dict[str, Any]:
+    """Retarget one file; returns the report (also written to ``report_path`` if given).
+
+    ``extra_options`` are further :class:`~mocap_retarget.retarget.RetargetOptions` fields
+    (anchor, bone_weight, contact_weight, smooth, foot_lock, foot_strength...).
+    """
     from .bvh import format_bvh, parse_bvh, read_bvh
     from .bvh import atomic_write_text
+    from .errors import SkeletonMismatchError, TargetError
     from .report import dumps, evaluate, make_report
     from .retarget import RetargetOptions, analyse, make_target, retarget
 
@@ -42,9 +48,13 @@ def run_retarget(source_path: str, output_path: str, *, scales: dict[str, str] |
     motion = read_bvh(source_path)
     other = read_bvh(target_path) if target_path else None
     options = RetargetOptions(mode=mode, method=method, solver=solver, tol=tol, max_iter=max_iter,
-                              start=start, n_jobs=n_jobs, up=up)
+                              start=start, n_jobs=n_jobs, up=up, **(extra_options or {}))
     info = analyse(motion, up=up)
-    target = make_target(motion, scales=scales, bone_scales=bone_scales, target=other, analysis=info)
+    try:
+        target = make_target(motion, scales=scales, bone_scales=bone_scales, target=other, analysis=info)
+    except TargetError as exc:  # name the file at fault: the --target file, else the source
+        blamed = target_path if isinstance(exc, SkeletonMismatchError) else source_path
+        raise type(exc)(f"{blamed}: {exc}") from None
     warnings = check_target(motion, target, info)
     bar = _progress_bar(motion.n_frames, quiet, Path(source_path).name)
     try:

@@ -14,6 +14,8 @@ CURVES = [
     ("bone_error", "bone-length error\n(max over bones, relative)", True),
     ("stress", "weighted stress\n(units$^2$)", True),
     ("iterations", "solver iterations\n(per frame)", False),
+    ("foot_skating", "foot skating\n(leg lengths / s)", False),
+    ("contact_error", "contact error\n(|D_out - D_src|)", False),
 ]
 
 
@@ -58,6 +60,9 @@ def plot_report(report: dict, path: str | os.PathLike, title: str | None = None)
     path = Path(path)
     fd, tmp = tempfile.mkstemp(dir=path.parent if str(path.parent) else ".", prefix=f".{path.name}.",
                                suffix=".png")
+    from .bvh import _umask_mode
+
+    os.fchmod(fd, _umask_mode())
     os.close(fd)
     try:
         fig.savefig(tmp, dpi=110, format="png")

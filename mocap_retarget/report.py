@@ -13,7 +13,10 @@ from . import __version__
 from .metrics import bone_error, distance_error, summarize
 from .motion import Motion
 
-PER_FRAME_KEYS = ("stress", "bone_error", "distance_error", "iterations")
+PER_FRAME_KEYS = ("stress", "bone_error", "distance_error", "iterations", "foot_skating",
+                  "contact_error", "jitter", "floor_penetration")
+#: clip-level values (means over planted feet / contacts / frames, max penetration)
+CLIP_KEYS = ("foot_skating", "contact_error", "jitter", "floor_penetration")
 
 
 def evaluate(source: Motion, output: Motion, result) -> dict[str, np.ndarray]:
@@ -57,7 +60,37 @@ def evaluate(source: Motion, output: Motion, result) -> dict[str, np.ndarray]:
         metrics["stress"] = stress_of(pm.to_points(out_pos), pm.to_points(src_pos), problem.ratio, problem.pi)
     else:
         metrics["stress"] = np.asarray(result.stress, dtype=np.float64)
+    metrics.update(motion_quality(source, src_pos, out_pos, result, problem))
     return metrics
+
+
+def motion_quality(source: Motion, src_pos: np.ndarray, out_pos: np.ndarray, result, problem) -> dict:
+    """Foot skating, jitter, floor penetration and contact error (see :mod:`.metrics`).
+
+    Per-frame arrays under their names, clip values under ``clip_<name>``.
+    """
+    from . import metrics as mt
+    from .skeleton import leg_length
+
+    info = result.analysis
+    sk = source.skeleton
+    up = info.parts.up
+    feet = mt.foot_joints(sk, info.parts)
+    leg_src = leg_length(sk, info.parts, info.offsets)
+    leg_tgt = leg_length(sk, info.parts, result.target.offsets)
+    floor_src = mt.floor_level(src_pos, feet, up)
+    plant, lowest = mt.planted(src_pos, feet, up, leg_src, source.frame_time, floor_src)
+    out: dict = {}
+    out["foot_skating"], out["clip_foot_skating"] = mt.foot_skating(out_pos, plant, lowest, up, leg_tgt,
+                                                                    source.frame_time)
+    out["jitter"], out["clip_jitter"] = mt.jitter(out_pos, leg_tgt, source.frame_time)
+    out["floor_penetration"], out["clip_floor_penetration"] = mt.floor_penetration(
+        out_pos, feet, up, result.leg_ratio * floor_src, leg_tgt)
+    pm = problem.points
+    out["contact_error"], out["clip_contact_error"], out["contacts"] = mt.contact_error(
+        pm.to_points(out_pos), pm.to_points(src_pos), problem.tau1, problem.tau2, problem.counts)
+    out["planted_fraction"] = float(plant.mean()) if plant.size else 0.0
+    return out
 
 
 def _versions() -> dict[str, str]:
@@ -91,6 +124,10 @@ def make_report(source: Motion, output: Motion, result, *, command: list[str] | 
     F = source.n_frames
     solve_s = float(result.seconds.get("solve", 0.0))
     summary: dict[str, Any] = {k: summarize(m[k]) for k in PER_FRAME_KEYS}
+    for k in CLIP_KEYS:
+        summary[k]["clip"] = float(m.get("clip_" + k, 0.0))
+    summary["contacts"] = int(m.get("contacts", 0))
+    summary["planted_fraction"] = float(m.get("planted_fraction", 0.0))
     summary["frames"] = F
     summary["unconverged_frames"] = int((~m["converged"]).sum())
     summary["solve_seconds"] = solve_s

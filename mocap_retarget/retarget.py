@@ -26,7 +26,7 @@ from typing import Callable
 import numpy as np
 
 from .errors import SkeletonMismatchError, TargetError
-from .kinematics import euler_to_matrix, fit_rotations, forward_kinematics, matrix_to_euler
+from .kinematics import euler_to_matrix, fit_rotations, fk_positions, forward_kinematics, matrix_to_euler
 from .motion import Motion
 from .skeleton import GROUP_NAMES, POSITION_CHANNELS, BodyParts, Skeleton, find_body_parts, leg_length
 
@@ -56,10 +56,29 @@ class RetargetOptions:
     start : {'warm', 'source'}
         'warm': previous frame's solution moved by the source's frame-to-frame motion (frame 0
         from the source posture); 'source': every frame from the source posture (the paper).
+        With ``anchor > 0`` the postures moved are the anchors (rotation copy) instead.
     n_jobs : int or None
         Threads for the solve (None: both cores on long clips).
     up : str or None
         Up axis ('y', 'z', ...); detected from the motion when None.
+    anchor : float
+        Weight mu of 1/2 mu ||x_i - c_i||^2 holding each point near the rotation copy's posture
+        c where no distance asks otherwise (the stress has nearly flat directions: limb twists).
+        0 switches it off (the paper's problem).
+    contact_weight : float
+        Extra priority of pairs at least three bones apart while the source holds them in
+        contact (normalized distance D < 0.1, fading out by 0.2). 0: off.
+    bone_weight : float
+        Priority of bones, times the paper's (bones are exact in the output anyway).
+    smooth : float
+        Seconds: Gaussian low-pass of the method's correction of rotation copy (solved minus
+        copy positions), which removes jumps between nearby minima. 0: off.
+    foot_lock : bool
+        Hold planted feet (planted in the source) still and feet above the floor: a rigid shift
+        of the body, then two-bone IK on each leg; also anchors planted feet in the solve.
+    foot_blend, foot_weight, foot_strength, root_smooth : float
+        Fade time around planted runs (s), anchor weight of planted feet in the solve, fraction
+        of the sliding removed, time scale (s) of the low-pass on the body shift.
     """
 
     mode: str = "rotations"
@@ -70,6 +89,15 @@ class RetargetOptions:
     start: str = "warm"
     n_jobs: int | None = None
     up: str | None = None
+    anchor: float = 0.2
+    contact_weight: float = 5.0
+    bone_weight: float = 5.0
+    smooth: float = 0.1
+    foot_lock: bool = True
+    foot_blend: float = 0.1
+    foot_weight: float = 2.0
+    foot_strength: float = 1.0
+    root_smooth: float = 0.05
 
     def __post_init__(self) -> None:
         if self.mode not in MODES:
@@ -82,6 +110,14 @@ class RetargetOptions:
             raise TargetError(f"max_iter {self.max_iter!r} must be at least 1")
         if self.start not in ("warm", "source"):
             raise TargetError(f"start {self.start!r}: use 'warm' or 'source'")
+        for name in ("anchor", "contact_weight", "smooth", "foot_blend", "foot_weight", "root_smooth"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v >= 0):
+                raise TargetError(f"{name.replace('_', '-')} {v!r} must be a number >= 0")
+        if not (math.isfinite(self.bone_weight) and self.bone_weight > 0):
+            raise TargetError(f"bone-weight {self.bone_weight!r} must be a positive number")
+        if not (0 <= self.foot_strength <= 1):
+            raise TargetError(f"foot-strength {self.foot_strength!r} must be between 0 and 1")
 
 
 # ------------------------------------------------------------------------------ source analysis
@@ -114,7 +150,8 @@ def analyse(motion: Motion, up: str | None = None) -> SourceAnalysis:
     bones = ~moving
     pose = None
     if motion.n_frames:
-        pose = motion.positions()[0] if motion.n_frames < 3 else motion.positions()[motion.n_frames // 2]
+        f = 0 if motion.n_frames < 3 else motion.n_frames // 2  # FK of that frame alone
+        pose = Motion(motion.skeleton, motion.values[f:f + 1], motion.frame_time).positions()[0]
     parts = find_body_parts(sk, offsets, up=up, bones=bones, pose=pose)
     return SourceAnalysis(offsets, bones, moving, parts)
 
@@ -385,7 +422,7 @@ def retarget(motion: Motion, target: Skeleton, mode: str = "rotations",
     F, J = motion.n_frames, sk.n_joints
     src_r_local = motion.local_rotations()
     src_t_local = motion.local_translations()
-    src_r_world, src_pos = forward_kinematics(sk.parents, src_r_local, src_t_local)
+    src_pos = fk_positions(sk.parents, src_r_local, src_t_local)  # world rotations not kept (memory)
     times["fk"] = time.perf_counter() - t0
 
     # distance problem over real bones: moving links are cut from the tree
@@ -393,6 +430,7 @@ def retarget(motion: Motion, target: Skeleton, mode: str = "rotations",
     len1 = np.where(info.bones, np.linalg.norm(info.offsets, axis=1), 0.0)
     len2 = np.where(info.bones, np.linalg.norm(target.offsets, axis=1), 0.0)
     problem = distances.build_problem(parents_d, len1, len2)
+    foot_strength = opts.foot_strength * cleanup_strength(len1, len2) if opts.foot_lock else 0.0
     pm = problem.points
     ratio = _leg_ratio(motion, info, target)
 
@@ -401,13 +439,28 @@ def retarget(motion: Motion, target: Skeleton, mode: str = "rotations",
     static = info.bones
     copy_t[:, static] = target.offsets[static]
     copy_t[:, info.moving] *= ratio
-    _, copy_pos = forward_kinematics(sk.parents, src_r_local, copy_t)
+    copy_pos = fk_positions(sk.parents, src_r_local, copy_t)
 
     t1 = time.perf_counter()
     src_pts = np.ascontiguousarray(pm.to_points(src_pos))
-    sol = solver.solve_sequence(src_pts, problem.ratio, problem.pi, tol=opts.tol, max_iter=opts.max_iter,
-                                method=opts.solver, mode="warm" if opts.start == "warm" else "start",
-                                n_jobs=opts.n_jobs)
+    copy_pts = np.ascontiguousarray(pm.to_points(copy_pos))
+    W = problem.pi.copy()
+    if opts.bone_weight != 1.0:
+        W[problem.counts == 2] *= opts.bone_weight
+    kw = {}
+    if opts.anchor > 0:
+        anchor_pts, mu = copy_pts, opts.anchor
+        if foot_strength > 0 and opts.foot_weight > 0 and info.parts.leg_chains and F > 1:
+            anchor_pts, mu = _planted_anchors(motion, info, src_pos, copy_pos, pm, opts, foot_strength)
+        kw.update(start=anchor_pts, anchor_weight=mu, mode="warm_start" if opts.start == "warm" else "start")
+    else:
+        kw.update(mode="warm" if opts.start == "warm" else "start")
+    if opts.contact_weight > 0:
+        far = problem.counts >= 4
+        kw.update(contact_weight=np.where(far, opts.contact_weight, 0.0),
+                  inv_tau=np.divide(1.0, problem.tau1, out=np.zeros_like(problem.tau1), where=problem.tau1 > 0))
+    sol = solver.solve_sequence(src_pts, problem.ratio, W, tol=opts.tol, max_iter=opts.max_iter,
+                                method=opts.solver, n_jobs=opts.n_jobs, **kw)
     times["solve"] = time.perf_counter() - t1
     if progress:
         progress(F)
@@ -423,6 +476,9 @@ def retarget(motion: Motion, target: Skeleton, mode: str = "rotations",
     body = _kabsch_about(pts[:, in_main], ref_pts[:, in_main], int(np.flatnonzero(np.flatnonzero(in_main) == centre_point)[0]))
     pts = ref_pts.copy()
     pts[:, in_main] = body + (ref_pts[:, centre_point:centre_point + 1] - body[:, :1])
+    if opts.smooth > 0 and F > 2:
+        # the method's correction of rotation copy varies slowly: low-pass it in time
+        pts = ref_pts + gaussian_smooth(pts - ref_pts, opts.smooth / motion.frame_time)
     solved = pm.to_joints(pts)
     times["place"] = time.perf_counter() - t2
 
@@ -439,6 +495,13 @@ def retarget(motion: Motion, target: Skeleton, mode: str = "rotations",
             trans[:, j] = solved[:, j]
         else:
             trans[:, j] = np.einsum("fba,fb->fa", world_r[:, p], solved[:, j] - solved[:, p])
+    del world_r  # (F, J, 3, 3): free it before the next stages
+    if foot_strength > 0 and info.parts.leg_chains and F > 1:
+        local_r, shift = _lock_feet(motion, info, target, src_pos, local_r, trans, ratio, opts.foot_blend,
+                                    foot_strength, opts.root_smooth)
+        body = int(np.flatnonzero(info.moving)[-1]) if info.moving.any() else 0
+        solved = solved.copy()
+        solved[:, sk.subtree(body)] += shift[:, None, :]
     out_sk = target
     out_sk, values, written_r = _channel_values(motion, out_sk, local_r, trans, opts.mode)
     if opts.mode == "positions":
@@ -465,6 +528,89 @@ def retarget(motion: Motion, target: Skeleton, mode: str = "rotations",
     return RetargetResult(out, sol.iterations, sol.stress, sol.converged, times, problem, ratio, info, target)
 
 
+#: proportion change (max relative bone-length change) from which the feet are fully cleaned up
+CLEANUP_CHANGE = 0.01
+
+
+def cleanup_strength(src_lengths: np.ndarray, tgt_lengths: np.ndarray) -> float:
+    """How much foot clean-up a target asks for: 0 for the source's proportions, 1 from 1% change.
+
+    Retargeting a clip to its own skeleton, or to a uniformly scaled copy of it, must give back
+    the clip (scaled), so the clean-up of planted feet (which also removes the source's own foot
+    sliding) ramps in smoothly as the largest change of proportions (bone-length ratio relative
+    to the median ratio) grows from 0 to CLEANUP_CHANGE.
+    """
+    ok = (src_lengths > 0) & (tgt_lengths > 0)
+    if not ok.any():
+        return 0.0
+    ratios = tgt_lengths[ok] / src_lengths[ok]
+    change = float(np.max(np.abs(ratios / np.median(ratios) - 1.0)))
+    u = min(change / CLEANUP_CHANGE, 1.0)
+    return u * u * (3.0 - 2.0 * u)
+
+
+def _planted_feet(motion: Motion, info: SourceAnalysis, src_pos: np.ndarray):
+    """Feet joints, planted mask (F, K), lowest joint (F, K), source leg length and floor."""
+    from .metrics import floor_level, foot_joints, planted
+
+    sk = motion.skeleton
+    foot = foot_joints(sk, info.parts)
+    leg_src = leg_length(sk, info.parts, info.offsets)
+    floor_src = floor_level(src_pos, foot, info.parts.up)
+    mask, lowest = planted(src_pos, foot, info.parts.up, leg_src, motion.frame_time, floor_src)
+    return foot, mask, lowest, floor_src
+
+
+def _planted_anchors(motion: Motion, info: SourceAnalysis, src_pos: np.ndarray, copy_pos: np.ndarray, pm,
+                     opts: RetargetOptions, strength: float) -> tuple[np.ndarray, np.ndarray]:
+    """Anchor postures and weights (F, n) for the solve: rotation copy, with planted feet held.
+
+    While a source foot is planted, the points of that foot are anchored (weight
+    ``opts.foot_weight``, faded in and out) at the rotation copy's foot shifted to stand still.
+    """
+    from . import feet as ft
+
+    foot, mask, lowest, _ = _planted_feet(motion, info, src_pos)
+    corr, weight = ft.lock_corrections(copy_pos, mask, lowest, info.parts.up,
+                                       opts.foot_blend / motion.frame_time, with_weights=True)
+    anchors = copy_pos.copy()
+    mu = np.full((motion.n_frames, pm.n_points), opts.anchor)
+    for k, joints in enumerate(foot):
+        anchors[:, joints] += strength * corr[:, k, None, :]
+        points = np.unique(pm.joint_point[joints])
+        mu[:, points] = np.maximum(mu[:, points], strength * opts.foot_weight * weight[:, k, None])
+    return np.ascontiguousarray(pm.to_points(anchors)), mu
+
+
+def _lock_feet(motion: Motion, info: SourceAnalysis, target: Skeleton, src_pos: np.ndarray,
+               local_r: np.ndarray, trans: np.ndarray, ratio: float, blend: float,
+               strength: float = 1.0, root_smooth: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+    """Hold the feet where the source's are planted, and above the floor (see :mod:`.feet`).
+
+    Returns the new local rotations (F, J, 3, 3) and the world shift of the body (F, 3), which
+    is also added to the body's translation in ``trans`` (in place).
+    """
+    from . import feet as ft
+
+    sk = motion.skeleton
+    up = info.parts.up
+    foot, mask, lowest, floor_src = _planted_feet(motion, info, src_pos)
+    world, pos = forward_kinematics(sk.parents, local_r, trans)
+    # 1. move the whole body so the planted feet stand still (no distance changes)
+    shift = strength * ft.root_shift(pos, mask, lowest, up, blend / motion.frame_time)
+    if root_smooth > 0:
+        shift = gaussian_smooth(shift, root_smooth / motion.frame_time)
+    body = int(np.flatnonzero(info.moving)[-1]) if info.moving.any() else 0
+    p = sk.parents[body]
+    trans[:, body] += shift if p < 0 else np.einsum("fba,fb->fa", world[:, p], shift)
+    pos = pos + shift[:, None, :]
+    # 2. what is left (double support, legs that disagree): two-bone IK on each leg
+    corr = strength * ft.lock_corrections(pos, mask, lowest, up, blend / motion.frame_time)
+    lengths = np.where(info.bones, np.linalg.norm(target.offsets, axis=1), 0.0)
+    return ft.lock_feet(sk.parents, local_r, trans, info.parts.leg_chains, lengths, corr,
+                        ratio * floor_src, up, foot, lift=strength), shift
+
+
 def _moving_translations(sk: Skeleton, solved: np.ndarray, ref_local: np.ndarray, trans: np.ndarray,
                          info: SourceAnalysis, target: Skeleton) -> np.ndarray:
     """Local translations used while fitting: target offsets, with moving links as solved."""
@@ -477,6 +623,31 @@ def _moving_translations(sk: Skeleton, solved: np.ndarray, ref_local: np.ndarray
         p = sk.parents[j]
         if p >= 0:
             out[:, j] = np.einsum("fba,fb->fa", world_ref[:, p], solved[:, j] - solved[:, p])
+    return out
+
+
+def gaussian_smooth(x: np.ndarray, sigma: float) -> np.ndarray:
+    """Gaussian low-pass along axis 0 (frames), ``sigma`` in frames, edges reflected.
+
+    Parameters
+    ----------
+    x : ndarray, shape (F, ...)
+    sigma : float
+
+    Returns
+    -------
+    ndarray, shape (F, ...)
+    """
+    F = x.shape[0]
+    if sigma <= 0 or F < 2:
+        return x.copy()
+    radius = int(min(max(1, round(3.0 * sigma)), F - 1))
+    k = np.exp(-0.5 * (np.arange(-radius, radius + 1) / sigma) ** 2)
+    k /= k.sum()
+    padded = np.concatenate([x[radius:0:-1], x, x[-2:-radius - 2:-1]], axis=0)
+    out = np.zeros_like(x)
+    for i, w in enumerate(k):
+        out += w * padded[i:i + F]
     return out
 
 

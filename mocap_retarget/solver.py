@@ -126,8 +126,11 @@ def relative_gradient(X: np.ndarray, delta: np.ndarray, W: np.ndarray) -> float:
 # numba kernels
 # ----------------------------------------------------------------------------
 @njit(cache=True, fastmath=_FM, nogil=True)
-def _fg(x, pu, pv, w, dl, g):
-    """Stress and gradient (into g) over the pair list."""
+def _fg(x, pu, pv, w, dl, g, anc, mu):
+    """Stress and gradient (into g) over the pair list, plus anchor terms.
+
+    The anchor term is 1/2 sum_i mu_i ||x_i - anc_i||^2 (mu = 0: no anchor).
+    """
     n = x.shape[0]
     for i in range(n):
         g[i, 0] = 0.0
@@ -151,6 +154,15 @@ def _fg(x, pu, pv, w, dl, g):
             g[j, 0] -= c * dx
             g[j, 1] -= c * dy
             g[j, 2] -= c * dz
+    for i in range(mu.size):
+        if mu[i] > 0.0:
+            ax = x[i, 0] - anc[i, 0]
+            ay = x[i, 1] - anc[i, 1]
+            az = x[i, 2] - anc[i, 2]
+            f += mu[i] * (ax * ax + ay * ay + az * az)
+            g[i, 0] += mu[i] * ax
+            g[i, 1] += mu[i] * ay
+            g[i, 2] += mu[i] * az
     return 0.5 * f
 
 
@@ -207,11 +219,11 @@ def _interp_step(t, f0, slope, ft):
 
 
 @njit(cache=True, fastmath=_FM, nogil=True)
-def _spectral(x, pu, pv, w, dl, tol, max_iter, wmax, alpha0, M, gamma,
+def _spectral(x, pu, pv, w, dl, anc, mu, tol, max_iter, wmax, alpha0, M, gamma,
               g, xn, gn, fhist):
     """Non-monotone spectral gradient in place on x. Returns (iters, f, converged, grel)."""
     n = x.shape[0]
-    f = _fg(x, pu, pv, w, dl, g)
+    f = _fg(x, pu, pv, w, dl, g, anc, mu)
     gr = _grel(x, g, wmax)
     if gr <= tol:
         return 0, f, True, gr
@@ -235,7 +247,7 @@ def _spectral(x, pu, pv, w, dl, tol, max_iter, wmax, alpha0, M, gamma,
                 xn[i, 0] = x[i, 0] - t * g[i, 0]
                 xn[i, 1] = x[i, 1] - t * g[i, 1]
                 xn[i, 2] = x[i, 2] - t * g[i, 2]
-            fn = _fg(xn, pu, pv, w, dl, gn)
+            fn = _fg(xn, pu, pv, w, dl, gn, anc, mu)
             if fn <= fmax - gamma * t * gg:
                 ok = True
                 break
@@ -271,11 +283,11 @@ def _spectral(x, pu, pv, w, dl, tol, max_iter, wmax, alpha0, M, gamma,
 
 
 @njit(cache=True, fastmath=_FM, nogil=True)
-def _lbfgs(x, pu, pv, w, dl, tol, max_iter, wmax, alpha0, m, c1,
+def _lbfgs(x, pu, pv, w, dl, anc, mu, tol, max_iter, wmax, alpha0, m, c1,
            g, xn, gn, d, S, Y, rho, abuf):
     """L-BFGS with monotone Armijo backtracking, in place on x. Returns (iters, f, converged, grel)."""
     n = x.shape[0]
-    f = _fg(x, pu, pv, w, dl, g)
+    f = _fg(x, pu, pv, w, dl, g, anc, mu)
     gr = _grel(x, g, wmax)
     if gr <= tol:
         return 0, f, True, gr
@@ -330,7 +342,7 @@ def _lbfgs(x, pu, pv, w, dl, tol, max_iter, wmax, alpha0, m, c1,
                 xn[i, 0] = x[i, 0] + t * d[i, 0]
                 xn[i, 1] = x[i, 1] + t * d[i, 1]
                 xn[i, 2] = x[i, 2] + t * d[i, 2]
-            fn = _fg(xn, pu, pv, w, dl, gn)
+            fn = _fg(xn, pu, pv, w, dl, gn, anc, mu)
             if fn <= f + c1 * t * gd:
                 ok = True
                 break
@@ -377,11 +389,16 @@ def _lbfgs(x, pu, pv, w, dl, tol, max_iter, wmax, alpha0, m, c1,
 
 @njit(cache=True, nogil=True)
 def _solve_range(src, pu, pv, w, rp, dlf, use_dlf, start, has_start, mode, blend,
+                 wc, itau, c_lo, c_hi, mu,
                  f0, f1, method, fallback, tol, max_iter, fb_max_iter, M, gamma, m_lbfgs,
                  X, iters, fval, conv, fell, grel):
     """Solve frames f0..f1-1; outputs are indexed f - f0.
 
     Frame f0 starts from start[f0] (has_start) or src[f0]; later frames per ``mode``.
+    Pair p weighs ``w[p] + wc[p] * s(D)`` in frame f, where D = ||src_u - src_v|| * itau[p]
+    is the source's normalized distance and s falls smoothly from 1 (D <= c_lo) to 0
+    (D >= c_hi): contacts of the source get extra weight. Points with mu > 0 are pulled
+    towards start[f] (requires has_start).
     """
     n = src.shape[1]
     P = pu.size
@@ -398,6 +415,22 @@ def _solve_range(src, pu, pv, w, rp, dlf, use_dlf, start, has_start, mode, blend
         if rows[i] > rmax:
             rmax = rows[i]
     alpha0 = 1.0 / rmax if rmax > 0.0 else 1.0
+    any_contact = False
+    for p in range(P):
+        if wc[p] > 0.0:
+            any_contact = True
+    has_anchor = False
+    for r in range(mu.shape[0]):
+        for i in range(mu.shape[1]):
+            if mu[r, i] > 0.0:
+                has_anchor = True
+    per_frame_mu = mu.shape[0] > 1
+    mu_f = np.zeros(n)
+    if has_anchor:
+        for i in range(n):
+            mu_f[i] = mu[0, i]
+    wf = w.copy()
+    anc = np.zeros((n, 3))
     dl = np.zeros(P)
     x = np.zeros((n, 3))
     g = np.zeros((n, 3))
@@ -422,6 +455,31 @@ def _solve_range(src, pu, pv, w, rp, dlf, use_dlf, start, has_start, mode, blend
                 b = src[f, i, 1] - src[f, j, 1]
                 c = src[f, i, 2] - src[f, j, 2]
                 dl[p] = rp[p] * np.sqrt(a * a + b * b + c * c)
+        if any_contact:
+            wmax = 0.0
+            for p in range(P):
+                wv = w[p]
+                if wc[p] > 0.0:
+                    i = pu[p]
+                    j = pv[p]
+                    a = src[f, i, 0] - src[f, j, 0]
+                    b = src[f, i, 1] - src[f, j, 1]
+                    c = src[f, i, 2] - src[f, j, 2]
+                    dn = np.sqrt(a * a + b * b + c * c) * itau[p]
+                    if dn <= c_lo:
+                        wv += wc[p]
+                    elif dn < c_hi:
+                        u = (c_hi - dn) / (c_hi - c_lo)
+                        wv += wc[p] * u * u * (3.0 - 2.0 * u)
+                wf[p] = wv
+                if wv > wmax:
+                    wmax = wv
+        if has_anchor:
+            for i in range(n):
+                if per_frame_mu:
+                    mu_f[i] = mu[f, i]
+                for c in range(3):
+                    anc[i, c] = start[f, i, c]
         if f == f0 or mode == 1:
             for i in range(n):
                 for c in range(3):
@@ -441,20 +499,20 @@ def _solve_range(src, pu, pv, w, rp, dlf, use_dlf, start, has_start, mode, blend
                     sv = start[f, i, c] if has_start else src[f, i, c]
                     x[i, c] = blend * wv + (1.0 - blend) * sv
         if method == 0:
-            it, fv, ok, gr = _spectral(x, pu, pv, w, dl, tol, max_iter, wmax, alpha0, M, gamma,
-                                       g, xn, gn, fhist)
+            it, fv, ok, gr = _spectral(x, pu, pv, wf, dl, anc, mu_f, tol, max_iter, wmax, alpha0, M,
+                                       gamma, g, xn, gn, fhist)
         else:
-            it, fv, ok, gr = _lbfgs(x, pu, pv, w, dl, tol, max_iter, wmax, alpha0, m_lbfgs, gamma,
-                                    g, xn, gn, d, S, Y, rho, abuf)
+            it, fv, ok, gr = _lbfgs(x, pu, pv, wf, dl, anc, mu_f, tol, max_iter, wmax, alpha0, m_lbfgs,
+                                    gamma, g, xn, gn, d, S, Y, rho, abuf)
         fb = False
         if not ok and fallback:
             fb = True
             if method == 0:
-                it2, fv, ok, gr = _lbfgs(x, pu, pv, w, dl, tol, fb_max_iter, wmax, alpha0, m_lbfgs,
-                                         gamma, g, xn, gn, d, S, Y, rho, abuf)
+                it2, fv, ok, gr = _lbfgs(x, pu, pv, wf, dl, anc, mu_f, tol, fb_max_iter, wmax, alpha0,
+                                         m_lbfgs, gamma, g, xn, gn, d, S, Y, rho, abuf)
             else:
-                it2, fv, ok, gr = _spectral(x, pu, pv, w, dl, tol, fb_max_iter, wmax, alpha0, M,
-                                            gamma, g, xn, gn, fhist)
+                it2, fv, ok, gr = _spectral(x, pu, pv, wf, dl, anc, mu_f, tol, fb_max_iter, wmax,
+                                            alpha0, M, gamma, g, xn, gn, fhist)
             it += it2
         for i in range(n):
             for c in range(3):
@@ -569,7 +627,7 @@ def _as_frames(a, name, n=None) -> np.ndarray:
 
 
 def _run(src, pu, pv, w, rp, dlf, use_dlf, start, has_start, mode, blend, method, fallback, tol,
-         max_iter, fb_max_iter, memory, lbfgs_m, n_jobs, overlap):
+         max_iter, fb_max_iter, memory, lbfgs_m, n_jobs, overlap, extras=None):
     F, n, _ = src.shape
     X = np.empty((F, n, 3))
     iters = np.zeros(F, dtype=np.int64)
@@ -577,7 +635,10 @@ def _run(src, pu, pv, w, rp, dlf, use_dlf, start, has_start, mode, blend, method
     conv = np.zeros(F, dtype=np.bool_)
     fell = np.zeros(F, dtype=np.bool_)
     grel = np.zeros(F)
-    args = (pu, pv, w, rp, dlf, use_dlf, start, has_start, mode, blend)
+    if extras is None:
+        P = pu.size
+        extras = (np.zeros(P), np.zeros(P), 0.0, 1.0, np.zeros((1, n)))
+    args = (pu, pv, w, rp, dlf, use_dlf, start, has_start, mode, blend, *extras)
     tail = (method, fallback, tol, max_iter, fb_max_iter, memory, 1e-4, lbfgs_m)
 
     def work(bounds):
@@ -641,6 +702,10 @@ def solve_sequence(
     lbfgs_m: int = 8,
     parallel_min_frames: int = 2000,
     align: bool = False,
+    contact_weight: np.ndarray | None = None,
+    inv_tau: np.ndarray | None = None,
+    contact_range: tuple[float, float] = (0.1, 0.2),
+    anchor_weight: np.ndarray | float | None = None,
 ) -> SolveResult:
     """Solve the retargeting distance problem for every frame.
 
@@ -687,6 +752,19 @@ def solve_sequence(
         Number of L-BFGS correction pairs.
     parallel_min_frames : int
         Frame count from which ``n_jobs=None`` uses all cores.
+    contact_weight : (n, n) float array, optional
+        Extra weight of each pair while the source holds it in contact: pair (u, v)
+        weighs ``W + contact_weight * s(D)`` in frame f, with D = ||src_u - src_v|| *
+        inv_tau the source's normalized distance and s a smooth step from 1 (D <=
+        contact_range[0]) to 0 (D >= contact_range[1]).
+    inv_tau : (n, n) float array, optional
+        1 / tau1 (0 where undefined); needed with ``contact_weight``.
+    contact_range : (float, float)
+        Normalized distances where the contact weight is full and where it is gone.
+    anchor_weight : float, (n,) or (F, n) float array, optional
+        Adds 1/2 sum_i mu_i ||x_i - start[f]_i||^2 to the objective: each point is
+        held near its starting posture (e.g. rotation copy, with planted feet held
+        still) where no distance asks otherwise. Requires ``start``.
     align : bool
         Rotate every solved posture about its centroid onto ``start[f]`` (or
         ``src[f]``) with :func:`align_rotation` afterwards (stress unchanged).
@@ -716,9 +794,32 @@ def solve_sequence(
     if n_jobs is None:
         n_jobs = _default_jobs(F, parallel_min_frames)
     fb_max = int(max_iter if fallback_max_iter is None else fallback_max_iter)
+    P = pu.size
+    wc = np.zeros(P)
+    itau = np.zeros(P)
+    if contact_weight is not None:
+        if inv_tau is None:
+            raise ValueError("contact_weight needs inv_tau")
+        wc = np.ascontiguousarray(np.asarray(contact_weight, dtype=np.float64)[pu, pv])
+        itau = np.ascontiguousarray(np.asarray(inv_tau, dtype=np.float64)[pu, pv])
+        if not (np.all(np.isfinite(wc)) and np.all(wc >= 0) and np.all(np.isfinite(itau))):
+            raise ValueError("contact_weight and inv_tau must be finite, contact_weight >= 0")
+    c_lo, c_hi = float(contact_range[0]), float(contact_range[1])
+    if not c_hi > c_lo:
+        raise ValueError("contact_range must be increasing")
+    mu = np.zeros((1, n))
+    if anchor_weight is not None:
+        aw = np.asarray(anchor_weight, dtype=np.float64)
+        shape = (F, n) if aw.ndim == 2 else (1, n)
+        mu = np.ascontiguousarray(np.broadcast_to(aw, shape).copy())
+        if not (np.all(np.isfinite(mu)) and np.all(mu >= 0)):
+            raise ValueError("anchor_weight must be finite and >= 0")
+        if mu.any() and not has_start:
+            raise ValueError("anchor_weight needs start (the anchor postures)")
     out = _run(src, pu, pv, w, rp, np.zeros((1, pu.size)), False, start, has_start, MODES[mode],
                float(blend), METHODS[method], bool(fallback), float(tol), int(max_iter), fb_max,
-               int(max(memory, 1)), int(max(lbfgs_m, 1)), n_jobs, int(max(overlap, 0)))
+               int(max(memory, 1)), int(max(lbfgs_m, 1)), n_jobs, int(max(overlap, 0)),
+               (wc, itau, c_lo, c_hi, mu))
     X, iters, fval, conv, fell, grel = out
     if align:
         X = align_rotation(X, start if has_start else src)

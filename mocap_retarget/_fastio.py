@@ -1,0 +1,239 @@
+"""Compiled (numba) parsing and formatting of BVH motion values.
+
+Both kernels are exact, so they are drop-in replacements of the numpy paths in :mod:`.bvh`:
+
+* :func:`parse_rows` gives, for every token, the same float64 as ``float(token)`` (and so as
+  ``np.loadtxt``): a token ``[+-]digits[.digits][(e|E)[+-]digits]`` whose digits fit in a
+  mantissa ``m < 2**53`` and whose decimal exponent ``q`` has ``|q| <= 22`` is ``m * 10**q`` or
+  ``m / 10**-q``, one correctly rounded IEEE operation on exact operands; any other token of that
+  form is handed to Python's ``float``. Anything else (another separator, ``nan``, a letter, a
+  line with the wrong number of values) makes it return None, and the caller's numpy path, which
+  owns every error message, takes over.
+* :func:`format_rows` prints ``'%.{p}f'`` exactly as Python does (correctly rounded, ties to
+  even): ``x * 10**p`` is split exactly into a double and its rounding error (Dekker's product),
+  which decides the rounding. Values of 1e9 or more (or non-finite ones) make it return None.
+
+Importing this module imports numba (about 0.3 s): :mod:`.bvh` uses it when numba is loaded
+anyway (the solver needs it) or when the data are large enough to pay for it.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+__all__ = ["parse_rows", "format_rows"]
+
+_P10 = np.array([10.0 ** k for k in range(23)])  # all exact in float64
+_TWO53 = 9007199254740992
+
+
+@njit(cache=True, nogil=True)
+def _parse(buf, n_rows, n_cols, p10, out, slow):
+    """Parse ``n_rows`` lines of ``n_cols`` tokens separated by spaces or tabs.
+
+    Returns the number of tokens left to Python (start, end and index in ``slow``), -1 when
+    the fast path does not apply (any other byte, a malformed token, a wrong count), or -2
+    when ``slow`` is too small.
+    """
+    n = buf.size
+    i = 0
+    k = 0  # token index
+    n_slow = 0
+    for row in range(n_rows):
+        count = 0
+        while True:
+            # skip separators
+            while i < n and (buf[i] == 32 or buf[i] == 9):
+                i += 1
+            if i >= n or buf[i] == 10:
+                break
+            if count >= n_cols:
+                return -1
+            start = i
+            neg = False
+            c = buf[i]
+            if c == 45 or c == 43:  # '-' '+'
+                neg = c == 45
+                i += 1
+            m = 0
+            big = False
+            nd = 0
+            while i < n and 48 <= buf[i] <= 57:
+                if m < _TWO53:
+                    m = m * 10 + (buf[i] - 48)
+                else:
+                    big = True
+                nd += 1
+                i += 1
+            frac = 0
+            if i < n and buf[i] == 46:  # '.'
+                i += 1
+                while i < n and 48 <= buf[i] <= 57:
+                    if m < _TWO53:
+                        m = m * 10 + (buf[i] - 48)
+                        frac += 1
+                    else:
+                        big = True
+                    nd += 1
+                    i += 1
+            if nd == 0:
+                return -1
+            ex = 0
+            if i < n and (buf[i] == 101 or buf[i] == 69):  # 'e' 'E'
+                i += 1
+                eneg = False
+                if i < n and (buf[i] == 45 or buf[i] == 43):
+                    eneg = buf[i] == 45
+                    i += 1
+                ne = 0
+                while i < n and 48 <= buf[i] <= 57:
+                    if ex < 100000:
+                        ex = ex * 10 + (buf[i] - 48)
+                    ne += 1
+                    i += 1
+                if ne == 0:
+                    return -1
+                if eneg:
+                    ex = -ex
+            if i < n and not (buf[i] == 32 or buf[i] == 9 or buf[i] == 10):
+                return -1
+            q = ex - frac
+            if big or m >= _TWO53 or q > 22 or q < -22:
+                if n_slow >= slow.shape[0]:
+                    return -2
+                slow[n_slow, 0] = start
+                slow[n_slow, 1] = i
+                slow[n_slow, 2] = k
+                n_slow += 1
+                v = 0.0
+            elif q >= 0:
+                v = float(m) * p10[q]
+            else:
+                v = float(m) / p10[-q]
+            out[k] = -v if neg else v
+            k += 1
+            count += 1
+        if count != n_cols:
+            return -1
+        if row < n_rows - 1:
+            if i >= n:
+                return -1
+            i += 1  # the '\n'
+    if i < n:
+        return -1
+    return n_slow
+
+
+def parse_rows(rows: list[str], n_cols: int) -> np.ndarray | None:
+    """Frame lines (no blank ones) -> (F, n_cols) float64, or None to let numpy decide."""
+    n_rows = len(rows)
+    try:
+        data = "\n".join(rows).encode("ascii")
+    except UnicodeEncodeError:
+        return None
+    buf = np.frombuffer(data, dtype=np.uint8)
+    out = np.empty(n_rows * n_cols)
+    slow = np.empty((min(n_rows * n_cols, 4096), 3), dtype=np.int64)
+    n_slow = _parse(buf, n_rows, n_cols, _P10, out, slow)
+    if n_slow == -2:  # many long tokens: room for all of them
+        slow = np.empty((n_rows * n_cols, 3), dtype=np.int64)
+        n_slow = _parse(buf, n_rows, n_cols, _P10, out, slow)
+    if n_slow < 0:
+        return None
+    for s, e, k in slow[:n_slow].tolist():
+        out[k] = float(data[s:e])
+    return out.reshape(n_rows, n_cols)
+
+
+# --------------------------------------------------------------------------- formatting
+@njit(cache=True, nogil=True)
+def _split(a):
+    c = 134217729.0 * a  # 2**27 + 1
+    hi = c - (c - a)
+    return hi, a - hi
+
+
+@njit(cache=True, nogil=True)
+def _format(values, prec, scale, iscale, out):
+    """'%.{prec}f' of every value, ' ' between columns and '\\n' after each row, into ``out``.
+
+    Returns the number of bytes written, or -1 if a value is not finite, >= 1e9 in magnitude or
+    has ``|x| * 10**prec >= 2**50``.
+    """
+    F, C = values.shape
+    pos = 0
+    shi, slo = _split(scale)
+    digits = np.empty(20, dtype=np.uint8)
+    for f in range(F):
+        for c in range(C):
+            x = values[f, c]
+            if not (abs(x) < 1e9):
+                return -1
+            neg = np.signbit(x)
+            a = abs(x)
+            p = a * scale
+            if p >= 1125899906842624.0:  # 2**50: keep the fraction and the error exact
+                return -1
+            ahi, alo = _split(a)
+            err = ((ahi * shi - p) + ahi * slo + alo * shi) + alo * slo  # a * scale = p + err exactly
+            n = np.floor(p)
+            fr = p - n  # exact
+            q = np.int64(n)
+            if fr >= 0.25:
+                d = fr - 0.5  # exact (Sterbenz)
+                if d > -err:
+                    q += 1
+                elif d == -err and (q & 1) == 1:
+                    q += 1
+            elif fr == 0.0 and err < 0.0:
+                pass  # just below an integer: still rounds to it
+            if neg:
+                out[pos] = 45
+                pos += 1
+            ip = q // iscale
+            fp = q - ip * iscale
+            # integer part
+            nd = 0
+            if ip == 0:
+                digits[0] = 48
+                nd = 1
+            while ip > 0:
+                digits[nd] = 48 + ip % 10
+                ip //= 10
+                nd += 1
+            for t in range(nd - 1, -1, -1):
+                out[pos] = digits[t]
+                pos += 1
+            if prec > 0:
+                out[pos] = 46
+                pos += 1
+                for t in range(prec - 1, -1, -1):
+                    digits[t] = 48 + fp % 10
+                    fp //= 10
+                for t in range(prec):
+                    out[pos] = digits[t]
+                    pos += 1
+            out[pos] = 32 if c < C - 1 else 10
+            pos += 1
+    return pos
+
+
+def format_rows(values: np.ndarray, precision: int) -> str | None:
+    """``'%.{p}f'``-formatted frame lines, exactly as Python prints them; None if not applicable."""
+    if not (0 <= precision <= 9):
+        return None
+    values = np.ascontiguousarray(values, dtype=np.float64)
+    F, C = values.shape
+    scale = float(10 ** precision)
+    parts = []
+    step = max(1, 1_000_000 // max(C, 1))
+    width = 1 + 10 + 1 + precision + 1
+    buf = np.empty(min(F, step) * C * width, dtype=np.uint8)
+    for a in range(0, F, step):
+        block = values[a:a + step]
+        n = _format(block, precision, scale, 10 ** precision, buf)
+        if n < 0:
+            return None
+        parts.append(buf[:n].tobytes().decode("ascii"))
+    return "".join(parts)

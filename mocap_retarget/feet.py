@@ -1,0 +1,219 @@
+"""Planted feet: lock the feet where the source's feet are planted, keep them above the floor.
+
+A post-process on local rotations (bone lengths stay exact): for each leg, a two-bone inverse
+kinematics (hip and knee rotations, the knee kept in its bend plane) moves the ankle by a
+correction, and the ankle keeps its world orientation, so the whole foot moves rigidly.
+
+* While the source foot is planted (:func:`mocap_retarget.metrics.planted`), the joint that is
+  the source's lowest is held at one horizontal position: the mean of its positions over the
+  run of frames where it is the lowest.
+* Around each planted run the correction fades in and out over ``blend`` seconds (smoothstep).
+* In every frame the lowest foot joint is lifted to the floor if it is below it.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .kinematics import forward_kinematics, minimal_rotation
+
+
+def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
+    """Half-open runs [a, b) of True values in a 1-D boolean array."""
+    if mask.size == 0:
+        return []
+    m = np.concatenate(([False], mask, [False])).astype(np.int8)
+    d = np.diff(m)
+    return list(zip(np.flatnonzero(d == 1), np.flatnonzero(d == -1)))
+
+
+def lock_corrections(positions: np.ndarray, planted: np.ndarray, lowest: np.ndarray, up: np.ndarray,
+                     blend_frames: float, with_weights: bool = False):
+    """Horizontal corrections of each foot that hold planted joints in place.
+
+    Parameters
+    ----------
+    positions : ndarray, shape (F, J, 3)
+        Output positions before the lock.
+    planted, lowest : ndarray, shape (F, K)
+        The source's planted frames and lowest foot joint (see :func:`metrics.planted`).
+    up : ndarray, shape (3,)
+    blend_frames : float
+        Fade-in/out length around planted runs, in frames.
+
+    with_weights : bool
+        Also return the fade weights.
+
+    Returns
+    -------
+    ndarray, shape (F, K, 3)
+        Horizontal correction to add to every joint of foot k in frame f.
+    weights : ndarray, shape (F, K)
+        1 in planted frames, fading to 0 around them (only with ``with_weights``).
+    """
+    F, K = planted.shape
+    corr = np.zeros((F, K, 3))
+    weight = np.zeros((F, K))
+    for k in range(K):
+        for a, b in _runs(planted[:, k]):
+            # sub-runs where one joint is the lowest: hold that joint still
+            seg = lowest[a:b, k]
+            starts = np.concatenate(([0], np.flatnonzero(np.diff(seg)) + 1, [b - a]))
+            for s, e in zip(starts[:-1], starts[1:]):
+                j = seg[s]
+                p = positions[a + s:a + e, j]
+                if s == 0:
+                    target = p.mean(axis=0)
+                else:  # the lowest joint changed (heel off): continue from the last correction
+                    target = p[0] + corr[a + s - 1, k]
+                c = target - p
+                corr[a + s:a + e, k] = c - (c @ up)[:, None] * up
+            weight[a:b, k] = 1.0
+            n = int(np.ceil(blend_frames))
+            for i in range(1, n + 1):  # fade the run's end corrections out, both sides
+                u = 1.0 - i / (n + 1)
+                w = u * u * (3.0 - 2.0 * u)
+                if a - i >= 0 and weight[a - i, k] < w:
+                    weight[a - i, k] = w
+                    corr[a - i, k] = corr[a, k]
+                if b - 1 + i < F and weight[b - 1 + i, k] < w:
+                    weight[b - 1 + i, k] = w
+                    corr[b - 1 + i, k] = corr[b - 1, k]
+    if with_weights:
+        return corr * weight[..., None], weight
+    return corr * weight[..., None]
+
+
+def root_shift(positions: np.ndarray, planted: np.ndarray, lowest: np.ndarray, up: np.ndarray,
+               blend_frames: float) -> np.ndarray:
+    """Horizontal shift of the whole body that holds the planted feet still.
+
+    The body moves rigidly, so no distance between joints changes. While feet are planted, the
+    shift cancels the mean horizontal velocity of their lowest joints (double support: the
+    mean of both); elsewhere it keeps its value. Planted weights fade over ``blend_frames``.
+
+    Parameters
+    ----------
+    positions : ndarray, shape (F, J, 3)
+    planted, lowest : ndarray, shape (F, K)
+    up : ndarray, shape (3,)
+    blend_frames : float
+
+    Returns
+    -------
+    ndarray, shape (F, 3)
+        World-space shift to add to the body in each frame (0 in frame 0).
+    """
+    F, K = planted.shape
+    shift = np.zeros((F, 3))
+    if F < 2 or K == 0:
+        return shift
+    f = np.arange(F - 1)
+    both = (planted[:-1] & planted[1:]).astype(np.float64)
+    if blend_frames >= 2:
+        from .retarget import gaussian_smooth
+
+        both = np.minimum(both, gaussian_smooth(both, blend_frames / 3.0) * 1.5)
+    vel = np.zeros((F - 1, K, 3))
+    for k in range(K):
+        j = lowest[:-1, k]
+        d = positions[f + 1, j] - positions[f, j]
+        vel[:, k] = d - (d @ up)[:, None] * up
+    total = both.sum(axis=1)
+    step = -(both[..., None] * vel).sum(axis=1) / np.maximum(total, 1.0)[:, None]
+    shift[1:] = np.cumsum(step, axis=0)
+    return shift
+
+
+def two_bone_ik(hip: np.ndarray, knee: np.ndarray, ankle: np.ndarray, target: np.ndarray):
+    """New knee positions putting the ankle at ``target``, the knee kept in its bend plane.
+
+    All arrays have shape (F, 3). Unreachable targets are clamped to the leg's reach.
+
+    Returns
+    -------
+    knee_new, ankle_new : ndarray, shape (F, 3)
+    """
+    l1 = np.linalg.norm(knee - hip, axis=-1)
+    l2 = np.linalg.norm(ankle - knee, axis=-1)
+    d = target - hip
+    dist = np.linalg.norm(d, axis=-1)
+    lo = np.abs(l1 - l2) + 1e-9 * (l1 + l2)
+    hi = (l1 + l2) * (1.0 - 1e-9)
+    dist_c = np.clip(dist, lo, hi)
+    u = np.where(dist[:, None] > 0, d / np.maximum(dist, 1e-300)[:, None], ankle - hip)
+    u /= np.linalg.norm(u, axis=-1, keepdims=True)
+    pole = (knee - hip) - np.sum((knee - hip) * u, axis=-1, keepdims=True) * u
+    pn = np.linalg.norm(pole, axis=-1, keepdims=True)
+    # straight leg: bend towards the current knee direction of the ankle line, else any normal
+    fallback = np.cross(u, np.where(np.abs(u[:, :1]) < 0.9, [[1.0, 0, 0]], [[0, 1.0, 0]]))
+    pole = np.where(pn > 1e-9 * l1[:, None], pole / np.maximum(pn, 1e-300), fallback / np.linalg.norm(fallback, axis=-1, keepdims=True))
+    a = (l1 ** 2 - l2 ** 2 + dist_c ** 2) / (2.0 * dist_c)
+    h = np.sqrt(np.maximum(l1 ** 2 - a ** 2, 0.0))
+    knee_new = hip + a[:, None] * u + h[:, None] * pole
+    ankle_new = hip + dist_c[:, None] * u
+    return knee_new, ankle_new
+
+
+def lock_feet(parents: np.ndarray, local_r: np.ndarray, trans: np.ndarray, legs: list[list[int]],
+              bone_lengths: np.ndarray, corrections: np.ndarray, floor: float, up: np.ndarray,
+              feet: list[list[int]], lift: float = 1.0) -> np.ndarray:
+    """Apply per-foot corrections (and the floor) to a leg's rotations by two-bone IK.
+
+    Parameters
+    ----------
+    parents : ndarray, shape (J,)
+    local_r : ndarray, shape (F, J, 3, 3)
+        Local rotations (modified copy returned).
+    trans : ndarray, shape (F, J, 3)
+        Local translations.
+    legs : list of list of int
+        Each leg's chain from the hip joint down.
+    bone_lengths : ndarray, shape (J,)
+    corrections : ndarray, shape (F, K, 3)
+        From :func:`lock_corrections`.
+    floor : float
+        Floor height along ``up``; foot joints are lifted to it.
+    feet : list of list of int
+        Each leg's foot joints (ankle and below), in the same order as ``legs``.
+    lift : float
+        Fraction of the depth below the floor to lift (1: onto the floor).
+
+    Returns
+    -------
+    ndarray, shape (F, J, 3, 3)
+    """
+    out = local_r.copy()
+    for k, chain in enumerate(legs):
+        ends = [j for j in chain[1:] if bone_lengths[j] > 0]
+        if len(ends) < 2:
+            continue
+        knee_j, ankle_j = ends[0], ends[1]
+        r1, r2 = int(parents[knee_j]), int(parents[ankle_j])
+        world, pos = forward_kinematics(parents, out, trans)
+        c = corrections[:, k].copy()
+        # lift to the floor: the lowest foot joint after the horizontal correction
+        h = (pos[:, feet[k]] @ up).min(axis=1)
+        c += lift * np.maximum(0.0, floor - h)[:, None] * up
+        moving = np.linalg.norm(c, axis=-1) > 0
+        if not moving.any():
+            continue
+        hip_p, knee_p, ankle_p = pos[:, r1], pos[:, knee_j], pos[:, ankle_j]
+        knee_n, ankle_n = two_bone_ik(hip_p, knee_p, ankle_p, ankle_p + c)
+        q1 = minimal_rotation(knee_p - hip_p, knee_n - hip_p)
+        thigh_child = np.einsum("fij,fj->fi", q1, ankle_p - knee_p)
+        q2 = minimal_rotation(thigh_child, ankle_n - knee_n)
+        eye = np.eye(3)
+        q1 = np.where(moving[:, None, None], q1, eye)
+        q2 = np.where(moving[:, None, None], q2, eye)
+        T = np.swapaxes
+        # r1: world' = q1 world
+        wp1 = world[:, parents[r1]] if parents[r1] >= 0 else np.broadcast_to(eye, q1.shape)
+        out[:, r1] = T(wp1, -1, -2) @ q1 @ world[:, r1]
+        # r2: world' = q2 q1 world; its parent's world (r1 or a zero-length joint under it) is q1 world
+        wp2 = q1 @ world[:, parents[r2]]
+        out[:, r2] = T(wp2, -1, -2) @ q2 @ q1 @ world[:, r2]
+        # the ankle keeps its world orientation: the foot moves rigidly
+        wpa = q2 @ q1 @ world[:, parents[ankle_j]]
+        out[:, ankle_j] = T(wpa, -1, -2) @ world[:, ankle_j]
+    return out

@@ -1,0 +1,502 @@
+"""Speed benchmark of mocap_retarget against its peers (pybvh, bvhio), issue #5.
+
+    python scripts/benchmark.py [--quick] [--reps N] [--md out/benchmark.md] [--json out/benchmark.json]
+
+Measures, in one run on this machine and on the same files (``../shared/bvh`` or
+``$MOCAP_SHARED_BVH``), with several repetitions (median and min-max spread):
+
+* reading ``cmu_01_01_jumps_long.bvh`` (2752 frames): ``read_bvh`` against ``pybvh.read_bvh_file``
+  and ``bvhio.readAsBvh``; writing it: ``write_bvh`` against pybvh's and bvhio's writers;
+* the full retarget in-process (read, FK, solve, fit, write; default options, ``legs=1.3``) on the
+  clip tiled 10x (27,520 frames) against pybvh's rotation-copy pipeline (read, offset copy by
+  ``retarget()``, write) on the same file, with the distance error and foot skating of the run;
+* whole processes on the 2752-frame clip: ``mocap-retarget retarget ... --scale legs=1.3`` against a
+  pybvh rotation-copy script, ``mocap-retarget --help``, and a first run with a cold numba cache;
+* scaling in frames (27,520 and 100k frames) and joints (22, 31 and 60-joint files tiled to
+  comparable lengths): time per frame, iterations per frame, peak memory (RSS);
+* the solvers: spectral (the paper's) against L-BFGS;
+* the batch rows of ``scripts/bench_batch.py`` when that file exists.
+
+Every retarget measurement runs in a fresh child process (``--child``), so peak RSS is that of
+the run alone; numba kernels are loaded by a short warm-up clip before the timed repetitions
+(the first-run cost is the "cold numba cache" row). ``--quick`` uses shorter clips and fewer
+repetitions (a couple of minutes); targets are still checked, on the shorter clips.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+SHARED = Path(os.environ.get("MOCAP_SHARED_BVH") or ROOT.parent / "shared" / "bvh")
+CLIP = "cmu_01_01_jumps_long.bvh"
+JOINT_FILES = {22: "bandai_bow_old_001.bvh", 31: CLIP, 60: "pybvh_test3_60j_mixed_orders.bvh"}
+LEGS = {"legs": 1.3}
+if str(ROOT) not in sys.path:
+    sys.path.insert(0, str(ROOT))
+
+
+# ------------------------------------------------------------------------------------ helpers
+def _env() -> dict:
+    env = dict(os.environ)
+    env["PYTHONPATH"] = str(ROOT) + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
+    return env
+
+
+def stats(samples: list[float]) -> dict:
+    return {"median": statistics.median(samples), "min": min(samples), "max": max(samples), "n": len(samples)}
+
+
+def timeit(fn, reps: int, warmup: int = 1) -> dict:
+    for _ in range(warmup):
+        fn()
+    ts = []
+    for _ in range(reps):
+        t = time.perf_counter()
+        fn()
+        ts.append(time.perf_counter() - t)
+    return stats(ts)
+
+
+def split_bvh(path: Path) -> tuple[str, str, list[str]]:
+    """Header (through MOTION), the Frame Time line and the frame lines of a BVH file."""
+    text = path.read_bytes().decode("utf-8-sig").replace("\r\n", "\n").replace("\r", "\n")
+    head, sep, rest = text.partition("\nMOTION\n")
+    if not sep:
+        raise ValueError(f"{path}: no MOTION line")
+    lines = rest.split("\n")
+    k = next(i for i, s in enumerate(lines) if s.strip().lower().startswith("frame time"))
+    frames = [s for s in lines[k + 1:] if s.strip()]
+    return head + "\nMOTION\n", lines[k].strip(), frames
+
+
+def tile_bvh(src: Path, dst: Path, n_frames: int) -> Path:
+    """``src`` repeated to ``n_frames`` frames (root translation continued from tile to tile)."""
+    head, ftime, frames = split_bvh(src)
+    import numpy as np
+
+    from mocap_retarget.bvh import format_values, parse_bvh
+
+    motion = parse_bvh(src.read_bytes(), src, check_with_bvhio=False)
+    sk = motion.skeleton
+    values = motion.values
+    cols = sk.channel_columns(0)
+    shift = np.zeros(values.shape[1])
+    for name in ("Xposition", "Zposition"):  # horizontal drift per tile (Y or Z up: both fine)
+        if name in cols:
+            shift[cols[name]] = values[-1, cols[name]] - values[0, cols[name]]
+    reps = -(-n_frames // len(frames))
+    with open(dst, "w", encoding="utf-8", newline="\n") as fh:
+        fh.write(head + f"Frames: {n_frames}\n{ftime}\n")
+        written = 0
+        for r in range(reps):
+            take = min(len(frames), n_frames - written)
+            if not shift.any() or r == 0:
+                fh.write("\n".join(frames[:take]) + "\n")
+            else:
+                fh.write(format_values(values[:take] + r * shift))
+            written += take
+    return dst
+
+
+def child(args: list[str], timeout: float = 3600) -> dict:
+    r = subprocess.run([sys.executable, str(Path(__file__).resolve()), "--child", *args], capture_output=True,
+                       text=True, env=_env(), timeout=timeout)
+    if r.returncode != 0:
+        raise RuntimeError(f"child {args} failed:\n{r.stderr[-3000:]}")
+    return json.loads(r.stdout.strip().splitlines()[-1])
+
+
+def peak_rss_mb() -> float:
+    import resource
+
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+
+
+# ------------------------------------------------------------------------------------ children
+def child_retarget(path: str, solver: str, reps: int, out: str) -> dict:
+    """Retarget ``path`` (legs=1.3, default options) ``reps`` times; times, iterations, quality, RSS."""
+    import numpy as np
+
+    from mocap_retarget import solver as _solver  # noqa: F401 - numba loaded as in any retarget run
+    from mocap_retarget.bvh import parse_bvh, read_bvh, write_bvh
+    from mocap_retarget.retarget import RetargetOptions, analyse, make_target, retarget
+
+    # warm-up: the numba kernels are loaded (or compiled) on a 300-frame clip of the same file
+    head, ftime, frames = split_bvh(Path(path))
+    warm = parse_bvh(head + f"Frames: {min(300, len(frames))}\n{ftime}\n" + "\n".join(frames[:300]) + "\n",
+                     "warm-up", check_with_bvhio=False)
+    del frames
+    opts = RetargetOptions(solver=solver)
+    wi = analyse(warm)
+    write_bvh(retarget(warm, make_target(warm, scales=LEGS, analysis=wi), options=opts, analysis=wi).motion, out)
+    del warm, wi
+    rows = []
+    res = motion = None
+    for _ in range(reps):
+        res = motion = None
+        t0 = time.perf_counter()
+        motion = read_bvh(path)
+        t1 = time.perf_counter()
+        info = analyse(motion)
+        target = make_target(motion, scales=LEGS, analysis=info)
+        t2 = time.perf_counter()
+        res = retarget(motion, target, options=opts, analysis=info)
+        t3 = time.perf_counter()
+        write_bvh(res.motion, out)
+        t4 = time.perf_counter()
+        rows.append({"total": t4 - t0, "read": t1 - t0, "target": t2 - t1, "retarget": t3 - t2, "write": t4 - t3,
+                     **{f"stage_{k}": v for k, v in res.seconds.items()}})
+    rss = peak_rss_mb()
+    F = motion.n_frames
+    result = {"frames": F, "joints": motion.skeleton.n_joints, "rss_mb": rss,
+              "iterations": float(np.mean(res.iterations)), "iterations_median": float(np.median(res.iterations)),
+              "converged": float(np.mean(res.converged)), "opts": {k: v for k, v in opts.__dict__.items()
+                                                                  if isinstance(v, (int, float, str, bool))}}
+    for key in rows[0]:
+        result[key] = stats([r[key] for r in rows])
+    result["quality"] = quality(motion, read_bvh(out, check_with_bvhio=False), res)
+    return result
+
+
+def quality(source, written, result) -> dict:
+    """Median distance error and clip foot skating of the output as written (and of rotation copy)."""
+    import numpy as np
+
+    from mocap_retarget.retarget import rotation_copy
+
+    out = {}
+    try:
+        from mocap_retarget.report import evaluate
+    except ImportError:  # pragma: no cover
+        return out
+    for name, res, motion in (("method", result, written),
+                              ("copy", None, None)):
+        if res is None:
+            res = rotation_copy(source, result.target, result.analysis)
+            res.problem = result.problem
+            motion = res.motion
+        m = evaluate(source, motion, res)
+        out[f"{name}_distance_error"] = float(np.median(m["distance_error"]))
+        if "clip_foot_skating" in m:
+            out[f"{name}_foot_skating"] = float(m["clip_foot_skating"])
+        elif "foot_skating" in m:
+            out[f"{name}_foot_skating"] = float(np.nanmean(m["foot_skating"]))
+    return out
+
+
+def child_pybvh(path: str, reps: int, out: str) -> dict:
+    """pybvh's rotation-copy pipeline: read_bvh_file, offsets copied by retarget(), write_bvh_file."""
+    import pybvh
+
+    legs = ("UpLeg", "Leg", "Foot", "ToeBase")
+
+    def run():
+        src = pybvh.read_bvh_file(path)
+        tgt = src.copy()
+        for node in tgt.nodes:
+            if any(node.name.endswith(s) for s in ("Leg", "Foot", "ToeBase")) and not node.name.endswith("UpLeg"):
+                node.offset = node.offset * 1.3
+        pybvh.write_bvh_file(src.retarget(tgt), out)
+        return src.frame_count
+
+    del legs
+    s = timeit(run, reps, warmup=1)
+    return {"total": s, "frames": run(), "rss_mb": peak_rss_mb()}
+
+
+def child_read_numpy(path: str, reps: int) -> dict:
+    """read_bvh in a process where numba is not loaded (the numpy path that ``info`` uses)."""
+    from mocap_retarget.bvh import read_bvh
+
+    s = timeit(lambda: read_bvh(path), reps)
+    return {"total": s, "numba_loaded": "numba" in sys.modules}
+
+
+PYBVH_SCRIPT = """import sys, pybvh
+src = pybvh.read_bvh_file(sys.argv[1])
+tgt = src.copy()
+for node in tgt.nodes:
+    if any(node.name.endswith(s) for s in ("Leg", "Foot", "ToeBase")) and not node.name.endswith("UpLeg"):
+        node.offset = node.offset * 1.3
+pybvh.write_bvh_file(src.retarget(tgt), sys.argv[2])
+"""
+
+
+def run_child_mode(argv: list[str]) -> int:
+    kind = argv[0]
+    if kind == "retarget":
+        r = child_retarget(argv[1], argv[2], int(argv[3]), argv[4])
+    elif kind == "pybvh":
+        r = child_pybvh(argv[1], int(argv[2]), argv[3])
+    elif kind == "read_numpy":
+        r = child_read_numpy(argv[1], int(argv[2]))
+    else:
+        raise SystemExit(f"unknown child {kind}")
+    print(json.dumps(r))
+    return 0
+
+
+# ------------------------------------------------------------------------------------ measurements
+def measure_io(reps: int) -> dict:
+    import bvhio
+    import pybvh
+
+    from mocap_retarget import solver as _solver  # noqa: F401 - as in a retarget run: numba loaded
+    from mocap_retarget.bvh import read_bvh, write_bvh
+
+    path = str(SHARED / CLIP)
+    out = {}
+    out["read_ours"] = timeit(lambda: read_bvh(path), reps, warmup=2)
+    out["read_pybvh"] = timeit(lambda: pybvh.read_bvh_file(path), reps)
+    out["read_bvhio"] = timeit(lambda: bvhio.readAsBvh(path), max(1, reps // 3), warmup=0)
+    out["read_ours_numpy"] = child(["read_numpy", path, str(reps)])["total"]
+    motion = read_bvh(path)
+    pb = pybvh.read_bvh_file(path)
+    bv = bvhio.readAsBvh(path)
+    with tempfile.TemporaryDirectory() as d:
+        out["write_ours"] = timeit(lambda: write_bvh(motion, f"{d}/a.bvh"), reps, warmup=2)
+        out["write_pybvh"] = timeit(lambda: pybvh.write_bvh_file(pb, f"{d}/b.bvh"), reps)
+        out["write_bvhio"] = timeit(lambda: bvhio.writeBvh(f"{d}/c.bvh", bv, percision=6), max(1, reps // 3),
+                                    warmup=0)
+    return out
+
+
+def measure_process(reps: int, work: Path) -> dict:
+    src = SHARED / CLIP
+    script = work / "pybvh_copy.py"
+    script.write_text(PYBVH_SCRIPT)
+    ours = [sys.executable, "-m", "mocap_retarget", "retarget", str(src), "-o", str(work / "p_ours.bvh"),
+            "--scale", "legs=1.3", "--quiet"]
+    peer = [sys.executable, str(script), str(src), str(work / "p_pybvh.bvh")]
+    helpcmd = [sys.executable, "-m", "mocap_retarget", "--help"]
+
+    def wall(cmd, env=None):
+        t = time.perf_counter()
+        r = subprocess.run(cmd, capture_output=True, text=True, env=env or _env())
+        dt = time.perf_counter() - t
+        if r.returncode != 0:
+            raise RuntimeError(f"{cmd} failed: {r.stderr[-2000:]}")
+        return dt
+
+    out = {}
+    for key, cmd in (("process_ours", ours), ("process_pybvh", peer), ("help", helpcmd)):
+        wall(cmd)
+        out[key] = stats([wall(cmd) for _ in range(reps)])
+    # a cold numba cache (the first run after an install) and the run after it
+    with tempfile.TemporaryDirectory() as cache:
+        env = _env()
+        env["NUMBA_CACHE_DIR"] = cache
+        out["process_cold_cache"] = wall(ours, env)
+        out["process_warm_cache"] = wall(ours, env)
+    return out
+
+
+# ------------------------------------------------------------------------------------ table
+def fmt_s(s: dict | float) -> str:
+    if isinstance(s, dict):
+        m, lo, hi = s["median"], s["min"], s["max"]
+        return f"{m * 1e3:.1f} ms ({lo * 1e3:.0f}-{hi * 1e3:.0f})" if m < 1 else f"{m:.2f} s ({lo:.2f}-{hi:.2f})"
+    return f"{s * 1e3:.0f} ms" if s < 1 else f"{s:.2f} s"
+
+
+def med(s) -> float:
+    return s["median"] if isinstance(s, dict) else float(s)
+
+
+def build_rows(R: dict, quick: bool) -> tuple[list[list[str]], list[str]]:
+    rows = []
+    notes = []
+
+    def add(measure, ours, peer, ratio, target, ok):
+        rows.append([measure, ours, peer, ratio, target, "met" if ok else ("missed" if ok is not None else "-")])
+
+    io = R["io"]
+    r = med(io["read_ours"])
+    add("read 2752 frames (numba loaded)", fmt_s(io["read_ours"]), "pybvh " + fmt_s(io["read_pybvh"]),
+        f"{med(io['read_pybvh']) / r:.1f}x faster", ">= 1x pybvh", r <= med(io["read_pybvh"]))
+    add("read 2752 frames", fmt_s(io["read_ours"]), "bvhio " + fmt_s(io["read_bvhio"]),
+        f"{med(io['read_bvhio']) / r:.0f}x faster", ">= 20x bvhio", med(io["read_bvhio"]) / r >= 20)
+    add("read 2752 frames (no numba: `info`)", fmt_s(io["read_ours_numpy"]), "pybvh " + fmt_s(io["read_pybvh"]),
+        f"{med(io['read_pybvh']) / med(io['read_ours_numpy']):.1f}x faster", "(info only)", None)
+    w = med(io["write_ours"])
+    add("write 2752 frames", fmt_s(io["write_ours"]), "pybvh " + fmt_s(io["write_pybvh"]),
+        f"{med(io['write_pybvh']) / w:.1f}x faster", ">= 1x pybvh", w <= med(io["write_pybvh"]))
+    add("write 2752 frames", fmt_s(io["write_ours"]), "bvhio " + fmt_s(io["write_bvhio"]),
+        f"{med(io['write_bvhio']) / w:.0f}x faster", "-", None)
+
+    full, peer = R["full"], R["full_pybvh"]
+    F = full["frames"]
+    fps = F / med(full["total"])
+    ratio = med(full["total"]) / med(peer["total"])
+    add(f"full retarget in-process, {F} frames", f"{fmt_s(full['total'])}, {fps:.0f} frames/s",
+        f"pybvh copy {fmt_s(peer['total'])}, {F / med(peer['total']):.0f} frames/s", f"{ratio:.2f}x slower",
+        "<= 3x pybvh", ratio <= 3.0)
+    stages = ", ".join(f"{k[6:] if k.startswith('stage_') else k} {med(v):.2f}" for k, v in full.items()
+                       if isinstance(v, dict) and "median" in v and k not in ("total", "retarget"))
+    notes.append(f"full retarget stages (s, median): {stages}; iterations/frame {full['iterations']:.1f} "
+                 f"(median {full['iterations_median']:.0f}), converged {full['converged'] * 100:.2f}%")
+    q = full.get("quality", {})
+    if q:
+        parts = [f"distance error median {q['method_distance_error']:.4f} (rotation copy {q['copy_distance_error']:.4f})"]
+        if "method_foot_skating" in q:
+            parts.append(f"foot skating {q['method_foot_skating']:.5f} (rotation copy {q['copy_foot_skating']:.5f})")
+        else:
+            parts.append("foot skating: no metric in mocap_retarget.metrics")
+        notes.append(f"quality of the timed {F}-frame run, as written: " + "; ".join(parts))
+
+    pr = R["process"]
+    ratio = med(pr["process_ours"]) / med(pr["process_pybvh"])
+    add("whole process, 2752 frames", fmt_s(pr["process_ours"]), "pybvh script " + fmt_s(pr["process_pybvh"]),
+        f"{ratio:.2f}x slower", "<= 4x pybvh", ratio <= 4.0)
+    add("`mocap-retarget --help`", fmt_s(pr["help"]), "-", "-", "< 0.3 s", med(pr["help"]) < 0.3)
+    add("whole process, cold numba cache (1st run)", fmt_s(pr["process_cold_cache"]),
+        "then " + fmt_s(pr["process_warm_cache"]), "-", "(compiles once)", None)
+
+    sc = R["scaling"]
+    small, big = sc["frames_small"], sc["frames_big"]
+    per_s = med(small["total"]) / small["frames"]
+    per_b = med(big["total"]) / big["frames"]
+    add(f"time/frame at {big['frames']} vs {small['frames']} frames",
+        f"{per_b * 1e6:.0f} us vs {per_s * 1e6:.0f} us", "-", f"{per_b / per_s:.2f}x", "<= 1.2x", per_b / per_s <= 1.2)
+    for J, r in sorted(sc["joints"].items(), key=lambda kv: int(kv[0])):
+        J = int(J)
+        base = sc["joints"]["31"] if "31" in sc["joints"] else sc["joints"][31]
+        rel = (med(r["total"]) / r["frames"]) / (med(base["total"]) / base["frames"])
+        bound = (J / 31) ** 2
+        add(f"time/frame, {J} joints ({r['frames']} frames)",
+            f"{med(r['total']) / r['frames'] * 1e6:.0f} us, {r['iterations']:.0f} it/frame", "-",
+            f"{rel:.2f}x of 31 joints", f"<= (J/31)^2 = {bound:.2f}", rel <= bound + 1e-9 if J != 31 else None)
+    rss_clip = sc["rss_clip"]
+    add("peak RSS, 2752 frames", f"{rss_clip['rss_mb']:.0f} MB", f"pybvh {R['full_pybvh_clip']['rss_mb']:.0f} MB",
+        "-", "< 300 MB", rss_clip["rss_mb"] < 300)
+    add(f"peak RSS, {big['frames']} frames", f"{big['rss_mb']:.0f} MB", "-", "-",
+        "< 1.5 GB" + (" (at 100k)" if big["frames"] < 100_000 else ""), big["rss_mb"] < 1536)
+
+    for name, r in R["solvers"].items():
+        solve = med(r["stage_solve"])
+        add(f"solver {name}, {r['frames']} frames", f"solve {solve:.2f} s, {r['frames'] / solve:.0f} frames/s",
+            f"{r['iterations']:.1f} it/frame", f"total {fmt_s(r['total'])}", "(compare)", None)
+    if quick:
+        notes.append("--quick: shorter clips and fewer repetitions than the targets name")
+    return rows, notes
+
+
+def markdown(rows: list[list[str]], notes: list[str], header: str) -> str:
+    cols = ["measure", "mocap_retarget", "peer", "ratio", "target", "status"]
+    out = [header, "", "| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
+    out += ["| " + " | ".join(r) + " |" for r in rows]
+    out += [""] + [f"- {n}" for n in notes]
+    return "\n".join(out) + "\n"
+
+
+def text_table(rows: list[list[str]]) -> str:
+    cols = ["measure", "mocap_retarget", "peer", "ratio", "target", "status"]
+    width = [max(len(c), *(len(r[i]) for r in rows)) for i, c in enumerate(cols)]
+    line = lambda r: "  ".join(v.ljust(width[i]) for i, v in enumerate(r))  # noqa: E731
+    return "\n".join([line(cols), line(["-" * w for w in width])] + [line(r) for r in rows])
+
+
+# ------------------------------------------------------------------------------------ main
+def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else argv
+    if argv and argv[0] == "--child":
+        return run_child_mode(argv[1:])
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--quick", action="store_true", help="short clips, few repetitions")
+    ap.add_argument("--reps", type=int, default=None, help="repetitions (default 7, quick 3)")
+    ap.add_argument("--md", default=str(ROOT / "out" / "benchmark.md"), help="Markdown table path")
+    ap.add_argument("--json", default=None, help="also write the raw measurements as JSON")
+    ap.add_argument("--no-batch", action="store_true", help="skip scripts/bench_batch.py's rows")
+    args = ap.parse_args(argv)
+    if not (SHARED / CLIP).is_file():
+        print(f"benchmark: {SHARED / CLIP} not found (set MOCAP_SHARED_BVH)", file=sys.stderr)
+        return 1
+    quick = args.quick
+    reps = args.reps or (3 if quick else 7)
+    big_reps = 1 if quick else 3
+    n_small = 5504 if quick else 27_520
+    n_big = 22_016 if quick else 100_000
+    n_joint = 5504 if quick else 27_520
+    t_start = time.perf_counter()
+    R: dict = {}
+    with tempfile.TemporaryDirectory(prefix="mocap-bench-") as work:
+        work = Path(work)
+        log = lambda msg: print(f"[{time.perf_counter() - t_start:6.1f} s] {msg}", file=sys.stderr)  # noqa: E731
+        log("reading and writing")
+        R["io"] = measure_io(reps)
+        small = tile_bvh(SHARED / CLIP, work / "tiled_small.bvh", n_small)
+        log(f"full retarget, {n_small} frames")
+        R["full"] = child(["retarget", str(small), "spectral", str(big_reps), str(work / "o.bvh")])
+        R["full_pybvh"] = child(["pybvh", str(small), str(big_reps), str(work / "p.bvh")])
+        R["full_pybvh_clip"] = child(["pybvh", str(SHARED / CLIP), str(reps), str(work / "p.bvh")])
+        log("whole processes")
+        R["process"] = measure_process(reps, work)
+        log("scaling")
+        sc = {"frames_small": R["full"]}
+        sc["rss_clip"] = child(["retarget", str(SHARED / CLIP), "spectral", "1", str(work / "o.bvh")])
+        big = tile_bvh(SHARED / CLIP, work / "tiled_big.bvh", n_big)
+        sc["frames_big"] = child(["retarget", str(big), "spectral", "1", str(work / "o.bvh")])
+        big.unlink()
+        sc["joints"] = {}
+        for J, name in JOINT_FILES.items():
+            if J == 31 and n_joint == n_small:
+                sc["joints"][str(J)] = R["full"]
+                continue
+            f = tile_bvh(SHARED / name, work / f"j{J}.bvh", n_joint)
+            sc["joints"][str(J)] = child(["retarget", str(f), "spectral", str(big_reps), str(work / "o.bvh")])
+        R["scaling"] = sc
+        log("solvers")
+        R["solvers"] = {"spectral": R["full"],
+                        "lbfgs": child(["retarget", str(small), "lbfgs", str(big_reps), str(work / "o.bvh")])}
+        batch_rows = None
+        bench_batch = ROOT / "scripts" / "bench_batch.py"
+        if bench_batch.is_file() and not args.no_batch:
+            log("batch rows (scripts/bench_batch.py)")
+            try:
+                sys.path.insert(0, str(bench_batch.parent))
+                import bench_batch as bb
+
+                batch_rows = bb.rows(quick=quick)
+                R["batch"] = batch_rows
+            except Exception as exc:  # the batch rows are extra: report, don't fail the benchmark
+                R["batch_error"] = f"{type(exc).__name__}: {exc}"
+    rows, notes = build_rows(R, quick)
+    import platform
+
+    header = (f"Benchmark (`python scripts/benchmark.py{' --quick' if quick else ''}`): {os.cpu_count()} cores, "
+              f"Python {platform.python_version()}, {reps} repetitions (median, min-max), "
+              f"OPENBLAS_CORETYPE={os.environ.get('OPENBLAS_CORETYPE', 'unset')}")
+    table = text_table(rows)
+    print(header)
+    print(table)
+    for n in notes:
+        print("- " + n)
+    md = markdown(rows, notes, header)
+    if batch_rows:
+        print(bb.table(batch_rows))
+        md += "\n```\n" + bb.table(batch_rows) + "\n```\n"
+    elif "batch_error" in R:
+        print(f"batch rows failed: {R['batch_error']}")
+    missed = sum(1 for r in rows if r[-1] == "missed")
+    print(f"{sum(1 for r in rows if r[-1] == 'met')} targets met, {missed} missed "
+          f"({time.perf_counter() - t_start:.0f} s)")
+    if args.md:
+        Path(args.md).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.md).write_text(md)
+    if args.json:
+        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.json).write_text(json.dumps(R, indent=1, default=float) + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,162 @@
+"""Quality of the distance method against rotation copy, on real clips (issue #3's table).
+
+For every walking clip of ../shared/bvh (cmu_02_01_walk, cmu_12_01_walk, pymo_av_8walk_xyz) and
+every scenario of the paper's Table II, plus cmu_02_01_walk retargeted onto cmu_12_01_walk's
+skeleton, it retargets with the default options (rotations mode) and with ``--method copy``,
+measures both outputs as written (the BVH text is parsed back), and checks the bars:
+
+1. bone error <= 1e-6
+2. median distance error <= 0.8 x rotation copy's
+3. foot skating <= 0.8 x rotation copy's
+4. jitter <= 1.1 x rotation copy's
+5. floor penetration no worse than rotation copy's
+6. on bandai_bow_old_001 (hands together on the belly), arms and spine scenarios:
+   contact error <= 0.5 x rotation copy's + 0.005
+
+Usage: ``python scripts/quality.py [--out out] [--jobs 2] [--quick]``. Prints the table, marks
+every missed bar with ``MISS``, writes ``quality.md`` and ``quality.csv`` into ``--out``, and
+exits with 1 if any bar is missed.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import os
+import sys
+import time
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+SHARED = Path(os.environ.get("MOCAP_SHARED_BVH") or ROOT.parent / "shared" / "bvh")
+
+WALKS = ["cmu_02_01_walk.bvh", "cmu_12_01_walk.bvh", "pymo_av_8walk_xyz.bvh"]
+BOW = "bandai_bow_old_001.bvh"
+TABLE2 = ([("spine", f) for f in (-20, -10, 10, 20, 30, 40, 60)]
+          + [("legs", f) for f in (-20, -15, -10, 10, 15, 20, 30)]
+          + [("arms", f) for f in (-15, -10, -5, 5, 10, 15, 20)])
+TARGET_ROW = ("cmu_02_01_walk.bvh", "target", "cmu_12_01_walk.bvh")
+METRICS = ("bone", "distance", "skating", "jitter", "penetration", "contact")
+
+
+def measure(clip: str, kind: str, value) -> dict:
+    """Metrics of the method and of rotation copy for one clip and scenario."""
+    from mocap_retarget.bvh import format_bvh, parse_bvh, read_bvh
+    from mocap_retarget.report import evaluate
+    from mocap_retarget.retarget import RetargetOptions, analyse, make_target, retarget
+
+    motion = read_bvh(SHARED / clip)
+    info = analyse(motion)
+    if kind == "target":
+        target = make_target(motion, target=read_bvh(SHARED / value), analysis=info)
+        label = f"--target {Path(value).stem}"
+    else:
+        target = make_target(motion, {kind: 1 + value / 100}, analysis=info)
+        label = f"{kind} {value:+d}%"
+    row = {"clip": Path(clip).stem, "scenario": label}
+    for name, opts in (("method", RetargetOptions(n_jobs=1)), ("copy", RetargetOptions(method="copy"))):
+        t0 = time.perf_counter()
+        res = retarget(motion, target, options=opts, analysis=info)
+        written = parse_bvh(format_bvh(res.motion))
+        m = evaluate(motion, written, res)
+        row[f"{name}_seconds"] = time.perf_counter() - t0
+        row[f"{name}_bone"] = float(m["bone_error"].max()) if motion.n_frames else 0.0
+        row[f"{name}_distance"] = float(np.median(m["distance_error"]))
+        row[f"{name}_skating"] = m["clip_foot_skating"]
+        row[f"{name}_jitter"] = m["clip_jitter"]
+        row[f"{name}_penetration"] = m["clip_floor_penetration"]
+        row[f"{name}_contact"] = m["clip_contact_error"]
+    return row
+
+
+def bars(row: dict, bow: bool) -> dict[str, bool]:
+    """Which bars the row meets (only those that apply to it)."""
+    eps = 1e-12
+    ok = {"bone": row["method_bone"] <= 1e-6}
+    if bow:
+        ok["contact"] = row["method_contact"] <= 0.5 * row["copy_contact"] + 0.005
+        return ok
+    ok["distance"] = row["method_distance"] <= 0.8 * row["copy_distance"] + eps
+    ok["skating"] = row["method_skating"] <= 0.8 * row["copy_skating"] + eps
+    ok["jitter"] = row["method_jitter"] <= 1.1 * row["copy_jitter"] + eps
+    ok["penetration"] = row["method_penetration"] <= row["copy_penetration"] + 1e-9
+    return ok
+
+
+def ratio(a: float, b: float) -> str:
+    return f"{a / b:.2f}" if b > 0 else ("1.00" if a == 0 else "inf")
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--out", default=str(ROOT / "out"), help="folder for quality.md and quality.csv")
+    ap.add_argument("--jobs", type=int, default=os.cpu_count() or 1)
+    ap.add_argument("--quick", action="store_true", help="one scenario per group")
+    args = ap.parse_args(argv)
+    missing = [c for c in WALKS + [BOW] if not (SHARED / c).is_file()]
+    if missing:
+        print(f"quality: shared BVH files missing in {SHARED}: {', '.join(missing)}", file=sys.stderr)
+        return 2
+    table2 = TABLE2 if not args.quick else [("spine", 60), ("legs", 30), ("arms", -15)]
+    jobs = [(c, k, v) for c in WALKS for k, v in table2] + [TARGET_ROW]
+    jobs += [(BOW, k, v) for k, v in table2 if k in ("arms", "spine")]
+    t0 = time.perf_counter()
+    with ProcessPoolExecutor(max_workers=max(1, args.jobs)) as ex:
+        rows = list(ex.map(measure, *zip(*jobs)))
+    wall = time.perf_counter() - t0
+
+    header = ["clip", "scenario", "bone error", "distance (method / copy = ratio)",
+              "skating (method / copy = ratio)", "jitter (method / copy = ratio)",
+              "penetration (method / copy)", "contact (method / copy)", "bars"]
+    lines, csv_rows, n_miss, n_bars = [], [], 0, 0
+    for row in rows:
+        bow = row["clip"] == Path(BOW).stem
+        ok = bars(row, bow)
+        n_bars += len(ok)
+        n_miss += sum(not v for v in ok.values())
+
+        def cell(metric: str, fmt: str, with_ratio: bool = True) -> str:
+            a, b = row[f"method_{metric}"], row[f"copy_{metric}"]
+            text = f"{a:{fmt}} / {b:{fmt}}" + (f" = {ratio(a, b)}" if with_ratio else "")
+            return text + (" MISS" if ok.get(metric) is False else "")
+
+        cells = [row["clip"], row["scenario"], f"{row['method_bone']:.1e}" + (" MISS" if not ok["bone"] else ""),
+                 cell("distance", ".4f"), cell("skating", ".4f"), cell("jitter", ".2f"),
+                 cell("penetration", ".4f", False), cell("contact", ".4f"),
+                 "ok" if all(ok.values()) else "MISS: " + ", ".join(k for k, v in ok.items() if not v)]
+        lines.append(cells)
+        csv_rows.append({**row, **{f"bar_{k}": v for k, v in ok.items()}})
+
+    md = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    md += ["| " + " | ".join(c) + " |" for c in lines]
+    ratios = {m: [r[f"method_{m}"] / r[f"copy_{m}"] for r in rows if r[f"copy_{m}"] > 0 and
+                  (r["clip"] != Path(BOW).stem)] for m in ("distance", "skating", "jitter")}
+    bow_contact = [(r["method_contact"], 0.5 * r["copy_contact"] + 0.005) for r in rows if r["clip"] == Path(BOW).stem]
+    summary = [
+        f"{len(rows)} rows, {n_bars} bars checked, {n_miss} missed; {wall:.1f} s wall with {args.jobs} processes.",
+        "Worst ratios to rotation copy over the walk rows: " + ", ".join(
+            f"{m} {max(v):.2f}" for m, v in ratios.items() if v) + ".",
+        f"Bow contact error: worst margin {min(b - a for a, b in bow_contact):+.4f} to its bar." if bow_contact else "",
+        "Units: distance error is relative; skating in target leg lengths per second (planted source feet); "
+        "jitter in leg lengths per second squared; penetration in leg lengths below the clip's floor; contact "
+        "error in normalized distance.",
+    ]
+    text = "\n".join(md) + "\n\n" + "\n".join(s for s in summary if s) + "\n"
+    print(text)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "quality.md").write_text(text)
+    with open(out / "quality.csv", "w", newline="") as fh:
+        writer = csv.DictWriter(fh, fieldnames=list(dict.fromkeys(k for r in csv_rows for k in r)))
+        writer.writeheader()
+        writer.writerows(csv_rows)
+    print(f"wrote {out / 'quality.md'} and {out / 'quality.csv'}")
+    return 1 if n_miss else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,168 @@
+"""The compiled (numba) fast paths of reading, writing and kinematics give what the numpy paths give."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from conftest import SHARED_BVH
+from mocap_retarget import _fastio, _fastkin, bvh, kinematics
+from mocap_retarget.bvh import format_values, parse_bvh, read_bvh
+from mocap_retarget.errors import BVHError
+
+
+@pytest.fixture
+def compiled(monkeypatch):
+    """Force the compiled paths (whatever the data size and whether numba was loaded before)."""
+    monkeypatch.setattr(bvh, "_COMPILED_MIN_BYTES", 0)
+    monkeypatch.setattr(kinematics, "_COMPILED_MIN_ITEMS", 0)
+
+
+@pytest.fixture
+def numpy_only(monkeypatch):
+    monkeypatch.setattr(bvh, "_compiled", lambda n: None)
+    monkeypatch.setattr(kinematics, "_compiled", lambda n: None)
+
+
+def _frame_rows(path):
+    text = path.read_bytes().decode("utf-8-sig").replace("\r\n", "\n").replace("\r", "\n")
+    lines = text.split("\n")
+    k = next(i for i, s in enumerate(lines) if s.strip().lower().startswith("frame time"))
+    return [s for s in lines[k + 1:] if s.strip()]
+
+
+def test_parser_equals_loadtxt_bit_for_bit(shared_file):
+    rows = _frame_rows(shared_file)
+    if not rows:
+        pytest.skip("no frames")
+    expected = np.loadtxt(rows, dtype=np.float64, ndmin=2, comments=None)
+    got = _fastio.parse_rows(rows, expected.shape[1])
+    assert got is not None
+    assert got.shape == expected.shape
+    assert np.array_equal(got.view(np.int64), expected.view(np.int64))
+
+
+def test_read_same_motion_both_paths(shared_file, monkeypatch):
+    monkeypatch.setattr(bvh, "_COMPILED_MIN_BYTES", 0)
+    fast = read_bvh(shared_file)
+    monkeypatch.setattr(bvh, "_compiled", lambda n: None)
+    slow = read_bvh(shared_file)
+    assert np.array_equal(fast.values.view(np.int64), slow.values.view(np.int64))
+    assert fast.frame_time == slow.frame_time
+
+
+TOKENS = ["0", "-0", "+3.", "-.5", "1.5", "1e5", "1E-05", "2.5e+3", "4.35", "0.1", "-0.000001", "1e-300",
+          "123456789012345678", "0.12345678901234567890", "17.000000000000000001", "9007199254740993",
+          "1e30", "1e-30", "-7.0000000000000000000000001e-3", "00012.5000", "5e22", "5e23", "1e-22", "1e-23"]
+
+
+def test_parser_tokens_equal_float():
+    rng = np.random.default_rng(5)
+    toks = TOKENS + [repr(float(x)) for x in rng.normal(0, 100, 3000)] + \
+        ["%.6f" % x for x in rng.normal(0, 100, 3000)] + ["%.17g" % x for x in rng.normal(0, 1e-3, 3000)] + \
+        ["%.3e" % x for x in rng.normal(0, 1e4, 3000)]
+    toks = toks[: len(toks) // 4 * 4]
+    rows = ["\t".join(toks[i:i + 2]) + "  " + " ".join(toks[i + 2:i + 4]) + " " for i in range(0, len(toks), 4)]
+    got = _fastio.parse_rows(rows, 4)
+    expected = np.array([float(t) for t in toks]).reshape(-1, 4)
+    assert got is not None and np.array_equal(got.view(np.int64), expected.view(np.int64))
+
+
+@pytest.mark.parametrize("row", ["1 2 3", "1 2 3 4 5", "1 2 nan 4", "1 2 inf 4", "1 2 3 4\x0c", "1_0 2 3 4",
+                                 "1 2 3 e5", "1 2 3 1e", "1 2 3 -", "1 2 3 4.4.4", "1,2 3 4 5", "1 2 3 0x10",
+                                 "1 2 3 ５"])
+def test_parser_leaves_the_unusual_to_numpy(row):
+    assert _fastio.parse_rows(["1 2 3 4", row], 4) is None
+
+
+BAD = {
+    "count": ("1 2 3 4 5 6\n1 2 3 4 5\n", "frame has 5 values, expected 6"),
+    "word": ("1 2 3 4 5 6\n1 2 x 4 5 6\n", "is not a number"),
+    "nan": ("1 2 3 4 5 6\n1 2 nan 4 5 6\n", "not a finite number"),
+    "overflow": ("1 2 3 4 5 6\n1 2 1e999 4 5 6\n", "not a finite number"),
+}
+
+HEAD = """HIERARCHY
+ROOT Hips
+{
+\tOFFSET 0 0 0
+\tCHANNELS 6 Xposition Yposition Zposition Zrotation Xrotation Yrotation
+\tEnd Site
+\t{
+\t\tOFFSET 0 1 0
+\t}
+}
+MOTION
+Frames: 2
+Frame Time: 0.04
+"""
+
+
+@pytest.mark.parametrize("case", sorted(BAD))
+def test_errors_identical_on_both_paths(case, monkeypatch):
+    body, words = BAD[case]
+    messages = []
+    for force in (True, False):
+        monkeypatch.setattr(bvh, "_COMPILED_MIN_BYTES", 0 if force else 10**15)
+        if not force:
+            monkeypatch.setattr(bvh, "_compiled", lambda n: None)
+        with pytest.raises(BVHError) as exc:
+            parse_bvh(HEAD + body, "x.bvh", check_with_bvhio=False)
+        messages.append(str(exc.value))
+    assert messages[0] == messages[1]
+    assert words in messages[0] and "x.bvh:15" in messages[0]
+
+
+def _percent_format(values, precision):
+    values = np.where(np.abs(values) < 0.5 * 10.0 ** -precision, 0.0, values)
+    row = " ".join([f"%.{precision}f"] * values.shape[1]) + "\n"
+    return "".join(row % tuple(r) for r in values.tolist())
+
+
+@pytest.mark.parametrize("precision", [0, 1, 3, 6, 9])
+def test_formatter_equals_percent_format(precision):
+    rng = np.random.default_rng(precision)
+    v = np.concatenate([rng.normal(0, 100, 30000), rng.normal(0, 1e-5, 3000), np.arange(-2000, 2000) / 128.0,
+                        np.round(rng.normal(0, 100, 3000), 6), (np.arange(3000) + 0.5) / 10 ** precision,
+                        rng.uniform(-1e5, 1e5, 3000), [0.0, -0.0, 1e-300, -1e-300, 5e-7, -5e-7, 0.5, 1.5, 2.5]])
+    v = v[: len(v) // 3 * 3].reshape(-1, 3)
+    cleaned = np.where(np.abs(v) < 0.5 * 10.0 ** -precision, 0.0, v)
+    assert _fastio.format_rows(cleaned, precision) == _percent_format(v, precision)
+
+
+def test_format_values_both_paths(shared_file, monkeypatch):
+    motion = read_bvh(shared_file)
+    monkeypatch.setattr(bvh, "_COMPILED_MIN_BYTES", 0)
+    fast = format_values(motion.values)
+    monkeypatch.setattr(bvh, "_compiled", lambda n: None)
+    assert fast == format_values(motion.values)
+
+
+def test_formatter_declines_huge_values():
+    assert _fastio.format_rows(np.array([[1e10, 1.0]]), 6) is None
+    assert _fastio.format_rows(np.array([[np.nan, 1.0]]), 6) is None
+    assert format_values(np.array([[1e10, 1.0]])) == "10000000000.000000 1.000000\n"
+
+
+@pytest.mark.parametrize("name", ["cmu_02_01_walk.bvh", "pybvh_test3_60j_mixed_orders.bvh", "bandai_bow_old_001.bvh"])
+def test_kinematics_kernels_match_numpy(name, monkeypatch):
+    path = SHARED_BVH / name
+    if not path.is_file():
+        pytest.skip(f"{path} is absent")
+    motion = read_bvh(path)
+    sk = motion.skeleton
+    monkeypatch.setattr(kinematics, "_compiled", lambda n: None)
+    r0 = motion.local_rotations()
+    t0 = motion.local_translations()
+    w0, p0 = kinematics.forward_kinematics(sk.parents, r0, t0)
+    monkeypatch.setattr(kinematics, "_compiled", lambda n: _fastkin)
+    r1 = motion.local_rotations()
+    w1, p1 = kinematics.forward_kinematics(sk.parents, r1, t0)
+    scale = np.abs(p0).max()
+    np.testing.assert_allclose(r1, r0, rtol=0, atol=1e-14)
+    np.testing.assert_allclose(w1, w0, rtol=0, atol=1e-13)
+    np.testing.assert_allclose(p1, p0, rtol=0, atol=1e-12 * scale)
+    np.testing.assert_array_equal(kinematics.fk_positions(sk.parents, r1, t0), p1)
+    np.testing.assert_allclose(_fastkin.matmul33(w0[:, 3], r0[:, 4]), w0[:, 3] @ r0[:, 4], rtol=0, atol=1e-14)
+    np.testing.assert_allclose(_fastkin.matmul33(w0[:, 3], r0[:, 4], True),
+                               np.swapaxes(w0[:, 3], -1, -2) @ r0[:, 4], rtol=0, atol=1e-14)
