@@ -20,7 +20,8 @@ anyway (the solver needs it) or when the data are large enough to pay for it.
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
+from . import _jit
+from ._jit import njit  # deferred numba.njit: numba is imported only where no AOT kernel is built
 
 __all__ = ["parse_rows", "format_rows"]
 
@@ -237,3 +238,6 @@ def format_rows(values: np.ndarray, precision: int) -> str | None:
             return None
         parts.append(buf[:n].tobytes().decode("ascii"))
     return "".join(parts)
+
+
+_jit.bind(globals())  # AOT-compiled kernels, where the extension is built

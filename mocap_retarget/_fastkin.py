@@ -10,7 +10,8 @@ arrays are large, so ``info`` and the error paths never pay for importing numba.
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
+from . import _jit
+from ._jit import njit  # deferred numba.njit: numba is imported only where no AOT kernel is built
 
 __all__ = ["matmul33", "matvec33", "forward_kinematics", "fk_positions", "compose_axes"]
 
@@ -161,3 +162,322 @@ def compose_axes(cos: np.ndarray, sin: np.ndarray, axes: np.ndarray) -> np.ndarr
     out = np.empty((c.shape[0], 3, 3))
     _compose(c, s, np.ascontiguousarray(axes, dtype=np.int64), out)
     return out.reshape(lead + (3, 3))
+
+
+@njit(cache=True, nogil=True)
+def _min_rot(a, b, q):
+    """Smallest rotation turning a onto b (both non-zero), into q; as kinematics.minimal_rotation."""
+    na = np.sqrt(a[0] * a[0] + a[1] * a[1] + a[2] * a[2])
+    nb = np.sqrt(b[0] * b[0] + b[1] * b[1] + b[2] * b[2])
+    ax, ay, az = a[0] / na, a[1] / na, a[2] / na
+    bx, by, bz = b[0] / nb, b[1] / nb, b[2] / nb
+    vx, vy, vz = ay * bz - az * by, az * bx - ax * bz, ax * by - ay * bx
+    c = ax * bx + ay * by + az * bz
+    if c < -1.0 + 1e-10:  # opposite: half turn about an axis perpendicular to a
+        if abs(ax) < 0.9:
+            kx, ky, kz = 0.0, az, -ay
+        else:
+            kx, ky, kz = -az, 0.0, ax
+        kn = np.sqrt(kx * kx + ky * ky + kz * kz)
+        kx, ky, kz = kx / kn, ky / kn, kz / kn
+        k = (kx, ky, kz)
+        for i in range(3):
+            for j in range(3):
+                q[i, j] = 2.0 * k[i] * k[j] - (1.0 if i == j else 0.0)
+        return
+    s = 1.0 / (1.0 + c)
+    # R = I + [v]x + [v]x^2 / (1 + c)
+    q[0, 0] = 1.0 - (vy * vy + vz * vz) * s
+    q[0, 1] = -vz + vx * vy * s
+    q[0, 2] = vy + vx * vz * s
+    q[1, 0] = vz + vx * vy * s
+    q[1, 1] = 1.0 - (vx * vx + vz * vz) * s
+    q[1, 2] = -vx + vy * vz * s
+    q[2, 0] = -vy + vx * vz * s
+    q[2, 1] = vx + vy * vz * s
+    q[2, 2] = 1.0 - (vx * vx + vy * vy) * s
+
+
+@njit(cache=True, nogil=True)
+def _sym_eig4(A, V):
+    """Cyclic Jacobi on the symmetric 4x4 ``A`` (in place: its diagonal becomes the eigenvalues),
+    eigenvectors into the columns of ``V``. Converges quadratically; no LAPACK."""
+    for i in range(4):
+        for j in range(4):
+            V[i, j] = 1.0 if i == j else 0.0
+    for _sweep in range(50):
+        off = 0.0
+        for p in range(3):
+            for r in range(p + 1, 4):
+                off += abs(A[p, r])
+        if off == 0.0:
+            return
+        for p in range(3):
+            for r in range(p + 1, 4):
+                apr = A[p, r]
+                if apr == 0.0:
+                    continue
+                app = A[p, p]
+                arr = A[r, r]
+                if abs(apr) <= 1e-18 * (abs(app) + abs(arr)):  # below rounding of the diagonal
+                    A[p, r] = 0.0
+                    A[r, p] = 0.0
+                    continue
+                theta = (arr - app) / (2.0 * apr)
+                t = 1.0 / (abs(theta) + np.sqrt(theta * theta + 1.0))
+                if theta < 0.0:
+                    t = -t
+                c = 1.0 / np.sqrt(t * t + 1.0)
+                s = t * c
+                for k in range(4):  # A <- A J
+                    akp = A[k, p]
+                    akr = A[k, r]
+                    A[k, p] = c * akp - s * akr
+                    A[k, r] = s * akp + c * akr
+                for k in range(4):  # A <- J^T A
+                    apk = A[p, k]
+                    ark = A[r, k]
+                    A[p, k] = c * apk - s * ark
+                    A[r, k] = s * apk + c * ark
+                A[p, r] = 0.0
+                A[r, p] = 0.0
+                for k in range(4):  # V <- V J
+                    vkp = V[k, p]
+                    vkr = V[k, r]
+                    V[k, p] = c * vkp - s * vkr
+                    V[k, r] = s * vkp + c * vkr
+
+
+@njit(cache=True, nogil=True)
+def _nearest_rotation(B, N, V, q):
+    """The rotation q maximising trace(q^T B) (``U diag(1, 1, det(U V^T)) V^T`` of the SVD of B),
+    by Horn's quaternion method: the eigenvector of the largest eigenvalue of a symmetric 4x4
+    matrix (Jacobi, :func:`_sym_eig4`), so that no LAPACK (hence no scipy) is needed."""
+    # S[x, y] = sum w a_x b_y = B[y, x]
+    sxx, sxy, sxz = B[0, 0], B[1, 0], B[2, 0]
+    syx, syy, syz = B[0, 1], B[1, 1], B[2, 1]
+    szx, szy, szz = B[0, 2], B[1, 2], B[2, 2]
+    N[0, 0] = sxx + syy + szz
+    N[0, 1] = syz - szy
+    N[0, 2] = szx - sxz
+    N[0, 3] = sxy - syx
+    N[1, 1] = sxx - syy - szz
+    N[1, 2] = sxy + syx
+    N[1, 3] = szx + sxz
+    N[2, 2] = -sxx + syy - szz
+    N[2, 3] = syz + szy
+    N[3, 3] = -sxx - syy + szz
+    for i in range(4):
+        for j in range(i):
+            N[i, j] = N[j, i]
+    _sym_eig4(N, V)
+    best = 0
+    for i in range(1, 4):
+        if N[i, i] > N[best, best]:
+            best = i
+    w, x, y, z = V[0, best], V[1, best], V[2, best], V[3, best]
+    nq = w * w + x * x + y * y + z * z
+    w, x, y, z = w / np.sqrt(nq), x / np.sqrt(nq), y / np.sqrt(nq), z / np.sqrt(nq)
+    q[0, 0] = 1.0 - 2.0 * (y * y + z * z)
+    q[0, 1] = 2.0 * (x * y - w * z)
+    q[0, 2] = 2.0 * (x * z + w * y)
+    q[1, 0] = 2.0 * (x * y + w * z)
+    q[1, 1] = 1.0 - 2.0 * (x * x + z * z)
+    q[1, 2] = 2.0 * (y * z - w * x)
+    q[2, 0] = 2.0 * (x * z - w * y)
+    q[2, 1] = 2.0 * (y * z + w * x)
+    q[2, 2] = 1.0 - 2.0 * (x * x + y * y)
+
+
+@njit(cache=True, nogil=True)
+def _fit(parents, trans, pos, ref, fit_mask, kid_ptr, kid_idx, kid_w, tiny, prior, f0, f1, out):
+    J = parents.shape[0]
+    world = np.empty((J, 3, 3))
+    w = np.empty((3, 3))
+    q = np.empty((3, 3))
+    tmp = np.empty((3, 3))
+    a = np.empty(3)
+    b = np.empty(3)
+    B = np.empty((3, 3))
+    N = np.empty((4, 4))
+    V = np.empty((4, 4))
+    for f in range(f0, f1):
+        for j in range(J):
+            p = parents[j]
+            if p < 0:
+                for r in range(3):
+                    for c in range(3):
+                        w[r, c] = ref[f, j, r, c]
+            else:
+                for r in range(3):
+                    for c in range(3):
+                        w[r, c] = (world[p, r, 0] * ref[f, j, 0, c] + world[p, r, 1] * ref[f, j, 1, c]
+                                   + world[p, r, 2] * ref[f, j, 2, c])
+            nk = kid_ptr[j + 1] - kid_ptr[j]
+            changed = False
+            if fit_mask[j] and nk > 0:
+                if nk == 1:
+                    k = kid_idx[kid_ptr[j]]
+                    for r in range(3):
+                        a[r] = w[r, 0] * trans[f, k, 0] + w[r, 1] * trans[f, k, 1] + w[r, 2] * trans[f, k, 2]
+                        b[r] = pos[f, k, r] - pos[f, j, r]
+                    if np.sqrt(b[0] * b[0] + b[1] * b[1] + b[2] * b[2]) > tiny:
+                        _min_rot(a, b, q)
+                        changed = True
+                else:
+                    tot = 0.0
+                    for r in range(3):
+                        for c in range(3):
+                            B[r, c] = 0.0
+                    for m in range(kid_ptr[j], kid_ptr[j + 1]):
+                        k = kid_idx[m]
+                        for r in range(3):
+                            a[r] = w[r, 0] * trans[f, k, 0] + w[r, 1] * trans[f, k, 1] + w[r, 2] * trans[f, k, 2]
+                            b[r] = pos[f, k, r] - pos[f, j, r]
+                        na = np.sqrt(a[0] * a[0] + a[1] * a[1] + a[2] * a[2])
+                        nb = np.sqrt(b[0] * b[0] + b[1] * b[1] + b[2] * b[2])
+                        if nb <= tiny:  # child on the joint: the bone keeps its direction
+                            for r in range(3):
+                                b[r] = a[r]
+                            nb = na
+                        for r in range(3):
+                            for c in range(3):
+                                B[r, c] += kid_w[m] * (b[r] / nb) * (a[c] / na)
+                        tot += kid_w[m]
+                    for r in range(3):
+                        B[r, r] += prior * tot
+                    _nearest_rotation(B, N, V, q)
+                    changed = True
+            if changed:
+                for r in range(3):
+                    for c in range(3):
+                        tmp[r, c] = q[r, 0] * w[0, c] + q[r, 1] * w[1, c] + q[r, 2] * w[2, c]
+                for r in range(3):
+                    for c in range(3):
+                        w[r, c] = tmp[r, c]
+            for r in range(3):
+                for c in range(3):
+                    world[j, r, c] = w[r, c]
+            if p < 0:
+                for r in range(3):
+                    for c in range(3):
+                        out[f, j, r, c] = w[r, c]
+            elif changed:
+                for r in range(3):
+                    for c in range(3):
+                        out[f, j, r, c] = (world[p, 0, r] * w[0, c] + world[p, 1, r] * w[1, c]
+                                           + world[p, 2, r] * w[2, c])
+            else:
+                for r in range(3):
+                    for c in range(3):
+                        out[f, j, r, c] = ref[f, j, r, c]
+
+
+def fit_rotations(parents, trans, positions, reference, fit_mask, kids, kid_weights, tiny, prior,
+                  n_jobs: int = 2) -> np.ndarray:
+    """Compiled :func:`mocap_retarget.kinematics.fit_rotations` (same algorithm and results to
+    rounding), frames split over ``n_jobs`` threads."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    F, J = positions.shape[:2]
+    ptr = np.zeros(J + 1, dtype=np.int64)
+    idx, wts = [], []
+    for j in range(J):
+        idx += list(kids[j])
+        wts += list(kid_weights[j])
+        ptr[j + 1] = len(idx)
+    idx = np.array(idx, dtype=np.int64)
+    wts = np.array(wts, dtype=np.float64)
+    out = np.empty((F, J, 3, 3))
+    args = (np.asarray(parents, dtype=np.int64), np.ascontiguousarray(trans), np.ascontiguousarray(positions),
+            np.ascontiguousarray(reference), np.asarray(fit_mask, dtype=np.bool_), ptr, idx, wts,
+            float(tiny), float(prior))
+    n_jobs = max(1, min(n_jobs, F // 512 or 1))
+    bounds = np.linspace(0, F, n_jobs + 1).astype(np.int64)
+    if n_jobs == 1:
+        _fit(*args, 0, F, out)
+    else:
+        with ThreadPoolExecutor(n_jobs) as ex:
+            list(ex.map(lambda i: _fit(*args, bounds[i], bounds[i + 1], out), range(n_jobs)))
+    return out
+
+
+@njit(cache=True, nogil=True)
+def _convolve(padded, k, f0, f1, out):
+    C = padded.shape[1]
+    K = k.shape[0]
+    for f in range(f0, f1):
+        for c in range(C):
+            out[f, c] = 0.0
+        for t in range(K):
+            w = k[t]
+            for c in range(C):
+                out[f, c] += w * padded[f + t, c]
+
+
+def convolve_frames(padded: np.ndarray, k: np.ndarray, n_frames: int, n_jobs: int = 2) -> np.ndarray:
+    """out[f] = sum_t k[t] padded[f + t] for f < n_frames; padded (F + K - 1, C), threads over frames.
+
+    The same sums, in the same order, as the numpy loop of ``retarget.gaussian_smooth``."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    padded = np.ascontiguousarray(padded)
+    out = np.empty((n_frames, padded.shape[1]))
+    n_jobs = max(1, min(n_jobs, n_frames // 2048 or 1))
+    bounds = np.linspace(0, n_frames, n_jobs + 1).astype(np.int64)
+    if n_jobs == 1:
+        _convolve(padded, k, 0, n_frames, out)
+    else:
+        with ThreadPoolExecutor(n_jobs) as ex:
+            list(ex.map(lambda i: _convolve(padded, k, bounds[i], bounds[i + 1], out), range(n_jobs)))
+    return out
+
+
+@njit(cache=True, nogil=True)
+def _to_euler(R, i, j, k, sign, near, use_near, out):
+    F = R.shape[0]
+    two_pi = 2.0 * np.pi
+    for f in range(F):
+        sb = sign * R[f, i, k]
+        if sb > 1.0:
+            sb = 1.0
+        elif sb < -1.0:
+            sb = -1.0
+        beta = np.arcsin(sb)
+        cb = np.sqrt(max(0.0, 1.0 - sb * sb))
+        regular = cb > 1e-9
+        if regular:
+            alpha = np.arctan2(-sign * R[f, j, k], R[f, k, k])
+            gamma = np.arctan2(-sign * R[f, i, j], R[f, i, i])
+        else:
+            alpha = np.arctan2(sign * R[f, k, j], R[f, j, j])
+            gamma = 0.0
+        s0, s1, s2 = alpha, beta, gamma
+        if use_near:
+            r0 = np.deg2rad(near[f, 0])
+            r1 = np.deg2rad(near[f, 1])
+            r2 = np.deg2rad(near[f, 2])
+            a0, a1, a2 = alpha + np.pi, np.pi - beta, gamma + np.pi
+            s0 = s0 + two_pi * np.round((r0 - s0) / two_pi)
+            s1 = s1 + two_pi * np.round((r1 - s1) / two_pi)
+            s2 = s2 + two_pi * np.round((r2 - s2) / two_pi)
+            a0 = a0 + two_pi * np.round((r0 - a0) / two_pi)
+            a1 = a1 + two_pi * np.round((r1 - a1) / two_pi)
+            a2 = a2 + two_pi * np.round((r2 - a2) / two_pi)
+            if regular and (abs(a0 - r0) + abs(a1 - r1) + abs(a2 - r2)) < (abs(s0 - r0) + abs(s1 - r1) + abs(s2 - r2)):
+                s0, s1, s2 = a0, a1, a2
+        out[f, 0] = np.rad2deg(s0)
+        out[f, 1] = np.rad2deg(s1)
+        out[f, 2] = np.rad2deg(s2)
+
+
+def matrix_to_euler(R: np.ndarray, i: int, j: int, k: int, sign: float, near: np.ndarray | None) -> np.ndarray:
+    """Compiled :func:`mocap_retarget.kinematics.matrix_to_euler` for R (F, 3, 3), near (F, 3)."""
+    F = R.shape[0]
+    out = np.empty((F, 3))
+    nr = np.zeros((1, 3)) if near is None else np.ascontiguousarray(near, dtype=np.float64)
+    _to_euler(np.ascontiguousarray(R), i, j, k, float(sign), nr, near is not None, out)
+    return out
+
+
+_jit.bind(globals())  # AOT-compiled kernels, where the extension is built

@@ -40,7 +40,6 @@ from __future__ import annotations
 
 import math
 import os
-import sys
 import tempfile
 from pathlib import Path
 
@@ -83,12 +82,15 @@ _PLAIN_BYTES = bytes(b for b in range(256) if not (b < 32 and chr(b) not in "\t\
 
 #: data size (bytes) from which the compiled parser/formatter pays for importing numba (about
 #: 0.3 s + 0.3 s to load the first compiled kernel); below it they are used only once numba is loaded
+#: or when the AOT-compiled kernels are built (:mod:`._jit`: they cost nothing to load)
 _COMPILED_MIN_BYTES = 16_000_000
 
 
 def _compiled(n_bytes: int):
     """The compiled motion parser/formatter module (:mod:`._fastio`), or None where numpy is cheaper."""
-    if "numba" not in sys.modules and n_bytes < _COMPILED_MIN_BYTES:
+    from . import _jit
+
+    if not _jit.ready() and n_bytes < _COMPILED_MIN_BYTES:
         return None
     try:
         from . import _fastio

@@ -99,7 +99,7 @@ def _solve_options(r: argparse.ArgumentParser) -> None:
                    help="distance-geometry method (default) or plain rotation copy")
     g.add_argument("--solver", choices=("spectral", "lbfgs"), default="spectral",
                    help="per-frame minimiser (spectral: the paper's non-monotone spectral gradient)")
-    g.add_argument("--tol", type=float, default=1e-6, help="relative gradient tolerance (default 1e-6)")
+    g.add_argument("--tol", type=float, default=1e-5, help="relative gradient tolerance (default 1e-5)")
     g.add_argument("--max-iter", type=int, default=2000, help="iteration cap per frame (default 2000)")
     g.add_argument("--start", choices=("warm", "source"), default="warm",
                    help="warm: previous solution moved by the source motion; source: each frame from the "

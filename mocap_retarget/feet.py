@@ -157,7 +157,8 @@ def two_bone_ik(hip: np.ndarray, knee: np.ndarray, ankle: np.ndarray, target: np
 
 def lock_feet(parents: np.ndarray, local_r: np.ndarray, trans: np.ndarray, legs: list[list[int]],
               bone_lengths: np.ndarray, corrections: np.ndarray, floor: float, up: np.ndarray,
-              feet: list[list[int]], lift: float = 1.0) -> np.ndarray:
+              feet: list[list[int]], lift: float = 1.0, world: np.ndarray | None = None,
+              positions: np.ndarray | None = None) -> np.ndarray:
     """Apply per-foot corrections (and the floor) to a leg's rotations by two-bone IK.
 
     Parameters
@@ -178,19 +179,25 @@ def lock_feet(parents: np.ndarray, local_r: np.ndarray, trans: np.ndarray, legs:
         Each leg's foot joints (ankle and below), in the same order as ``legs``.
     lift : float
         Fraction of the depth below the floor to lift (1: onto the floor).
+    world, positions : ndarray, shape (F, J, 3, 3) and (F, J, 3), optional
+        Forward kinematics of ``local_r`` and ``trans``, if already computed.
 
     Returns
     -------
     ndarray, shape (F, J, 3, 3)
+        ``local_r``, modified in place: the legs are disjoint subtrees, so one forward
+        kinematics serves them all.
     """
-    out = local_r.copy()
+    out = local_r
+    if world is None or positions is None:
+        world, positions = forward_kinematics(parents, out, trans)
+    pos = positions
     for k, chain in enumerate(legs):
         ends = [j for j in chain[1:] if bone_lengths[j] > 0]
         if len(ends) < 2:
             continue
         knee_j, ankle_j = ends[0], ends[1]
         r1, r2 = int(parents[knee_j]), int(parents[ankle_j])
-        world, pos = forward_kinematics(parents, out, trans)
         c = corrections[:, k].copy()
         # lift to the floor: the lowest foot joint after the horizontal correction
         h = (pos[:, feet[k]] @ up).min(axis=1)

@@ -8,20 +8,26 @@ component. Every function is batched over leading axes (frames first).
 
 from __future__ import annotations
 
-import sys
+import os
 
 import numpy as np
 
 _AXIS = {"X": 0, "Y": 1, "Z": 2}
 
 #: batch size (frames x joints) from which the compiled kernels (:mod:`._fastkin`) are used once
-#: numba is loaded; numba is never imported here just for them
+#: numba is loaded or the AOT-compiled kernels are built (:mod:`._jit`); numba is never imported
+#: here just for them
 _COMPILED_MIN_ITEMS = 256
 
 
 def _compiled(n_items: int):
-    """The compiled kernels (:mod:`._fastkin`), or None (numba not loaded, or a small batch)."""
-    if n_items < _COMPILED_MIN_ITEMS or "numba" not in sys.modules:
+    """The compiled kernels (:mod:`._fastkin`), or None (a small batch, or no AOT kernels and numba
+    not loaded)."""
+    if n_items < _COMPILED_MIN_ITEMS:
+        return None
+    from . import _jit
+
+    if not _jit.ready():
         return None
     try:
         from . import _fastkin
@@ -109,6 +115,9 @@ def matrix_to_euler(matrices: np.ndarray, order: str, near_deg: np.ndarray | Non
     R = np.asarray(matrices, dtype=np.float64)
     i, j, k = (_AXIS[a] for a in order)
     sign = 1.0 if (j - i) % 3 == 1 else -1.0
+    fast = _compiled(R.shape[0]) if R.ndim == 3 else None
+    if fast is not None:
+        return fast.matrix_to_euler(R, i, j, k, sign, None if near_deg is None else np.asarray(near_deg).reshape(-1, 3))
     sb = np.clip(sign * R[..., i, k], -1.0, 1.0)
     beta = np.arcsin(sb)
     cb = np.sqrt(np.maximum(0.0, 1.0 - sb * sb))
@@ -169,6 +178,20 @@ def fk_positions(parents: np.ndarray, local_rotations: np.ndarray, local_transla
     if fast is not None:
         return fast.fk_positions(parents, local_rotations, local_translations)
     return forward_kinematics(parents, local_rotations, local_translations)[1]
+
+
+def world_rotation(parents: np.ndarray, local_rotations: np.ndarray, joint: int) -> np.ndarray:
+    """World rotation of one joint, shape (F, 3, 3): the product of the local rotations from the
+    root down to ``joint`` (cheaper than full forward kinematics when few joints are needed)."""
+    path = []
+    j = int(joint)
+    while j >= 0:
+        path.append(j)
+        j = int(parents[j])
+    out = np.array(local_rotations[:, path[-1]], dtype=np.float64, copy=True)
+    for j in reversed(path[:-1]):
+        out = _matmul(out, local_rotations[:, j])
+    return out
 
 
 def minimal_rotation(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -269,6 +292,14 @@ def fit_rotations(parents: np.ndarray, offsets: np.ndarray, positions: np.ndarra
         if p >= 0:
             children[p].append(j)
     scale = max(float(np.abs(offsets).max()) if offsets.size else 1.0, 1e-12)
+    fast = _compiled(n_frames * n_joints)
+    if fast is not None:
+        kids = [[c for c in children[j] if np.linalg.norm(trans[:, c], axis=-1).min() > 1e-9 * scale]
+                for j in range(n_joints)]
+        weights = [list(np.linalg.norm(trans[0, k], axis=-1)) if k else [] for k in kids]
+        return fast.fit_rotations(parents, np.ascontiguousarray(np.broadcast_to(trans, (n_frames, n_joints, 3))),
+                                  positions, reference_local, fit_mask, kids, weights, 1e-9 * scale, 1e-10,
+                                  n_jobs=min(2, os.cpu_count() or 1))
     local = reference_local.copy()
     world = np.empty_like(reference_local)
     for j in range(n_joints):

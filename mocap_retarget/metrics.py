@@ -288,3 +288,51 @@ def contact_error(out_points: np.ndarray, src_points: np.ndarray, tau1: np.ndarr
         total += float(err.sum())
         n += int(cnt.sum())
     return per_frame, (total / n if n else 0.0), n
+
+
+def pair_metrics(out_points: np.ndarray, src_points: np.ndarray, ratio: np.ndarray, weights: np.ndarray,
+                 tau1: np.ndarray, tau2: np.ndarray, counts: np.ndarray) -> dict:
+    """Distance error, stress and contact error in one pass over the pairs (same values as
+    :func:`distance_error`, :func:`stress` and :func:`contact_error`).
+
+    Returns
+    -------
+    dict
+        ``distance_error``, ``stress``, ``contact_error`` (per frame, (F,)), ``clip_contact_error``
+        and ``contacts``.
+    """
+    F = out_points.shape[0]
+    n = ratio.shape[0]
+    iu = np.triu_indices(n, 1)
+    w_all = weights[iu]
+    is_dist = w_all > 0
+    is_cont = (counts[iu] >= CONTACT_BONES + 1) & (tau1[iu] > 0) & (tau2[iu] > 0)
+    use = is_dist | is_cont
+    a, b = iu[0][use], iu[1][use]
+    w, r = w_all[use], ratio[iu][use]
+    dmask, cmask = is_dist[use], is_cont[use]
+    t1 = np.where(cmask, tau1[iu][use], 1.0)
+    t2 = np.where(cmask, tau2[iu][use], 1.0)
+    out = {"distance_error": np.zeros(F), "stress": np.zeros(F), "contact_error": np.zeros(F)}
+    total, n_contacts = 0.0, 0
+    for s in range(0, F, CHUNK):
+        o = out_points[s:s + CHUNK]
+        x = src_points[s:s + CHUNK]
+        do = np.sqrt(((o[:, a] - o[:, b]) ** 2).sum(axis=-1))
+        ds = np.sqrt(((x[:, a] - x[:, b]) ** 2).sum(axis=-1))
+        delta = r * ds
+        res2 = (w * dmask) * (do - delta) ** 2
+        num = res2.sum(axis=1)
+        den = ((w * dmask) * delta ** 2).sum(axis=1)
+        out["stress"][s:s + CHUNK] = 0.5 * num
+        out["distance_error"][s:s + CHUNK] = np.sqrt(np.divide(num, den, out=np.zeros_like(num), where=den > 0))
+        Ds = ds / t1
+        touch = cmask & (Ds < CONTACT_D)
+        err = np.abs(do / t2 - Ds) * touch
+        cnt = touch.sum(axis=1)
+        out["contact_error"][s:s + CHUNK] = np.divide(err.sum(axis=1), cnt, out=np.zeros(cnt.size), where=cnt > 0)
+        total += float(err.sum())
+        n_contacts += int(cnt.sum())
+    out["clip_contact_error"] = total / n_contacts if n_contacts else 0.0
+    out["contacts"] = n_contacts
+    return out

@@ -29,7 +29,7 @@ def _progress_bar(total: int, quiet: bool, desc: str):
 def run_retarget(source_path: str, output_path: str, *, scales: dict[str, str] | None = None,
                  bone_scales: dict[str, str] | None = None, target_path: str | None = None,
                  mode: str = "rotations", method: str = "distance", solver: str = "spectral",
-                 tol: float = 1e-6, max_iter: int = 2000, start: str = "warm", n_jobs: int | None = None,
+                 tol: float = 1e-5, max_iter: int = 2000, start: str = "warm", n_jobs: int | None = None,
                  up: str | None = None, report_path: str | None = None, plot_path: str | None = None,
                  quiet: bool = True, command: list[str] | None = None, precision: int = 6,
                  extra_options: dict[str, Any] | None = None) -> dict[str, Any]:

@@ -10,7 +10,7 @@ from typing import Any
 import numpy as np
 
 from . import __version__
-from .metrics import bone_error, distance_error, summarize
+from .metrics import bone_error, pair_metrics, summarize
 from .motion import Motion
 
 PER_FRAME_KEYS = ("stress", "bone_error", "distance_error", "iterations", "foot_skating",
@@ -36,7 +36,6 @@ def evaluate(source: Motion, output: Motion, result) -> dict[str, np.ndarray]:
         ``bone_error``, ``distance_error``, ``stress``, ``iterations``, ``converged``.
     """
     from . import distances
-    from .metrics import stress as stress_of
 
     info = result.analysis
     target = result.target
@@ -50,21 +49,24 @@ def evaluate(source: Motion, output: Motion, result) -> dict[str, np.ndarray]:
     out_pos = output.positions()
     src_pos = source.positions()
     tgt_len = np.where(info.bones, np.linalg.norm(target.offsets, axis=1), 0.0)
+    pairs = pair_metrics(pm.to_points(out_pos), pm.to_points(src_pos), problem.ratio, problem.pi,
+                         problem.tau1, problem.tau2, problem.counts)
     metrics = {
         "bone_error": bone_error(out_pos, source.skeleton.parents, tgt_len, info.bones),
-        "distance_error": distance_error(pm.to_points(out_pos), pm.to_points(src_pos), problem.ratio, problem.pi),
+        "distance_error": pairs["distance_error"],
         "iterations": np.asarray(result.iterations, dtype=np.int64),
         "converged": np.asarray(result.converged, dtype=bool),
     }
     if result.problem is None:  # rotation copy: no solve, report the stress of the output
-        metrics["stress"] = stress_of(pm.to_points(out_pos), pm.to_points(src_pos), problem.ratio, problem.pi)
+        metrics["stress"] = pairs["stress"]
     else:
         metrics["stress"] = np.asarray(result.stress, dtype=np.float64)
-    metrics.update(motion_quality(source, src_pos, out_pos, result, problem))
+    metrics.update(motion_quality(source, src_pos, out_pos, result, problem, pairs))
     return metrics
 
 
-def motion_quality(source: Motion, src_pos: np.ndarray, out_pos: np.ndarray, result, problem) -> dict:
+def motion_quality(source: Motion, src_pos: np.ndarray, out_pos: np.ndarray, result, problem,
+                   pairs: dict | None = None) -> dict:
     """Foot skating, jitter, floor penetration and contact error (see :mod:`.metrics`).
 
     Per-frame arrays under their names, clip values under ``clip_<name>``.
@@ -86,9 +88,13 @@ def motion_quality(source: Motion, src_pos: np.ndarray, out_pos: np.ndarray, res
     out["jitter"], out["clip_jitter"] = mt.jitter(out_pos, leg_tgt, source.frame_time)
     out["floor_penetration"], out["clip_floor_penetration"] = mt.floor_penetration(
         out_pos, feet, up, result.leg_ratio * floor_src, leg_tgt)
-    pm = problem.points
-    out["contact_error"], out["clip_contact_error"], out["contacts"] = mt.contact_error(
-        pm.to_points(out_pos), pm.to_points(src_pos), problem.tau1, problem.tau2, problem.counts)
+    if pairs is None:
+        pm = problem.points
+        out["contact_error"], out["clip_contact_error"], out["contacts"] = mt.contact_error(
+            pm.to_points(out_pos), pm.to_points(src_pos), problem.tau1, problem.tau2, problem.counts)
+    else:
+        out["contact_error"], out["clip_contact_error"], out["contacts"] = (
+            pairs["contact_error"], pairs["clip_contact_error"], pairs["contacts"])
     out["planted_fraction"] = float(plant.mean()) if plant.size else 0.0
     return out
 

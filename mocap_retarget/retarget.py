@@ -19,6 +19,7 @@ offsets, root translation scaled by the leg ratio): the baseline the method is m
 from __future__ import annotations
 
 import math
+import os
 import time
 from dataclasses import dataclass, field
 from typing import Callable
@@ -26,7 +27,8 @@ from typing import Callable
 import numpy as np
 
 from .errors import SkeletonMismatchError, TargetError
-from .kinematics import euler_to_matrix, fit_rotations, fk_positions, forward_kinematics, matrix_to_euler
+from .kinematics import (euler_to_matrix, fit_rotations, fk_positions, forward_kinematics, matrix_to_euler,
+                         world_rotation)
 from .motion import Motion
 from .skeleton import GROUP_NAMES, POSITION_CHANNELS, BodyParts, Skeleton, find_body_parts, leg_length
 
@@ -84,7 +86,7 @@ class RetargetOptions:
     mode: str = "rotations"
     method: str = "distance"
     solver: str = "spectral"
-    tol: float = 1e-6
+    tol: float = 1e-5
     max_iter: int = 2000
     start: str = "warm"
     n_jobs: int | None = None
@@ -288,7 +290,7 @@ def _kabsch_about(points: np.ndarray, reference: np.ndarray, centre: int) -> np.
 
 
 def _channel_values(motion: Motion, out_sk: Skeleton, local_r: np.ndarray, trans: np.ndarray,
-                    mode: str) -> tuple[Skeleton, np.ndarray]:
+                    mode: str, need_written: bool = True) -> tuple[Skeleton, np.ndarray, np.ndarray | None]:
     """Channel values of the output, from local rotations (F, J, 3, 3) and translations (F, J, 3).
 
     In ``rotations`` mode the source layout is kept: root and moving links get ``trans``,
@@ -304,7 +306,7 @@ def _channel_values(motion: Motion, out_sk: Skeleton, local_r: np.ndarray, trans
             channels.append(POSITION_CHANNELS + rot)
         out_sk = out_sk.with_channels(channels)
     values = np.zeros((F, out_sk.n_channels))
-    written_r = np.empty_like(local_r)
+    written_r = np.empty_like(local_r) if need_written else None
     for j in range(src.n_joints):
         order = src.rotation_order(j)
         cols = out_sk.channel_columns(j)
@@ -312,8 +314,9 @@ def _channel_values(motion: Motion, out_sk: Skeleton, local_r: np.ndarray, trans
             ang = _angles(local_r[:, j], order, motion.rotation_angles(j))
             for k, a in enumerate(order):
                 values[:, cols[a + "rotation"]] = ang[:, k]
-            written_r[:, j] = euler_to_matrix(ang, order)
-        else:
+            if need_written:
+                written_r[:, j] = euler_to_matrix(ang, order)
+        elif need_written:
             written_r[:, j] = np.eye(3)
     if mode == "positions":
         # translations from the rotations as written, so FK of the file gives the positions
@@ -435,11 +438,13 @@ def retarget(motion: Motion, target: Skeleton, mode: str = "rotations",
     ratio = _leg_ratio(motion, info, target)
 
     # rotation copy on the target skeleton: the reference for placement and orientation
-    copy_t = src_t_local.copy()
+    copy_t = src_t_local
+    del src_t_local
     static = info.bones
     copy_t[:, static] = target.offsets[static]
     copy_t[:, info.moving] *= ratio
     copy_pos = fk_positions(sk.parents, src_r_local, copy_t)
+    del copy_t
 
     t1 = time.perf_counter()
     src_pts = np.ascontiguousarray(pm.to_points(src_pos))
@@ -467,13 +472,18 @@ def retarget(motion: Motion, target: Skeleton, mode: str = "rotations",
 
     t2 = time.perf_counter()
     pts = sol.X
-    ref_pts = pm.to_points(copy_pos)
+    ref_pts = copy_pts
+    del copy_pos, kw, src_pts
+    if opts.anchor > 0:
+        del anchor_pts, mu
     # the main body: the tree (component) with the most points; others follow rotation copy
     comp = _components(pm.point_parents)
     main = np.bincount(comp).argmax() if comp.size else 0
     in_main = comp == main
     centre_point = int(np.flatnonzero(in_main)[0])
-    body = _kabsch_about(pts[:, in_main], ref_pts[:, in_main], int(np.flatnonzero(np.flatnonzero(in_main) == centre_point)[0]))
+    body = pts[:, in_main]
+    if opts.anchor <= 0:  # unanchored solutions drift in orientation: turn them back onto the source's
+        body = _kabsch_about(body, ref_pts[:, in_main], 0)
     pts = ref_pts.copy()
     pts[:, in_main] = body + (ref_pts[:, centre_point:centre_point + 1] - body[:, :1])
     if opts.smooth > 0 and F > 2:
@@ -488,14 +498,13 @@ def retarget(motion: Motion, target: Skeleton, mode: str = "rotations",
     fit_mask = np.ones(J, dtype=bool)
     local_r = fit_rotations(sk.parents, target.offsets, solved, src_r_local,
                             translations=_moving_translations(sk, solved, src_r_local, trans, info, target))
-    world_r, _ = forward_kinematics(sk.parents, local_r, trans)
-    for j in np.flatnonzero(info.moving):
+    del src_r_local  # (F, J, 3, 3): the largest arrays are freed as soon as they are used
+    moving_links = [j for j in np.flatnonzero(info.moving) if sk.parents[j] >= 0]
+    for j in np.flatnonzero(info.moving & (sk.parents < 0)):
+        trans[:, j] = solved[:, j]
+    for j in moving_links:  # translation in the parent's frame, from the parent's world rotation
         p = sk.parents[j]
-        if p < 0:
-            trans[:, j] = solved[:, j]
-        else:
-            trans[:, j] = np.einsum("fba,fb->fa", world_r[:, p], solved[:, j] - solved[:, p])
-    del world_r  # (F, J, 3, 3): free it before the next stages
+        trans[:, j] = np.einsum("fba,fb->fa", world_rotation(sk.parents, local_r, p), solved[:, j] - solved[:, p])
     if foot_strength > 0 and info.parts.leg_chains and F > 1:
         local_r, shift = _lock_feet(motion, info, target, src_pos, local_r, trans, ratio, opts.foot_blend,
                                     foot_strength, opts.root_smooth)
@@ -503,7 +512,9 @@ def retarget(motion: Motion, target: Skeleton, mode: str = "rotations",
         solved = solved.copy()
         solved[:, sk.subtree(body)] += shift[:, None, :]
     out_sk = target
-    out_sk, values, written_r = _channel_values(motion, out_sk, local_r, trans, opts.mode)
+    need_written = opts.mode == "positions" or bool(moving_links)
+    out_sk, values, written_r = _channel_values(motion, out_sk, local_r, trans, opts.mode, need_written)
+    del local_r
     if opts.mode == "positions":
         w_r, _ = forward_kinematics(sk.parents, written_r, trans)
         for j in range(J):
@@ -512,13 +523,12 @@ def retarget(motion: Motion, target: Skeleton, mode: str = "rotations",
             cols = out_sk.channel_columns(j)
             for axis, name in enumerate(POSITION_CHANNELS):
                 values[:, cols[name]] = t[:, axis]
-    else:
+    elif moving_links:
         # moving links were fitted with the rotations as computed; refresh with those written
-        w_r, _ = forward_kinematics(sk.parents, written_r, trans)
-        for j in np.flatnonzero(info.moving):
+        for j in moving_links:
             p = sk.parents[j]
             if p >= 0:
-                t = np.einsum("fba,fb->fa", w_r[:, p], solved[:, j] - solved[:, p])
+                t = np.einsum("fba,fb->fa", world_rotation(sk.parents, written_r, p), solved[:, j] - solved[:, p])
                 cols = out_sk.channel_columns(j)
                 for axis, name in enumerate(POSITION_CHANNELS):
                     if name in cols:
@@ -608,7 +618,7 @@ def _lock_feet(motion: Motion, info: SourceAnalysis, target: Skeleton, src_pos: 
     corr = strength * ft.lock_corrections(pos, mask, lowest, up, blend / motion.frame_time)
     lengths = np.where(info.bones, np.linalg.norm(target.offsets, axis=1), 0.0)
     return ft.lock_feet(sk.parents, local_r, trans, info.parts.leg_chains, lengths, corr,
-                        ratio * floor_src, up, foot, lift=strength), shift
+                        ratio * floor_src, up, foot, lift=strength, world=world, positions=pos), shift
 
 
 def _moving_translations(sk: Skeleton, solved: np.ndarray, ref_local: np.ndarray, trans: np.ndarray,
@@ -617,12 +627,10 @@ def _moving_translations(sk: Skeleton, solved: np.ndarray, ref_local: np.ndarray
     if not info.moving[1:].any():
         return trans
     out = trans.copy()
-    _, _ = None, None
-    world_ref, _ = forward_kinematics(sk.parents, ref_local, trans)
     for j in np.flatnonzero(info.moving):
         p = sk.parents[j]
         if p >= 0:
-            out[:, j] = np.einsum("fba,fb->fa", world_ref[:, p], solved[:, j] - solved[:, p])
+            out[:, j] = np.einsum("fba,fb->fa", world_rotation(sk.parents, ref_local, p), solved[:, j] - solved[:, p])
     return out
 
 
@@ -645,6 +653,13 @@ def gaussian_smooth(x: np.ndarray, sigma: float) -> np.ndarray:
     k = np.exp(-0.5 * (np.arange(-radius, radius + 1) / sigma) ** 2)
     k /= k.sum()
     padded = np.concatenate([x[radius:0:-1], x, x[-2:-radius - 2:-1]], axis=0)
+    from . import _jit
+
+    if _jit.ready() and F * k.size > 1_000_000:  # long clips: compiled, both cores
+        from ._fastkin import convolve_frames
+
+        flat = padded.reshape(padded.shape[0], -1)
+        return convolve_frames(flat, k, F, n_jobs=min(2, os.cpu_count() or 1)).reshape(x.shape)
     out = np.zeros_like(x)
     for i, w in enumerate(k):
         out += w * padded[i:i + F]

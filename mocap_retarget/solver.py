@@ -38,7 +38,8 @@ from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 import numpy as np
-from numba import njit
+from . import _jit
+from ._jit import njit  # deferred numba.njit: numba is imported only where no AOT kernel is built
 
 __all__ = [
     "SolveResult",
@@ -522,6 +523,9 @@ def _solve_range(src, pu, pv, w, rp, dlf, use_dlf, start, has_start, mode, blend
         conv[o] = ok
         fell[o] = fb
         grel[o] = gr
+
+
+_jit.bind(globals())  # the AOT-compiled _solve_range, where the extension is built
 
 
 # ----------------------------------------------------------------------------
