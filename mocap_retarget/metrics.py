@@ -72,42 +72,12 @@ def distance_error(out_points: np.ndarray, src_points: np.ndarray, ratio: np.nda
     ndarray, shape (F,)
         sqrt(sum pi (d - delta)^2 / sum pi delta^2); 0 where sum pi delta^2 is 0.
     """
-    F = out_points.shape[0]
-    out = np.zeros(F)
-    iu = np.triu_indices(ratio.shape[0], 1)
-    w = weights[iu]
-    keep = w > 0
-    if not keep.any():
-        return out
-    a, b = iu[0][keep], iu[1][keep]
-    w, r = w[keep], ratio[iu][keep]
-    for s in range(0, F, CHUNK):
-        o = out_points[s:s + CHUNK]
-        x = src_points[s:s + CHUNK]
-        d = np.linalg.norm(o[:, a] - o[:, b], axis=-1)
-        delta = r * np.linalg.norm(x[:, a] - x[:, b], axis=-1)
-        num = (w * (d - delta) ** 2).sum(axis=1)
-        den = (w * delta ** 2).sum(axis=1)
-        out[s:s + CHUNK] = np.sqrt(np.divide(num, den, out=np.zeros_like(num), where=den > 0))
-    return out
+    return pair_metrics(out_points, src_points, ratio, weights)["distance_error"]
 
 
 def stress(out_points: np.ndarray, src_points: np.ndarray, ratio: np.ndarray, weights: np.ndarray) -> np.ndarray:
     """The weighted stress 1/2 sum_{u<v} pi (d - delta)^2 of each output frame, shape (F,)."""
-    F = out_points.shape[0]
-    out = np.zeros(F)
-    iu = np.triu_indices(ratio.shape[0], 1)
-    w = weights[iu]
-    keep = w > 0
-    a, b = iu[0][keep], iu[1][keep]
-    w, r = w[keep], ratio[iu][keep]
-    for s in range(0, F, CHUNK):
-        o = out_points[s:s + CHUNK]
-        x = src_points[s:s + CHUNK]
-        d = np.linalg.norm(o[:, a] - o[:, b], axis=-1)
-        delta = r * np.linalg.norm(x[:, a] - x[:, b], axis=-1)
-        out[s:s + CHUNK] = 0.5 * (w * (d - delta) ** 2).sum(axis=1)
-    return out
+    return pair_metrics(out_points, src_points, ratio, weights)["stress"]
 
 
 def summarize(values: np.ndarray) -> dict[str, float]:
@@ -269,31 +239,17 @@ def contact_error(out_points: np.ndarray, src_points: np.ndarray, tau1: np.ndarr
     n_contacts : int
         Number of (frame, pair) contacts.
     """
-    F = out_points.shape[0]
-    per_frame = np.zeros(F)
-    iu = np.triu_indices(tau1.shape[0], 1)
-    keep = (counts[iu] >= CONTACT_BONES + 1) & (tau1[iu] > 0) & (tau2[iu] > 0)
-    if F == 0 or not keep.any():
-        return per_frame, 0.0, 0
-    a, b = iu[0][keep], iu[1][keep]
-    t1, t2 = tau1[a, b], tau2[a, b]
-    total, n = 0.0, 0
-    for s in range(0, F, CHUNK):
-        ds = np.linalg.norm(src_points[s:s + CHUNK, a] - src_points[s:s + CHUNK, b], axis=-1) / t1
-        do = np.linalg.norm(out_points[s:s + CHUNK, a] - out_points[s:s + CHUNK, b], axis=-1) / t2
-        touch = ds < CONTACT_D
-        err = np.abs(do - ds) * touch
-        cnt = touch.sum(axis=1)
-        per_frame[s:s + CHUNK] = np.divide(err.sum(axis=1), cnt, out=np.zeros(cnt.size), where=cnt > 0)
-        total += float(err.sum())
-        n += int(cnt.sum())
-    return per_frame, (total / n if n else 0.0), n
+    zero = np.zeros_like(tau1)
+    m = pair_metrics(out_points, src_points, zero, zero, tau1, tau2, counts)
+    return m["contact_error"], m["clip_contact_error"], m["contacts"]
 
 
 def pair_metrics(out_points: np.ndarray, src_points: np.ndarray, ratio: np.ndarray, weights: np.ndarray,
-                 tau1: np.ndarray, tau2: np.ndarray, counts: np.ndarray) -> dict:
-    """Distance error, stress and contact error in one pass over the pairs (same values as
-    :func:`distance_error`, :func:`stress` and :func:`contact_error`).
+                 tau1: np.ndarray | None = None, tau2: np.ndarray | None = None,
+                 counts: np.ndarray | None = None) -> dict:
+    """Distance error, stress and contact error in one pass over the pairs (what
+    :func:`distance_error`, :func:`stress` and :func:`contact_error` return); contacts need
+    ``tau1``, ``tau2`` and ``counts``.
 
     Returns
     -------
@@ -306,7 +262,11 @@ def pair_metrics(out_points: np.ndarray, src_points: np.ndarray, ratio: np.ndarr
     iu = np.triu_indices(n, 1)
     w_all = weights[iu]
     is_dist = w_all > 0
-    is_cont = (counts[iu] >= CONTACT_BONES + 1) & (tau1[iu] > 0) & (tau2[iu] > 0)
+    if counts is None:
+        is_cont = np.zeros_like(is_dist)
+        tau1 = tau2 = np.ones_like(ratio)
+    else:
+        is_cont = (counts[iu] >= CONTACT_BONES + 1) & (tau1[iu] > 0) & (tau2[iu] > 0)
     use = is_dist | is_cont
     a, b = iu[0][use], iu[1][use]
     w, r = w_all[use], ratio[iu][use]
