@@ -106,16 +106,25 @@ class Motion:
         moving = sk.parents < 0
         if self.n_frames == 0:
             return moving
-        t = self.local_translations()
         scale = max(float(np.abs(sk.offsets).max()), 1e-12)
-        spread = (t.max(axis=0) - t.min(axis=0)).max(axis=-1)
-        varying = spread > rtol * max(scale, 1.0)
+        # only joints with position channels can vary: look at those alone (cheap on long clips)
+        with_pos = [j for j in range(sk.n_joints) if sk.has_position_channels(j)]
+        varying = np.zeros(sk.n_joints, dtype=bool)
+        stretchy = np.zeros(sk.n_joints, dtype=bool)
+        if with_pos:
+            t = np.broadcast_to(sk.offsets[with_pos], (self.n_frames, len(with_pos), 3)).copy()
+            for k, j in enumerate(with_pos):
+                for name, col in sk.channel_columns(j).items():
+                    if name in _POS_AXIS:
+                        t[:, k, _POS_AXIS[name]] = self.values[:, col]
+            spread = (t.max(axis=0) - t.min(axis=0)).max(axis=-1)
+            varying[with_pos] = spread > rtol * max(scale, 1.0)
+            length = np.linalg.norm(t, axis=-1)
+            stretchy[with_pos] = np.ptp(length, axis=0) > 0.25 * np.maximum(length.mean(axis=0), 1e-12)
         # A varying translation is a free link where it carries the body: below a root (and
         # links) that stay still, as Bandai's Hips. Below a joint that moves, a varying link of
         # nearly constant length is a bone whose length the file does not keep exactly (our
         # own positions-mode output, fed back as a source); one that stretches freely is not.
-        length = np.linalg.norm(t, axis=-1)
-        stretchy = np.ptp(length, axis=0) > 0.25 * np.maximum(length.mean(axis=0), 1e-12)
         for j in range(sk.n_joints):
             p = sk.parents[j]
             if p >= 0 and varying[j] and (not varying[sk.path_to_root(p)].any() or stretchy[j]):
@@ -129,7 +138,7 @@ class Motion:
         """
         if self.n_frames == 0:
             return self.skeleton.offsets.copy()
-        return self.local_translations()[0]
+        return Motion(self.skeleton, self.values[:1], self.frame_time).local_translations()[0]
 
     def copy(self) -> "Motion":
         return Motion(self.skeleton, self.values.copy(), self.frame_time)
