@@ -508,7 +508,6 @@ class LocalRunner:
         return ctx
 
     def results(self, jobs: list[Job]) -> Iterator[dict]:
-        import multiprocessing as mp
         from concurrent.futures import ProcessPoolExecutor, as_completed
         from concurrent.futures.process import BrokenProcessPool
 

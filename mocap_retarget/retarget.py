@@ -495,7 +495,6 @@ def retarget(motion: Motion, target: Skeleton, mode: str = "rotations",
     t3 = time.perf_counter()
     # local translations: target offsets on bones; moving links and roots follow the solution
     trans = np.broadcast_to(target.offsets, (F, J, 3)).copy()
-    fit_mask = np.ones(J, dtype=bool)
     local_r = fit_rotations(sk.parents, target.offsets, solved, src_r_local,
                             translations=_moving_translations(sk, solved, src_r_local, trans, info, target))
     del src_r_local  # (F, J, 3, 3): the largest arrays are freed as soon as they are used
