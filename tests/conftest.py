@@ -31,3 +31,24 @@ def shared_file(request) -> Path:
     if request.param == "<none>":
         pytest.skip(f"no shared BVH files in {SHARED_BVH} (set MOCAP_SHARED_BVH)")
     return SHARED_BVH / request.param
+
+
+def bvhio_positions(path, frames=None):
+    """The oracle: bvhio's world positions of every joint (``readAsHierarchy`` + ``loadPose``).
+
+    Returns the joint names in bvhio's layout order and positions (len(frames), J, 3); every
+    frame of the file when ``frames`` is None.
+    """
+    import numpy as np
+
+    bvhio = pytest.importorskip("bvhio")
+    root = bvhio.readAsHierarchy(str(path))
+    layout = root.layout()
+    names = [j.Name for j, _, _ in layout]
+    if frames is None:
+        frames = range(len(layout[0][0].Keyframes))
+    out = np.empty((len(frames), len(layout), 3))
+    for i, f in enumerate(frames):
+        root.loadPose(int(f))
+        out[i] = [tuple(j.PositionWorld) for j, _, _ in layout]
+    return names, out

@@ -19,6 +19,7 @@ import pytest
 if str(Path(__file__).resolve().parent) not in sys.path:  # e.g. --import-mode=importlib
     sys.path.insert(0, str(Path(__file__).resolve().parent))
 from blender_support import BlenderError, blender, blender_dump, blender_positions, requires_blender  # noqa: E402
+from conftest import bvhio_positions  # noqa: E402
 
 bvhio = pytest.importorskip("bvhio")
 
@@ -61,17 +62,6 @@ def truncated_copy(src: Path, dst_dir: Path, n: int) -> Path:
     return dst
 
 
-def bvhio_positions(path: Path) -> tuple[list[str], np.ndarray]:
-    """World positions of every joint per frame, with bvhio (the oracle)."""
-    root = bvhio.readAsHierarchy(str(path))
-    layout = root.layout()
-    names = [j.Name for j, _idx, _depth in layout]
-    frames = len(layout[0][0].Keyframes)
-    out = np.empty((frames, len(layout), 3))
-    for f in range(frames):
-        root.loadPose(f)
-        out[f] = [tuple(j.PositionWorld) for j, _idx, _depth in layout]
-    return names, out
 
 
 def rest_height(path: Path) -> float:

@@ -5,22 +5,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from conftest import shared
+from conftest import bvhio_positions, shared
 from mocap_retarget.bvh import format_bvh, parse_bvh, read_bvh, write_bvh
 from mocap_retarget.errors import BVHError
 
 bvhio = pytest.importorskip("bvhio")
-
-
-def _bvhio_positions(path, frames):
-    root = bvhio.readAsHierarchy(str(path))
-    layout = root.layout()
-    names = [j.Name for j, _, _ in layout]
-    out = []
-    for f in frames:
-        root.loadPose(int(f))
-        out.append([[j.PositionWorld.x, j.PositionWorld.y, j.PositionWorld.z] for j, _, _ in layout])
-    return names, np.array(out, dtype=np.float64)
 
 
 def test_fk_matches_bvhio(shared_file):
@@ -29,7 +18,7 @@ def test_fk_matches_bvhio(shared_file):
         pytest.skip("no frames")
     F = motion.n_frames
     frames = np.unique(np.linspace(0, F - 1, min(F, 12)).astype(int))
-    names, expected = _bvhio_positions(shared_file, frames)
+    names, expected = bvhio_positions(shared_file, frames)
     pos = motion.positions()[frames][:, [motion.skeleton.index(n) for n in names]]
     scale = np.abs(expected).max()
     rel = np.abs(pos - expected).max() / scale

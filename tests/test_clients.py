@@ -25,7 +25,7 @@ import numpy as np
 import pytest
 
 from blender_support import blender, blender_positions, requires_blender
-from conftest import SHARED_BVH, TESTS
+from conftest import SHARED_BVH, TESTS, bvhio_positions
 from mocap_retarget.bvh import read_bvh
 from mocap_retarget.pipeline import run_retarget
 
@@ -139,15 +139,7 @@ def test_blender_imports_every_output(name, outputs, blender_imports):
 
 @pytest.mark.parametrize("name", list(RUNS))
 def test_bvhio_reads_every_output(name, outputs):
-    bvhio = pytest.importorskip("bvhio")
-    root = bvhio.readAsHierarchy(str(outputs[name]))
-    layout = root.layout()
-    names = [j.Name for j, _, _ in layout]
-    frames = len(layout[0][0].Keyframes)
-    heads = np.empty((frames, len(layout), 3))
-    for f in range(frames):
-        root.loadPose(f)
-        heads[f] = [tuple(j.PositionWorld) for j, _, _ in layout]
+    names, heads = bvhio_positions(outputs[name])
     _compare("bvhio", name, names, heads, outputs[name], ORACLE_REL_TOL)
 
 
