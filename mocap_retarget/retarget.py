@@ -481,11 +481,11 @@ def retarget(motion: Motion, target: Skeleton, mode: str = "rotations",
     main = np.bincount(comp).argmax() if comp.size else 0
     in_main = comp == main
     centre_point = int(np.flatnonzero(in_main)[0])
-    body = pts[:, in_main]
+    main_pts = pts[:, in_main]
     if opts.anchor <= 0:  # unanchored solutions drift in orientation: turn them back onto the source's
-        body = _kabsch_about(body, ref_pts[:, in_main], 0)
+        main_pts = _kabsch_about(main_pts, ref_pts[:, in_main], 0)
     pts = ref_pts.copy()
-    pts[:, in_main] = body + (ref_pts[:, centre_point:centre_point + 1] - body[:, :1])
+    pts[:, in_main] = main_pts + (ref_pts[:, centre_point:centre_point + 1] - main_pts[:, :1])
     if opts.smooth > 0 and F > 2:
         # the method's correction of rotation copy varies slowly: low-pass it in time
         pts = ref_pts + gaussian_smooth(pts - ref_pts, opts.smooth / motion.frame_time)
@@ -507,7 +507,7 @@ def retarget(motion: Motion, target: Skeleton, mode: str = "rotations",
     if foot_strength > 0 and info.parts.leg_chains and F > 1:
         local_r, shift = _lock_feet(motion, info, target, src_pos, local_r, trans, ratio, opts.foot_blend,
                                     foot_strength, opts.root_smooth)
-        body = int(np.flatnonzero(info.moving)[-1]) if info.moving.any() else 0
+        body = _body_joint(info)
         solved = solved.copy()
         solved[:, sk.subtree(body)] += shift[:, None, :]
     out_sk = target
@@ -591,6 +591,11 @@ def _planted_anchors(motion: Motion, info: SourceAnalysis, src_pos: np.ndarray, 
     return np.ascontiguousarray(pm.to_points(anchors)), mu
 
 
+def _body_joint(info: SourceAnalysis) -> int:
+    """The joint whose translation carries the body: the last root or moving link (Bandai's Hips)."""
+    return int(np.flatnonzero(info.moving)[-1]) if info.moving.any() else 0
+
+
 def _lock_feet(motion: Motion, info: SourceAnalysis, target: Skeleton, src_pos: np.ndarray,
                local_r: np.ndarray, trans: np.ndarray, ratio: float, blend: float,
                strength: float = 1.0, root_smooth: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
@@ -609,7 +614,7 @@ def _lock_feet(motion: Motion, info: SourceAnalysis, target: Skeleton, src_pos: 
     shift = strength * ft.root_shift(pos, mask, lowest, up, blend / motion.frame_time)
     if root_smooth > 0:
         shift = gaussian_smooth(shift, root_smooth / motion.frame_time)
-    body = int(np.flatnonzero(info.moving)[-1]) if info.moving.any() else 0
+    body = _body_joint(info)
     p = sk.parents[body]
     trans[:, body] += shift if p < 0 else np.einsum("fba,fb->fa", world[:, p], shift)
     pos = pos + shift[:, None, :]
