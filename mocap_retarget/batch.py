@@ -719,8 +719,8 @@ def run_batch(in_dir: str | os.PathLike, out_dir: str | os.PathLike, *, n_jobs: 
     (scales, bone_scales, target_path, mode, method, solver, tol, max_iter, start, up,
     extra_options...; its defaults otherwise). ``workers`` local processes (default: all cores),
     or the Dask cluster at ``scheduler`` (or the given ``client``). ``n_jobs`` is the solver's
-    thread count per file: 1 when several files run at once (default), the solver's own default
-    with one local worker. Returns the entries (one per input file, in path order) and the report.
+    thread count per file: 1 by default (each worker is one core, so ``workers`` is the number
+    of cores used). Returns the entries (one per input file, in path order) and the report.
     """
     import inspect
 
@@ -740,7 +740,7 @@ def run_batch(in_dir: str | os.PathLike, out_dir: str | os.PathLike, *, n_jobs: 
     distributed = scheduler is not None or client is not None
     if workers is None:
         workers = os.cpu_count() or 1
-    if n_jobs is None and (distributed or workers > 1):
+    if n_jobs is None:  # a worker is one core: --workers N (or N Dask worker threads) uses N cores
         n_jobs = 1
     options = {**retarget_options, "target_path": target_abs, "n_jobs": n_jobs}
     for key in ("scales", "bone_scales", "extra_options"):

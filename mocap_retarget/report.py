@@ -100,6 +100,18 @@ def motion_quality(source: Motion, src_pos: np.ndarray, out_pos: np.ndarray, res
 
 
 def _versions() -> dict[str, str]:
+    """The versions of the packages a report names (read once per process: a batch worker
+    writes thousands of reports, and each metadata lookup parses a METADATA file)."""
+    global _VERSIONS
+    if _VERSIONS is None:
+        _VERSIONS = _read_versions()
+    return dict(_VERSIONS)
+
+
+_VERSIONS: dict[str, str] | None = None
+
+
+def _read_versions() -> dict[str, str]:
     from importlib import metadata
 
     out = {"mocap_retarget": __version__, "python": platform.python_version(), "numpy": np.__version__}

@@ -1,12 +1,15 @@
-"""Batch throughput: 200 clips (the shared BVH files repeated, cut short) with 1 and 2 local
-workers and through a 2-worker Dask ``LocalCluster``.
+"""Batch throughput: 200 clips (the shared BVH files repeated, whole: 4 to 2752 frames) with 1
+and 2 local workers and through a 2-worker Dask ``LocalCluster``.
 
 Each row is one ``mocap-retarget batch`` command run as a user runs it (a fresh process,
 timed from start to exit: interpreter start, imports, warm-up, worker start-up and all the
 conversions). The LocalCluster is started (and its workers' kernels loaded) before its row is
 timed, as a cluster is long-lived.
 
-    python scripts/bench_batch.py [--quick] [--clips 200] [--frames 200] [--repeat 2] [--json rows.json]
+    python scripts/bench_batch.py [--quick] [--clips 200] [--frames N] [--repeat 2] [--json rows.json]
+
+Each worker is one core (``batch`` solves each file on one thread), so the 1-worker row is the
+throughput of one core and the 2-worker rows show how it scales to two.
 
 ``rows(quick=False)`` returns the rows for ``scripts/benchmark.py``.
 """
@@ -39,12 +42,15 @@ def _cut(text: str, n: int) -> str:
     return head + "".join(frames)
 
 
-def make_clips(root: Path, n_clips: int, frames: int) -> int:
-    """``n_clips`` cut copies of the shared files in 10 folders; returns the total frame count."""
+def make_clips(root: Path, n_clips: int, frames: int | None) -> int:
+    """``n_clips`` copies of the shared files (cut to ``frames`` frames when given) in 10 folders;
+    returns the total frame count."""
     names = sorted(p.name for p in SHARED.glob("*.bvh") if p.name not in SKIP)
     if not names:
         raise SystemExit(f"no shared BVH files in {SHARED} (set MOCAP_SHARED_BVH)")
-    texts = {n: _cut((SHARED / n).read_bytes().decode(), frames) for n in names}
+    texts = {n: (SHARED / n).read_bytes().decode() for n in names}
+    if frames:
+        texts = {n: _cut(t, frames) for n, t in texts.items()}
     total = 0
     for k in range(n_clips):
         name = names[k % len(names)]
@@ -75,40 +81,44 @@ def rows(quick: bool = False, n_clips: int | None = None, frames: int | None = N
     """Measure the batch rows; returns one dict per row.
 
     Keys: ``benchmark`` ("batch"), ``case``, ``workers``, ``files``, ``frames``, ``seconds`` (wall
-    time of the whole command, best of ``repeat``), ``files_per_s``, ``frames_per_s``, ``speedup``
-    (throughput over the 1-worker row), ``cpu_seconds`` (CPU time of the conversions summed over
-    files: equal across rows when the workers do not oversubscribe the cores; process CPU, so in a
-    Dask worker it includes the worker's event-loop thread), ``thread_cpu_seconds`` (the same, CPU
-    of the task's thread only: like for like across rows), ``load`` (1-minute
-    load average before the row: other processes on the machine), ``cores``, ``target`` (">= 1.7x"
-    on 2-worker rows, else None) and ``met`` (bool or None).
-    ``quick``: 40 clips of 60 frames, one repetition (a few seconds per row); else 200 clips of
-    at most 200 frames (about 20 s on one worker), best of 2.
+    time of the whole command, best of ``repeat`` rounds), ``runs`` (every round's seconds),
+    ``files_per_s``, ``frames_per_s``, ``speedup`` (throughput over the 1-worker row),
+    ``cpu_seconds`` (CPU time of the conversions summed over files: equal across rows when the
+    workers do not oversubscribe the cores; process CPU, so in a Dask worker it includes the
+    worker's event-loop thread), ``thread_cpu_seconds`` (the same, CPU of the task's thread only:
+    like for like across rows), ``load`` (1-minute load average before the row: other processes on
+    the machine), ``cores``, ``target`` (">= 1.7x" on 2-worker rows, else None) and ``met`` (bool
+    or None).
+    ``quick``: 40 clips of 60 frames, one repetition (a few seconds per row); else 200 whole
+    clips, 112,792 frames (about 20 s on one worker), best of 3 rounds; ``frames`` cuts every clip.
     """
     n_clips = n_clips or (40 if quick else 200)
-    frames = frames or (60 if quick else 200)
-    repeat = repeat or (1 if quick else 2)
-    out_rows: list[dict] = []
+    frames = frames or (60 if quick else None)
+    repeat = repeat or (1 if quick else 3)
+    try:
+        from distributed import Client, LocalCluster
+    except ImportError:
+        cluster = False
+    cases = [("1 local worker", 1, ["--workers", "1"]), ("2 local workers", 2, ["--workers", "2"])]
+    best: dict[str, dict] = {}
     with tempfile.TemporaryDirectory(prefix="mocap-bench-batch-") as d:
         d = Path(d)
         total = make_clips(d / "db", n_clips, frames)
-        cases = [("1 local worker", 1, ["--workers", "1"]), ("2 local workers", 2, ["--workers", "2"])]
-        for case, workers, extra in cases:
-            out_rows.append(_best(case, workers, d, extra + ["--force"], total, repeat))
-        if cluster:
-            try:
-                from distributed import Client, LocalCluster
-            except ImportError:
-                LocalCluster = None
-            if LocalCluster is not None:
+        # the rows take turns, round after round (best of the rounds per row), so that a slow spell
+        # of this shared machine does not fall on one row only
+        for _round in range(repeat):
+            for case, workers, extra in cases:
+                _keep_best(best, _timed(case, workers, d, extra + ["--force"], total))
+            if cluster:
                 with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None,
                                   silence_logs=40) as lc, Client(lc) as client:
                     client.wait_for_workers(2)
                     from mocap_retarget.batch import _warm_quietly
 
                     client.run(_warm_quietly)  # a long-lived cluster has its kernels loaded
-                    out_rows.append(_best("2-worker Dask LocalCluster", 2, d,
-                                          ["--scheduler", lc.scheduler_address, "--force"], total, repeat))
+                    _keep_best(best, _timed("2-worker Dask LocalCluster", 2, d,
+                                            ["--scheduler", lc.scheduler_address, "--force"], total))
+    out_rows = list(best.values())
     base = out_rows[0]["frames_per_s"]
     for r in out_rows:
         r["speedup"] = r["frames_per_s"] / base if base else 0.0
@@ -117,16 +127,21 @@ def rows(quick: bool = False, n_clips: int | None = None, frames: int | None = N
     return out_rows
 
 
-def _best(case: str, workers: int, d: Path, extra: list[str], total: int, repeat: int) -> dict:
-    best = None
-    for k in range(repeat):
-        load = os.getloadavg()[0] if hasattr(os, "getloadavg") else None
-        seconds, rep = _run(d / "db", d / f"out_{workers}_{len(extra)}", d / "r.json", extra)
-        row = _row(case, workers, seconds, rep, total)
-        row["load"] = load
-        if best is None or row["seconds"] < best["seconds"]:
-            best = row
-    return best
+def _timed(case: str, workers: int, d: Path, extra: list[str], total: int) -> dict:
+    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else None
+    seconds, rep = _run(d / "db", d / f"out_{workers}_{len(extra)}", d / "r.json", extra)
+    row = _row(case, workers, seconds, rep, total)
+    row["load"] = load
+    return row
+
+
+def _keep_best(best: dict, row: dict) -> None:
+    old = best.get(row["case"])
+    row["runs"] = (old["runs"] if old else []) + [round(row["seconds"], 2)]
+    if old is None or row["seconds"] < old["seconds"]:
+        best[row["case"]] = row
+    else:
+        old["runs"] = row["runs"]
 
 
 def _row(case: str, workers: int, seconds: float, rep: dict, total: int) -> dict:
@@ -141,13 +156,13 @@ def _row(case: str, workers: int, seconds: float, rep: dict, total: int) -> dict
 
 def table(rs: list[dict]) -> str:
     lines = [f"{'batch case':<28} {'files':>6} {'frames':>7} {'seconds':>8} {'files/s':>8} {'frames/s':>9} "
-             f"{'speedup':>8} {'cpu-s':>7} {'thr-s':>6} {'load':>5}  target"]
+             f"{'speedup':>8} {'cpu-s':>7} {'thr-s':>6} {'load':>5}  {'target':<16} all rounds (s)"]
     for r in rs:
         target = "" if r.get("target") is None else f"{r['target']} {'met' if r['met'] else 'MISSED'}"
         load = "" if r.get("load") is None else f"{r['load']:.1f}"
         lines.append(f"{r['case']:<28} {r['files']:>6} {r['frames']:>7} {r['seconds']:>8.2f} "
                      f"{r['files_per_s']:>8.2f} {r['frames_per_s']:>9.0f} {r['speedup']:>7.2f}x "
-                     f"{r.get('cpu_seconds', 0.0):>7.1f} {r.get('thread_cpu_seconds', 0.0):>6.1f} {load:>5}  {target}")
+                     f"{r.get('cpu_seconds', 0.0):>7.1f} {r.get('thread_cpu_seconds', 0.0):>6.1f} {load:>5}  {target:<16} {' '.join(f'{x:.2f}' for x in r.get('runs', []))}")
     return "\n".join(lines)
 
 
@@ -155,9 +170,9 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--quick", action="store_true", help="40 clips of 60 frames")
     ap.add_argument("--clips", type=int, default=None, help="number of clips (default 200)")
-    ap.add_argument("--frames", type=int, default=None, help="frames per clip, at most (default 200)")
+    ap.add_argument("--frames", type=int, default=None, help="cut every clip to at most N frames (default: whole)")
     ap.add_argument("--no-cluster", action="store_true", help="skip the Dask LocalCluster row")
-    ap.add_argument("--repeat", type=int, default=None, help="best of N runs per row (default 2, --quick 1)")
+    ap.add_argument("--repeat", type=int, default=None, help="rounds, best per row (default 3, --quick 1)")
     ap.add_argument("--json", metavar="ROWS.json", help="also write the rows as JSON")
     args = ap.parse_args(argv)
     rs = rows(args.quick, args.clips, args.frames, cluster=not args.no_cluster, repeat=args.repeat)

@@ -52,7 +52,8 @@ def _env() -> dict:
 
 
 def stats(samples: list[float]) -> dict:
-    return {"median": statistics.median(samples), "min": min(samples), "max": max(samples), "n": len(samples)}
+    return {"median": statistics.median(samples), "min": min(samples), "max": max(samples), "n": len(samples),
+            "first": samples[0]}
 
 
 def timeit(fn, reps: int, warmup: int = 1) -> dict:
@@ -367,6 +368,10 @@ def build_rows(R: dict, quick: bool) -> tuple[list[list[str]], list[str]]:
     per_b = med(big["total"]) / big["frames"]
     add(f"time/frame at {big['frames']} vs {small['frames']} frames",
         f"{per_b * 1e6:.0f} us vs {per_s * 1e6:.0f} us", "-", f"{per_b / per_s:.2f}x", "<= 1.2x", per_b / per_s <= 1.2)
+    if "first" in big["total"] and "first" in small["total"]:
+        fb, fs = big["total"]["first"] / big["frames"], small["total"]["first"] / small["frames"]
+        add(f"time/frame at {big['frames']} vs {small['frames']} frames, first run of each process",
+            f"{fb * 1e6:.0f} us vs {fs * 1e6:.0f} us", "-", f"{fb / fs:.2f}x", "(fresh memory)", None)
     for J, r in sorted(sc["joints"].items(), key=lambda kv: int(kv[0])):
         J = int(J)
         base = sc["joints"]["31"] if "31" in sc["joints"] else sc["joints"][31]
@@ -444,7 +449,7 @@ def main(argv: list[str] | None = None) -> int:
         sc = {"frames_small": R["full"]}
         sc["rss_clip"] = child(["retarget", str(SHARED / CLIP), "spectral", "1", str(work / "o.bvh")])
         big = tile_bvh(SHARED / CLIP, work / "tiled_big.bvh", n_big)
-        sc["frames_big"] = child(["retarget", str(big), "spectral", "1", str(work / "o.bvh")])
+        sc["frames_big"] = child(["retarget", str(big), "spectral", str(big_reps), str(work / "o.bvh")])
         big.unlink()
         sc["joints"] = {}
         for J, name in JOINT_FILES.items():

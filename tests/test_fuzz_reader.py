@@ -15,7 +15,6 @@ import re
 import signal
 import time
 from contextlib import contextmanager
-from pathlib import Path
 
 import numpy as np
 import pytest
