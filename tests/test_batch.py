@@ -237,6 +237,24 @@ def test_all_good_exit_zero_and_usage_errors(tmp_path, references):
     assert r.returncode == 2
 
 
+def test_one_worker_is_one_core(tmp_path):
+    """``--workers 1`` solves on one thread, also on a clip long enough for the single-file run
+    to use two: the output is that of ``retarget --jobs 1``, the report says n_jobs 1."""
+    name = "cmu_01_01_jumps_long.bvh"  # 2752 frames: retarget's default solves it in 2 threads
+    db, out = tmp_path / "db", tmp_path / "out"
+    db.mkdir()
+    (db / "long.bvh").write_bytes(shared(name).read_bytes())
+    one, two = tmp_path / "one.bvh", tmp_path / "two.bvh"
+    assert cli.main(["retarget", str(db / "long.bvh"), "-o", str(one), *SCALE, "--quiet", "--jobs", "1"]) == 0
+    assert cli.main(["retarget", str(db / "long.bvh"), "-o", str(two), *SCALE, "--quiet", "--jobs", "2"]) == 0
+    r = run_cli("batch", db, out, *SCALE, "--workers", "1", "--quiet", "--report", tmp_path / "r.json")
+    assert r.returncode == 0, r.stderr
+    report = json.loads((tmp_path / "r.json").read_text())
+    assert report["options"]["n_jobs"] == 1
+    assert (out / "long.bvh").read_bytes() == one.read_bytes()
+    assert one.read_bytes() != two.read_bytes()  # so the check above tells the two apart
+
+
 def test_kill_half_way_then_resume(tmp_path, references):
     db, out = tmp_path / "db", tmp_path / "out"
     good = make_database(db, copies=3)
