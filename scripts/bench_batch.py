@@ -1,5 +1,6 @@
 """Batch throughput: 200 clips (the shared BVH files repeated, whole: 4 to 2752 frames) with 1
-and 2 local workers and through a 2-worker Dask ``LocalCluster``.
+and 2 local workers and through a 2-worker Dask ``LocalCluster`` (its workers set up as README's
+cluster recipe says, the profiler off; and, for comparison, with Dask's default configuration).
 
 Each row is one ``mocap-retarget batch`` command run as a user runs it (a fresh process,
 timed from start to exit: interpreter start, imports, warm-up, worker start-up and all the
@@ -74,6 +75,12 @@ def _run(db: Path, out: Path, report: Path, extra: list[str]) -> tuple[float, di
 
 
 TARGET = 1.7  # 2-worker throughput over 1-worker
+# The Dask rows: workers set up as README's cluster recipe says (the statistical profiler off:
+# it samples every thread of a worker each 10 ms, which costs these CPU-bound tasks ~5%); and,
+# for comparison, Dask's default worker configuration (not checked against the target).
+README_WORKERS = {"distributed.worker.profile.enabled": False}
+CLUSTERS = [("2-worker Dask LocalCluster", README_WORKERS),
+            ("  same, Dask default config", {})]
 
 
 def rows(quick: bool = False, n_clips: int | None = None, frames: int | None = None,
@@ -96,6 +103,7 @@ def rows(quick: bool = False, n_clips: int | None = None, frames: int | None = N
     frames = frames or (60 if quick else None)
     repeat = repeat or (1 if quick else 3)
     try:
+        import dask
         from distributed import Client, LocalCluster
     except ImportError:
         cluster = False
@@ -110,20 +118,24 @@ def rows(quick: bool = False, n_clips: int | None = None, frames: int | None = N
             for case, workers, extra in cases:
                 _keep_best(best, _timed(case, workers, d, extra + ["--force"], total))
             if cluster:
-                with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None,
-                                  silence_logs=40) as lc, Client(lc) as client:
-                    client.wait_for_workers(2)
-                    from mocap_retarget.batch import _warm_quietly
+                for case, config in CLUSTERS:
+                    with dask.config.set(config), \
+                            LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None,
+                                         silence_logs=40) as lc, Client(lc) as client:
+                        client.wait_for_workers(2)
+                        from mocap_retarget.batch import _warm_quietly
 
-                    client.run(_warm_quietly)  # a long-lived cluster has its kernels loaded
-                    _keep_best(best, _timed("2-worker Dask LocalCluster", 2, d,
-                                            ["--scheduler", lc.scheduler_address, "--force"], total))
+                        client.run(_warm_quietly)  # a long-lived cluster has its kernels loaded
+                        row = _timed(case, 2, d, ["--scheduler", lc.scheduler_address, "--force"], total)
+                        row["checked"] = bool(config)  # the README's worker set-up
+                        _keep_best(best, row)
     out_rows = list(best.values())
     base = out_rows[0]["frames_per_s"]
     for r in out_rows:
         r["speedup"] = r["frames_per_s"] / base if base else 0.0
-        r["target"] = f">= {TARGET}x" if r["workers"] == 2 else None
-        r["met"] = bool(r["speedup"] >= TARGET) if r["workers"] == 2 else None
+        checked = r["workers"] == 2 and r.get("checked", True)
+        r["target"] = f">= {TARGET}x" if checked else None
+        r["met"] = bool(r["speedup"] >= TARGET) if checked else None
     return out_rows
 
 
