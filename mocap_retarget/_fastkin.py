@@ -374,9 +374,10 @@ def _fit(parents, trans, pos, ref, fit_mask, kid_ptr, kid_idx, kid_w, tiny, prio
 
 
 def fit_rotations(parents, trans, positions, reference, fit_mask, kids, kid_weights, tiny, prior,
-                  n_jobs: int = 2) -> np.ndarray:
+                  n_jobs: int = 2, out=None) -> np.ndarray:
     """Compiled :func:`mocap_retarget.kinematics.fit_rotations` (same algorithm and results to
-    rounding), frames split over ``n_jobs`` threads."""
+    rounding), frames split over ``n_jobs`` threads. ``out`` may be ``reference`` (in place:
+    :func:`_fit` reads each reference rotation before it writes that slot)."""
     from concurrent.futures import ThreadPoolExecutor
 
     F, J = positions.shape[:2]
@@ -388,7 +389,8 @@ def fit_rotations(parents, trans, positions, reference, fit_mask, kids, kid_weig
         ptr[j + 1] = len(idx)
     idx = np.array(idx, dtype=np.int64)
     wts = np.array(wts, dtype=np.float64)
-    out = np.empty((F, J, 3, 3))
+    if out is None:
+        out = np.empty((F, J, 3, 3))
     args = (np.asarray(parents, dtype=np.int64), np.ascontiguousarray(trans), np.ascontiguousarray(positions),
             np.ascontiguousarray(reference), np.asarray(fit_mask, dtype=np.bool_), ptr, idx, wts,
             float(tiny), float(prior))

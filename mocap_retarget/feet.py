@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .kinematics import forward_kinematics, minimal_rotation
+from .kinematics import _matmul, _matvec, fk_positions, minimal_rotation
 
 
 def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
@@ -180,7 +180,9 @@ def lock_feet(parents: np.ndarray, local_r: np.ndarray, trans: np.ndarray, legs:
     lift : float
         Fraction of the depth below the floor to lift (1: onto the floor).
     world, positions : ndarray, shape (F, J, 3, 3) and (F, J, 3), optional
-        Forward kinematics of ``local_r`` and ``trans``, if already computed.
+        Forward kinematics of ``local_r`` and ``trans``, if already computed. Without ``world``,
+        the world rotations of the few joints a leg needs are computed along their paths (no
+        (F, J, 3, 3) array), before that leg's rotations change.
 
     Returns
     -------
@@ -189,9 +191,21 @@ def lock_feet(parents: np.ndarray, local_r: np.ndarray, trans: np.ndarray, legs:
         kinematics serves them all.
     """
     out = local_r
-    if world is None or positions is None:
-        world, positions = forward_kinematics(parents, out, trans)
-    pos = positions
+    pos = positions if positions is not None else fk_positions(parents, out, trans)
+    eye = np.eye(3)
+    cache: dict[int, np.ndarray] = {}
+
+    def world_of(j: int) -> np.ndarray:
+        """World rotation (F, 3, 3) of joint j, from the root down (each joint's once)."""
+        if j < 0:
+            return np.broadcast_to(eye, (out.shape[0], 3, 3))
+        if world is not None:
+            return world[:, j]
+        if j not in cache:
+            p = int(parents[j])
+            cache[j] = out[:, j].copy() if p < 0 else _matmul(world_of(p), out[:, j])
+        return cache[j]
+
     for k, chain in enumerate(legs):
         ends = [j for j in chain[1:] if bone_lengths[j] > 0]
         if len(ends) < 2:
@@ -208,19 +222,20 @@ def lock_feet(parents: np.ndarray, local_r: np.ndarray, trans: np.ndarray, legs:
         hip_p, knee_p, ankle_p = pos[:, r1], pos[:, knee_j], pos[:, ankle_j]
         knee_n, ankle_n = two_bone_ik(hip_p, knee_p, ankle_p, ankle_p + c)
         q1 = minimal_rotation(knee_p - hip_p, knee_n - hip_p)
-        thigh_child = np.einsum("fij,fj->fi", q1, ankle_p - knee_p)
+        thigh_child = _matvec(q1, ankle_p - knee_p)
         q2 = minimal_rotation(thigh_child, ankle_n - knee_n)
-        eye = np.eye(3)
         q1 = np.where(moving[:, None, None], q1, eye)
         q2 = np.where(moving[:, None, None], q2, eye)
-        T = np.swapaxes
+        # this leg's world rotations, all taken before any of its local rotations change
+        w_p1, w_r1, w_p2, w_r2, w_pa, w_a = (world_of(int(j)) for j in (
+            parents[r1], r1, parents[r2], r2, parents[ankle_j], ankle_j))
         # r1: world' = q1 world
-        wp1 = world[:, parents[r1]] if parents[r1] >= 0 else np.broadcast_to(eye, q1.shape)
-        out[:, r1] = T(wp1, -1, -2) @ q1 @ world[:, r1]
+        out[:, r1] = _matmul(_matmul(w_p1, q1, transpose_a=True), w_r1)
         # r2: world' = q2 q1 world; its parent's world (r1 or a zero-length joint under it) is q1 world
-        wp2 = q1 @ world[:, parents[r2]]
-        out[:, r2] = T(wp2, -1, -2) @ q2 @ q1 @ world[:, r2]
+        q21 = _matmul(q2, q1)
+        wp2 = _matmul(q1, w_p2)
+        out[:, r2] = _matmul(_matmul(wp2, q21, transpose_a=True), w_r2)
         # the ankle keeps its world orientation: the foot moves rigidly
-        wpa = q2 @ q1 @ world[:, parents[ankle_j]]
-        out[:, ankle_j] = T(wpa, -1, -2) @ world[:, ankle_j]
+        wpa = _matmul(q21, w_pa)
+        out[:, ankle_j] = _matmul(wpa, w_a, transpose_a=True)
     return out

@@ -44,6 +44,14 @@ def _matmul(A: np.ndarray, B: np.ndarray, transpose_a: bool = False) -> np.ndarr
     return (np.swapaxes(A, -1, -2) if transpose_a else A) @ B
 
 
+def _matvec(A: np.ndarray, v: np.ndarray, transpose_a: bool = False) -> np.ndarray:
+    """``A @ v`` (``A^T @ v``) for A (F, 3, 3) and v (F, 3), compiled when worth it."""
+    fast = _compiled(A.shape[0]) if A.ndim == 3 and v.ndim == 2 else None
+    if fast is not None:
+        return fast.matvec33(A, v, transpose_a)
+    return np.einsum("fji,fj->fi" if transpose_a else "fij,fj->fi", A, v)
+
+
 def axis_matrices(angles: np.ndarray, axis: str) -> np.ndarray:
     """Rotation matrices about one axis.
 
@@ -255,7 +263,7 @@ def wahba_rotation(a: np.ndarray, b: np.ndarray, weights: np.ndarray, prior: flo
 def fit_rotations(parents: np.ndarray, offsets: np.ndarray, positions: np.ndarray,
                   reference_local: np.ndarray, fit_mask: np.ndarray | None = None,
                   root_positions: np.ndarray | None = None,
-                  translations: np.ndarray | None = None) -> np.ndarray:
+                  translations: np.ndarray | None = None, out: np.ndarray | None = None) -> np.ndarray:
     """Local rotations that make forward kinematics follow given joint positions.
 
     Each joint starts from its reference local rotation (the source's, which fixes the twist
@@ -275,15 +283,21 @@ def fit_rotations(parents: np.ndarray, offsets: np.ndarray, positions: np.ndarra
         Joints whose rotation may be changed (default: all).
     translations : ndarray, shape (F, J, 3), optional
         Local translations to use instead of ``offsets`` (joints with moving position channels).
+    out : ndarray, shape (F, J, 3, 3), optional
+        Where to write the result; may be ``reference_local`` itself (every reference rotation is
+        read before its slot is written), which saves an (F, J, 3, 3) array on long clips.
 
     Returns
     -------
     ndarray, shape (F, J, 3, 3)
-        Local rotations.
+        Local rotations (``out`` when given).
     """
     n_frames, n_joints = positions.shape[:2]
+    if out is not None and (out.shape != reference_local.shape or out.dtype != np.float64
+                            or not out.flags.c_contiguous):
+        raise ValueError(f"out must be a C-contiguous float64 array of shape {reference_local.shape}")
     if n_frames == 0:  # a clip of 0 frames: nothing to fit
-        return np.array(reference_local, dtype=np.float64, copy=True)
+        return np.array(reference_local, dtype=np.float64, copy=True) if out is None else out
     if fit_mask is None:
         fit_mask = np.ones(n_joints, dtype=bool)
     trans = np.broadcast_to(offsets, (n_frames, n_joints, 3)) if translations is None else translations
@@ -299,7 +313,7 @@ def fit_rotations(parents: np.ndarray, offsets: np.ndarray, positions: np.ndarra
         weights = [list(np.linalg.norm(trans[0, k], axis=-1)) if k else [] for k in kids]
         return fast.fit_rotations(parents, np.ascontiguousarray(np.broadcast_to(trans, (n_frames, n_joints, 3))),
                                   positions, reference_local, fit_mask, kids, weights, 1e-9 * scale, 1e-10,
-                                  n_jobs=min(2, os.cpu_count() or 1))
+                                  n_jobs=min(2, os.cpu_count() or 1), out=out)
     local = reference_local.copy()
     world = np.empty_like(reference_local)
     for j in range(n_joints):
@@ -323,4 +337,7 @@ def fit_rotations(parents: np.ndarray, offsets: np.ndarray, positions: np.ndarra
             w = _matmul(q, w)
             local[:, j] = w if p < 0 else _matmul(world[:, p], w, transpose_a=True)
         world[:, j] = w
+    if out is not None:
+        out[...] = local
+        return out
     return local

@@ -10,6 +10,21 @@ from .kinematics import euler_to_matrix, fk_positions, forward_kinematics
 from .skeleton import Skeleton
 
 _POS_AXIS = {"Xposition": 0, "Yposition": 1, "Zposition": 2}
+#: bytes of (n, J, 3, 3) rotations per block of :func:`frame_blocks`
+BLOCK_BYTES = 16 << 20
+
+
+def frame_blocks(n_frames: int, n_joints: int, block_bytes: int | None = None) -> list[tuple[int, int]]:
+    """Consecutive frame ranges [a, b) whose (b - a, J, 3, 3) rotations take about ``block_bytes``.
+
+    Stages that need per-frame rotation matrices only for a while (forward kinematics from the
+    channel values, the rotation fit's reference) run block by block, so that a long clip never
+    holds an (F, J, 3, 3) array of them: the memory is reused from block to block (a fresh page
+    costs a page fault, and on a virtual machine much more the first time), and the cost per
+    frame does not grow with the clip.
+    """
+    n = max(256, (BLOCK_BYTES if block_bytes is None else block_bytes) // max(72 * n_joints, 1))
+    return [(a, min(a + n, n_frames)) for a in range(0, n_frames, n)] or [(0, 0)]
 
 
 @dataclass(eq=False)
@@ -64,19 +79,25 @@ class Motion:
                     t[:, j, _POS_AXIS[name]] = self.values[:, col]
         return t
 
-    def local_rotations(self) -> np.ndarray:
-        """Local rotation matrices, shape (F, J, 3, 3)."""
+    def local_rotations(self, start: int = 0, stop: int | None = None) -> np.ndarray:
+        """Local rotation matrices of frames ``start:stop`` (default all), shape (F, J, 3, 3)."""
         sk = self.skeleton
-        out = np.empty((self.n_frames, sk.n_joints, 3, 3))
+        values = self.values[start:stop]
         by_order: dict[str, list[int]] = {}
         for j in range(sk.n_joints):
             by_order.setdefault(sk.rotation_order(j), []).append(j)
+        if len(by_order) == 1:
+            (order, joints), = by_order.items()
+            cols = [[c for n, c in sk.channel_columns(j).items() if n.endswith("rotation")] for j in joints]
+            if order and all(len(c) == len(order) for c in cols):  # one order for all: no copy
+                return euler_to_matrix(values[:, np.array(cols)], order)
+        out = np.empty((values.shape[0], sk.n_joints, 3, 3))
         for order, joints in by_order.items():
             if not order:
                 out[:, joints] = np.eye(3)
                 continue
             cols = [[c for n, c in sk.channel_columns(j).items() if n.endswith("rotation")] for j in joints]
-            angles = self.values[:, np.array(cols)]  # (F, len(joints), k)
+            angles = values[:, np.array(cols)]  # (F, len(joints), k)
             out[:, joints] = euler_to_matrix(angles, order)
         return out
 
@@ -84,9 +105,17 @@ class Motion:
         """World rotations (F, J, 3, 3) and positions (F, J, 3) of every joint."""
         return forward_kinematics(self.skeleton.parents, self.local_rotations(), self.local_translations())
 
-    def positions(self) -> np.ndarray:
-        """World positions of every joint, shape (F, J, 3)."""
-        return fk_positions(self.skeleton.parents, self.local_rotations(), self.local_translations())
+    def positions(self, translations: np.ndarray | None = None) -> np.ndarray:
+        """World positions of every joint, shape (F, J, 3), computed block by block (no
+        (F, J, 3, 3) array); ``translations`` (F, J, 3) replace :meth:`local_translations`."""
+        sk = self.skeleton
+        t = self.local_translations() if translations is None else translations
+        if self.n_frames <= 256:
+            return fk_positions(sk.parents, self.local_rotations(), t)
+        out = np.empty((self.n_frames, sk.n_joints, 3))
+        for a, b in frame_blocks(self.n_frames, sk.n_joints):
+            out[a:b] = fk_positions(sk.parents, self.local_rotations(a, b), t[a:b])
+        return out
 
     def end_site_positions(self) -> dict[int, np.ndarray]:
         """World positions of the End Sites, joint index -> (F, 3)."""

@@ -29,7 +29,7 @@ import numpy as np
 from .errors import SkeletonMismatchError, TargetError
 from .kinematics import (euler_to_matrix, fit_rotations, fk_positions, forward_kinematics, matrix_to_euler,
                          world_rotation)
-from .motion import Motion
+from .motion import Motion, frame_blocks
 from .skeleton import GROUP_NAMES, POSITION_CHANNELS, BodyParts, Skeleton, find_body_parts, leg_length
 
 __all__ = ["RetargetOptions", "make_target", "retarget", "rotation_copy", "SourceAnalysis", "analyse"]
@@ -423,9 +423,20 @@ def retarget(motion: Motion, target: Skeleton, mode: str = "rotations",
         return res
     sk = motion.skeleton
     F, J = motion.n_frames, sk.n_joints
-    src_r_local = motion.local_rotations()
+    ratio = _leg_ratio(motion, info, target)
+    # rotation copy on the target skeleton (the reference for placement and orientation) and the
+    # source, by forward kinematics block by block: no (F, J, 3, 3) array of rotations is kept
     src_t_local = motion.local_translations()
-    src_pos = fk_positions(sk.parents, src_r_local, src_t_local)  # world rotations not kept (memory)
+    static = info.bones
+    src_pos, copy_pos = np.empty((F, J, 3)), np.empty((F, J, 3))
+    for a, b in frame_blocks(F, J):
+        r = motion.local_rotations(a, b)
+        src_pos[a:b] = fk_positions(sk.parents, r, src_t_local[a:b])
+        copy_t = src_t_local[a:b].copy()
+        copy_t[:, static] = target.offsets[static]
+        copy_t[:, info.moving] *= ratio
+        copy_pos[a:b] = fk_positions(sk.parents, r, copy_t)
+    del src_t_local
     times["fk"] = time.perf_counter() - t0
 
     # distance problem over real bones: moving links are cut from the tree
@@ -435,16 +446,6 @@ def retarget(motion: Motion, target: Skeleton, mode: str = "rotations",
     problem = distances.build_problem(parents_d, len1, len2)
     foot_strength = opts.foot_strength * cleanup_strength(len1, len2) if opts.foot_lock else 0.0
     pm = problem.points
-    ratio = _leg_ratio(motion, info, target)
-
-    # rotation copy on the target skeleton: the reference for placement and orientation
-    copy_t = src_t_local
-    del src_t_local
-    static = info.bones
-    copy_t[:, static] = target.offsets[static]
-    copy_t[:, info.moving] *= ratio
-    copy_pos = fk_positions(sk.parents, src_r_local, copy_t)
-    del copy_t
 
     t1 = time.perf_counter()
     src_pts = np.ascontiguousarray(pm.to_points(src_pos))
@@ -495,9 +496,14 @@ def retarget(motion: Motion, target: Skeleton, mode: str = "rotations",
     t3 = time.perf_counter()
     # local translations: target offsets on bones; moving links and roots follow the solution
     trans = np.broadcast_to(target.offsets, (F, J, 3)).copy()
-    local_r = fit_rotations(sk.parents, target.offsets, solved, src_r_local,
-                            translations=_moving_translations(sk, solved, src_r_local, trans, info, target))
-    del src_r_local  # (F, J, 3, 3): the largest arrays are freed as soon as they are used
+    # block by block from the source's rotations, each block fitted in place into the output
+    local_r = np.empty((F, J, 3, 3))
+    for a, b in frame_blocks(F, J):
+        r = motion.local_rotations(a, b)
+        moved = _moving_translations(sk, solved[a:b], r, trans[a:b], info, target)
+        fit_rotations(sk.parents, target.offsets, solved[a:b], r, translations=moved, out=local_r[a:b])
+    if F:
+        del r, moved
     moving_links = [j for j in np.flatnonzero(info.moving) if sk.parents[j] >= 0]
     for j in np.flatnonzero(info.moving & (sk.parents < 0)):
         trans[:, j] = solved[:, j]
@@ -609,20 +615,20 @@ def _lock_feet(motion: Motion, info: SourceAnalysis, target: Skeleton, src_pos: 
     sk = motion.skeleton
     up = info.parts.up
     foot, mask, lowest, floor_src = _planted_feet(motion, info, src_pos)
-    world, pos = forward_kinematics(sk.parents, local_r, trans)
+    pos = fk_positions(sk.parents, local_r, trans)  # world rotations: only of the joints needed
     # 1. move the whole body so the planted feet stand still (no distance changes)
     shift = strength * ft.root_shift(pos, mask, lowest, up, blend / motion.frame_time)
     if root_smooth > 0:
         shift = gaussian_smooth(shift, root_smooth / motion.frame_time)
     body = _body_joint(info)
     p = sk.parents[body]
-    trans[:, body] += shift if p < 0 else np.einsum("fba,fb->fa", world[:, p], shift)
-    pos = pos + shift[:, None, :]
+    trans[:, body] += shift if p < 0 else np.einsum("fba,fb->fa", world_rotation(sk.parents, local_r, p), shift)
+    pos += shift[:, None, :]
     # 2. what is left (double support, legs that disagree): two-bone IK on each leg
     corr = strength * ft.lock_corrections(pos, mask, lowest, up, blend / motion.frame_time)
     lengths = np.where(info.bones, np.linalg.norm(target.offsets, axis=1), 0.0)
     return ft.lock_feet(sk.parents, local_r, trans, info.parts.leg_chains, lengths, corr,
-                        ratio * floor_src, up, foot, lift=strength, world=world, positions=pos), shift
+                        ratio * floor_src, up, foot, lift=strength, positions=pos), shift
 
 
 def _moving_translations(sk: Skeleton, solved: np.ndarray, ref_local: np.ndarray, trans: np.ndarray,

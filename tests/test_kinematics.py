@@ -75,3 +75,46 @@ def test_fit_rotations_reproduces_positions():
     # with the true rotations as reference, the true rotations come back
     exact = fit_rotations(parents, offsets, pos, local)
     np.testing.assert_allclose(exact, local, atol=1e-9)
+
+
+@pytest.mark.parametrize("n_frames", [5, 300, 2000])  # the numpy path, and the compiled kernels
+def test_fit_rotations_in_place_and_in_blocks(n_frames):
+    """``out=reference`` (in place) and frame blocks give the whole-clip result bit for bit."""
+    from mocap_retarget.motion import frame_blocks
+
+    parents, offsets, local, trans = _random_tree_motion(n_frames)
+    _, pos = forward_kinematics(parents, local, trans)
+    ref = Rotation.random(local.shape[0] * local.shape[1], random_state=4).as_matrix().reshape(local.shape)
+    whole = fit_rotations(parents, offsets, pos, ref)
+    inplace = ref.copy()
+    assert fit_rotations(parents, offsets, pos, inplace, out=inplace) is inplace
+    np.testing.assert_array_equal(inplace, whole)
+    blocks = np.empty_like(ref)
+    spans = frame_blocks(n_frames, len(parents), block_bytes=72 * len(parents) * 256)
+    assert spans[0] == (0, min(256, n_frames)) and spans[-1][1] == n_frames
+    for a, b in spans:
+        fit_rotations(parents, offsets, pos[a:b], ref[a:b], out=blocks[a:b])
+    np.testing.assert_array_equal(blocks, whole)
+    with pytest.raises(ValueError, match="out must be"):
+        fit_rotations(parents, offsets, pos, ref, out=np.empty((n_frames, len(parents), 3, 3), dtype=np.float32))
+
+
+def test_blockwise_positions_and_retarget_match_whole_clip(monkeypatch):
+    """Forward kinematics and the retarget run block by block (``motion.frame_blocks``): tiny
+    blocks give the same positions and the same retargeted clip as one block."""
+    from conftest import shared
+    from mocap_retarget import motion as motion_mod
+    from mocap_retarget.bvh import read_bvh
+    from mocap_retarget.kinematics import fk_positions
+    from mocap_retarget.retarget import make_target, retarget
+
+    path = shared("bandai_bow_old_001.bvh")  # moving links (position channels on every joint)
+    m = read_bvh(path)
+    m = motion_mod.Motion(m.skeleton, np.concatenate([m.values] * 4), m.frame_time)  # 688 frames
+    whole = fk_positions(m.skeleton.parents, m.local_rotations(), m.local_translations())
+    target = make_target(m, scales={"legs": 1.3})
+    ref = retarget(m, target).motion.values
+    monkeypatch.setattr(motion_mod, "BLOCK_BYTES", 72 * m.skeleton.n_joints * 256)  # 256-frame blocks
+    assert len(motion_mod.frame_blocks(m.n_frames, m.skeleton.n_joints)) == 3
+    np.testing.assert_array_equal(m.positions(), whole)
+    np.testing.assert_array_equal(retarget(m, target).motion.values, ref)
