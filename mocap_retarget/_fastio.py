@@ -23,7 +23,7 @@ import numpy as np
 from . import _jit
 from ._jit import njit  # deferred numba.njit: numba is imported only where no AOT kernel is built
 
-__all__ = ["parse_rows", "format_rows"]
+__all__ = ["parse_rows", "parse_buffer", "format_rows"]
 
 _P10 = np.array([10.0 ** k for k in range(23)])  # all exact in float64
 _TWO53 = 9007199254740992
@@ -33,21 +33,33 @@ _TWO53 = 9007199254740992
 def _parse(buf, n_rows, n_cols, p10, out, slow):
     """Parse ``n_rows`` lines of ``n_cols`` tokens separated by spaces or tabs.
 
-    Returns the number of tokens left to Python (start, end and index in ``slow``), -1 when
-    the fast path does not apply (any other byte, a malformed token, a wrong count), or -2
-    when ``slow`` is too small.
+    Lines end with LF, CR or CRLF; blank lines (spaces and tabs only) are skipped, before,
+    between and after the rows. Returns the number of tokens left to Python (start, end and
+    index in ``slow``), -1 when the fast path does not apply (any other byte, a malformed
+    token, a wrong count of tokens or of lines), or -2 when ``slow`` is too small.
     """
     n = buf.size
     i = 0
     k = 0  # token index
     n_slow = 0
     for row in range(n_rows):
+        while True:  # skip blank lines
+            j = i
+            while j < n and (buf[j] == 32 or buf[j] == 9):
+                j += 1
+            if j < n and (buf[j] == 10 or buf[j] == 13):
+                i = j + 1
+            else:
+                i = j
+                break
+        if i >= n:  # fewer lines than rows
+            return -1
         count = 0
         while True:
             # skip separators
             while i < n and (buf[i] == 32 or buf[i] == 9):
                 i += 1
-            if i >= n or buf[i] == 10:
+            if i >= n or buf[i] == 10 or buf[i] == 13:
                 break
             if count >= n_cols:
                 return -1
@@ -97,7 +109,7 @@ def _parse(buf, n_rows, n_cols, p10, out, slow):
                     return -1
                 if eneg:
                     ex = -ex
-            if i < n and not (buf[i] == 32 or buf[i] == 9 or buf[i] == 10):
+            if i < n and not (buf[i] == 32 or buf[i] == 9 or buf[i] == 10 or buf[i] == 13):
                 return -1
             q = ex - frac
             if big or m >= _TWO53 or q > 22 or q < -22:
@@ -117,23 +129,32 @@ def _parse(buf, n_rows, n_cols, p10, out, slow):
             count += 1
         if count != n_cols:
             return -1
-        if row < n_rows - 1:
-            if i >= n:
-                return -1
-            i += 1  # the '\n'
-    if i < n:
+        if i < n:  # the line end
+            if buf[i] == 13 and i + 1 < n and buf[i + 1] == 10:
+                i += 2
+            else:
+                i += 1
+    while i < n and (buf[i] == 32 or buf[i] == 9 or buf[i] == 10 or buf[i] == 13):
+        i += 1
+    if i < n:  # more than blank space after the rows
         return -1
     return n_slow
 
 
 def parse_rows(rows: list[str], n_cols: int) -> np.ndarray | None:
     """Frame lines (no blank ones) -> (F, n_cols) float64, or None to let numpy decide."""
-    n_rows = len(rows)
     try:
         data = "\n".join(rows).encode("ascii")
     except UnicodeEncodeError:
         return None
-    buf = np.frombuffer(data, dtype=np.uint8)
+    return parse_buffer(data, 0, len(rows), n_cols)
+
+
+def parse_buffer(data: bytes, offset: int, n_rows: int, n_cols: int) -> np.ndarray | None:
+    """The frame lines in ``data[offset:]`` (blank lines and LF, CR or CRLF ends allowed) ->
+    (n_rows, n_cols) float64 without copying the text, or None (not exactly ``n_rows`` lines of
+    ``n_cols`` numbers: let the exact path decide)."""
+    buf = np.frombuffer(data, dtype=np.uint8)[offset:]
     out = np.empty(n_rows * n_cols)
     slow = np.empty((min(n_rows * n_cols, 4096), 3), dtype=np.int64)
     n_slow = _parse(buf, n_rows, n_cols, _P10, out, slow)
@@ -143,7 +164,7 @@ def parse_rows(rows: list[str], n_cols: int) -> np.ndarray | None:
     if n_slow < 0:
         return None
     for s, e, k in slow[:n_slow].tolist():
-        out[k] = float(data[s:e])
+        out[k] = float(data[offset + s:offset + e])
     return out.reshape(n_rows, n_cols)
 
 

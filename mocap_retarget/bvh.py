@@ -305,8 +305,9 @@ def _header_value(lines: list[str], i: int, words: tuple[str, ...], path: str) -
     return tokens[n], i
 
 
-def _parse_motion(lines: list[str], start: int, n_channels: int, path: str) -> tuple[np.ndarray, float]:
-    """Parse ``Frames:``, ``Frame Time:`` and the frame lines from line ``start`` (0-based)."""
+def _motion_header(lines: list[str], start: int, path: str) -> tuple[int, float, int, int]:
+    """``Frames:`` and ``Frame Time:`` from line ``start`` (0-based): the frame count, the frame
+    time, the 0-based index of the ``Frame Time`` line and the 1-based line of ``Frames:``."""
     token, i = _header_value(lines, start, ("Frames:",), path)
     try:
         n_frames = int(token)
@@ -319,6 +320,12 @@ def _parse_motion(lines: list[str], start: int, n_channels: int, path: str) -> t
     frame_time = _parse_float(token, path, i + 1, "Frame Time")
     if frame_time <= 0:
         raise BVHError(f"Frame Time {token} must be positive", path, i + 1)
+    return n_frames, frame_time, i, frames_line
+
+
+def _parse_motion(lines: list[str], start: int, n_channels: int, path: str) -> tuple[np.ndarray, float]:
+    """Parse ``Frames:``, ``Frame Time:`` and the frame lines from line ``start`` (0-based)."""
+    n_frames, frame_time, i, frames_line = _motion_header(lines, start, path)
     first = i + 1
     rows = [k for k in range(first, len(lines)) if lines[k].strip()] if n_channels else []
     if len(rows) != n_frames:  # a line with the wrong number of values says more than the count
@@ -392,7 +399,11 @@ def parse_bvh(data: bytes | str, path: str | os.PathLike = "<bvh>", check_with_b
         With the file and line at fault.
     """
     path = str(path)
-    text = _decode(data if isinstance(data, bytes) else data.encode("utf-8"), path)
+    raw = data if isinstance(data, bytes) else data.encode("utf-8")
+    motion = _parse_lean(raw, path, check_with_bvhio)
+    if motion is not None:
+        return motion
+    text = _decode(raw, path)
     lines = text.split("\n")
     first = next((i for i, s in enumerate(lines) if s.strip()), None)
     if first is None or lines[first].split()[0] != "HIERARCHY" or len(lines[first].split()) != 1:
@@ -407,6 +418,51 @@ def parse_bvh(data: bytes | str, path: str | os.PathLike = "<bvh>", check_with_b
     if check_with_bvhio:
         _check_with_bvhio(lines, motion_at, path, skeleton)
     values, frame_time = _parse_motion(lines, motion_at + 1, skeleton.n_channels, path)
+    return Motion(skeleton, values, frame_time)
+
+
+# the "Frame Time:" line that ends the header, and its line end
+_FRAME_TIME = _re.compile(rb"^[ \t]*frame[ \t]+time:[ \t]*[^ \t\r\n]+[ \t]*(?:\r\n|\r|\n|\Z)",
+                          _re.IGNORECASE | _re.MULTILINE)
+
+
+def _parse_lean(raw: bytes, path: str, check_with_bvhio: bool) -> Motion | None:
+    """The common case without splitting the frames into lines: the header (up to ``Frame
+    Time:``) is decoded and checked as usual, the frame lines are parsed straight from ``raw``
+    by the compiled parser (no copy of the text, no per-frame Python objects). None when
+    anything is unusual (no compiled parser, no ``Frame Time:`` line, a value or line the fast
+    parser does not take, any error): :func:`parse_bvh`'s line-by-line path then decides,
+    and owns every error message."""
+    m = _FRAME_TIME.search(raw)
+    if m is None:
+        return None
+    end = m.end()
+    try:
+        text = _decode(raw[:end], path)
+        lines = text.split("\n")
+        first = next((i for i, s in enumerate(lines) if s.strip()), None)
+        if first is None or lines[first].split() != ["HIERARCHY"]:
+            return None
+        motion_at = _find_keyword(lines, first + 1, "MOTION")
+        if motion_at is None or lines[motion_at].split() != ["MOTION"]:
+            return None
+        n_frames, frame_time, i, _ = _motion_header(lines, motion_at + 1, path)
+        if any(s.strip() for s in lines[i + 1:]):  # the matched line is not the header's last
+            return None
+        skeleton = _scan_hierarchy(lines, first + 1, motion_at, path)
+        n_channels = skeleton.n_channels
+        fast = _compiled(len(raw) - end)
+        if fast is None or n_frames == 0 or n_channels == 0:
+            return None
+        if n_frames * n_channels * 2 > len(raw) - end + 1:  # cannot hold that many values (a
+            return None                                       # value and a separator each)
+        values = fast.parse_buffer(raw, end, n_frames, n_channels)
+        if values is None or not np.isfinite(values).all():
+            return None
+        if check_with_bvhio:
+            _check_with_bvhio(lines, motion_at, path, skeleton)
+    except BVHError:
+        return None
     return Motion(skeleton, values, frame_time)
 
 

@@ -166,3 +166,31 @@ def test_kinematics_kernels_match_numpy(name, monkeypatch):
     np.testing.assert_allclose(_fastkin.matmul33(w0[:, 3], r0[:, 4]), w0[:, 3] @ r0[:, 4], rtol=0, atol=1e-14)
     np.testing.assert_allclose(_fastkin.matmul33(w0[:, 3], r0[:, 4], True),
                                np.swapaxes(w0[:, 3], -1, -2) @ r0[:, 4], rtol=0, atol=1e-14)
+
+
+@pytest.mark.parametrize("variant", ["as is", "crlf", "blank lines", "trailing spaces", "cr only"])
+def test_lean_reader_takes_frames_straight_from_the_bytes(variant, monkeypatch):
+    """The frame lines are parsed from the file's bytes (no line list), with the values of the
+    line-by-line path; LF/CRLF ends, blank lines and trailing blanks stay on the lean path, CR-only
+    files go line by line."""
+    path = SHARED_BVH / "cmu_02_01_walk.bvh"
+    if not path.is_file():
+        pytest.skip(f"{path} not found")
+    raw = path.read_bytes().replace(b"\r\n", b"\n")
+    head, body = raw.split(b"Frame Time:", 1)
+    t_line, frames = body.split(b"\n", 1)
+    edit = {"as is": lambda b: b, "crlf": lambda b: b.replace(b"\n", b"\r\n"),
+            "blank lines": lambda b: b.replace(b"\n", b"\n \t\n", 40),
+            "trailing spaces": lambda b: b.replace(b"\n", b"  \n") + b"\n\n  \n",
+            "cr only": lambda b: b.replace(b"\n", b"\r")}[variant]
+    data = edit(head + b"Frame Time:" + t_line + b"\n") + edit(frames)
+    monkeypatch.setattr(bvh, "_COMPILED_MIN_BYTES", 0)
+    calls = []
+    line_by_line = bvh._parse_motion
+    monkeypatch.setattr(bvh, "_parse_motion", lambda *a: calls.append(1) or line_by_line(*a))
+    lean = parse_bvh(data, "x.bvh", check_with_bvhio=False)
+    assert bool(calls) == (variant == "cr only")
+    monkeypatch.setattr(bvh, "_parse_lean", lambda *a: None)
+    slow = parse_bvh(data, "x.bvh", check_with_bvhio=False)
+    assert np.array_equal(lean.values.view(np.int64), slow.values.view(np.int64))
+    assert lean.values.shape == (343, 96) and lean.frame_time == slow.frame_time
