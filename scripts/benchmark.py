@@ -427,7 +427,7 @@ def main(argv: list[str] | None = None) -> int:
         return 1
     quick = args.quick
     reps = args.reps or (3 if quick else 7)
-    big_reps = 1 if quick else 3
+    big_reps = 1 if quick else 5  # clip-sized runs: medians of 5 (this shared machine varies by 10-20%)
     n_small = 5504 if quick else 27_520
     n_big = 22_016 if quick else 100_000
     n_joint = 5504 if quick else 27_520
