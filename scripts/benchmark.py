@@ -17,8 +17,8 @@ Measures, in one run on this machine and on the same files (``../shared/bvh`` or
 * the solvers: spectral (the paper's) against L-BFGS;
 * the batch rows of ``scripts/bench_batch.py`` when that file exists.
 
-Every retarget measurement runs in a fresh child process (``--child``), so peak RSS is that of
-the run alone; numba kernels are loaded by a short warm-up clip before the timed repetitions
+Every retarget measurement runs in a fresh child process (``--child``); its peak RSS is taken
+after the first timed run (one read, retarget and write, as a user's process does); numba kernels are loaded by a short warm-up clip before the timed repetitions
 (the first-run cost is the "cold numba cache" row). ``--quick`` uses shorter clips and fewer
 repetitions (a couple of minutes); targets are still checked, on the shorter clips.
 """
@@ -141,9 +141,10 @@ def child_retarget(path: str, solver: str, reps: int, out: str) -> dict:
     write_bvh(retarget(warm, make_target(warm, scales=LEGS, analysis=wi), options=opts, analysis=wi).motion, out)
     del warm, wi
     rows = []
-    res = motion = None
+    res = motion = info = target = None
+    rss_first = None
     for _ in range(reps):
-        res = motion = None
+        res = motion = info = target = None  # nothing of the previous repetition stays alive
         t0 = time.perf_counter()
         motion = read_bvh(path)
         t1 = time.perf_counter()
@@ -156,9 +157,11 @@ def child_retarget(path: str, solver: str, reps: int, out: str) -> dict:
         t4 = time.perf_counter()
         rows.append({"total": t4 - t0, "read": t1 - t0, "target": t2 - t1, "retarget": t3 - t2, "write": t4 - t3,
                      **{f"stage_{k}": v for k, v in res.seconds.items()}})
-    rss = peak_rss_mb()
+        if rss_first is None:  # the peak of one run (read, retarget, write) in a fresh process
+            rss_first = peak_rss_mb()
+    rss = rss_first if rss_first is not None else peak_rss_mb()
     F = motion.n_frames
-    result = {"frames": F, "joints": motion.skeleton.n_joints, "rss_mb": rss,
+    result = {"frames": F, "joints": motion.skeleton.n_joints, "rss_mb": rss, "rss_all_reps_mb": peak_rss_mb(),
               "iterations": float(np.mean(res.iterations)), "iterations_median": float(np.median(res.iterations)),
               "converged": float(np.mean(res.converged)), "opts": {k: v for k, v in opts.__dict__.items()
                                                                   if isinstance(v, (int, float, str, bool))}}
@@ -385,6 +388,10 @@ def build_rows(R: dict, quick: bool) -> tuple[list[list[str]], list[str]]:
         "-", "< 300 MB", rss_clip["rss_mb"] < 300)
     add(f"peak RSS, {big['frames']} frames", f"{big['rss_mb']:.0f} MB", "-", "-",
         "< 1.5 GB" + (" (at 100k)" if big["frames"] < 100_000 else ""), big["rss_mb"] < 1536)
+    if "rss_all_reps_mb" in big:
+        notes.append(f"peak RSS is that of the first run in a fresh process (read, retarget, write); the "
+                     f"{big['total']['n']} runs of {big['frames']} frames one after another in one process "
+                     f"peak at {big['rss_all_reps_mb']:.0f} MB")
 
     for name, r in R["solvers"].items():
         solve = med(r["stage_solve"])
