@@ -526,6 +526,7 @@ def _format_hierarchy(skeleton: Skeleton) -> list[str]:
     if len(roots) != 1:
         raise ValueError("a BVH file holds exactly one root joint")
     emit(roots[0], 0)
+    del emit  # the recursive closure refers to itself: break the cycle
     return out
 
 

@@ -196,14 +196,21 @@ def lock_feet(parents: np.ndarray, local_r: np.ndarray, trans: np.ndarray, legs:
     cache: dict[int, np.ndarray] = {}
 
     def world_of(j: int) -> np.ndarray:
-        """World rotation (F, 3, 3) of joint j, from the root down (each joint's once)."""
+        """World rotation (F, 3, 3) of joint j, from the root down (each joint's once). Not
+        recursive: a closure that calls itself is a reference cycle, which would keep ``out``
+        and the cache alive after the return until the garbage collector runs."""
         if j < 0:
             return np.broadcast_to(eye, (out.shape[0], 3, 3))
         if world is not None:
             return world[:, j]
-        if j not in cache:
-            p = int(parents[j])
-            cache[j] = out[:, j].copy() if p < 0 else _matmul(world_of(p), out[:, j])
+        path = []
+        k = j
+        while k >= 0 and k not in cache:
+            path.append(k)
+            k = int(parents[k])
+        for k in reversed(path):
+            p = int(parents[k])
+            cache[k] = out[:, k].copy() if p < 0 else _matmul(cache[p], out[:, k])
         return cache[j]
 
     for k, chain in enumerate(legs):

@@ -160,8 +160,9 @@ def child_retarget(path: str, solver: str, reps: int, out: str) -> dict:
         if rss_first is None:  # the peak of one run (read, retarget, write) in a fresh process
             rss_first = peak_rss_mb()
     rss = rss_first if rss_first is not None else peak_rss_mb()
+    rss_all = peak_rss_mb()  # all the timed runs (the quality figures below come after)
     F = motion.n_frames
-    result = {"frames": F, "joints": motion.skeleton.n_joints, "rss_mb": rss, "rss_all_reps_mb": peak_rss_mb(),
+    result = {"frames": F, "joints": motion.skeleton.n_joints, "rss_mb": rss, "rss_all_reps_mb": rss_all,
               "iterations": float(np.mean(res.iterations)), "iterations_median": float(np.median(res.iterations)),
               "converged": float(np.mean(res.converged)), "opts": {k: v for k, v in opts.__dict__.items()
                                                                   if isinstance(v, (int, float, str, bool))}}

@@ -93,3 +93,34 @@ def test_cap_is_flagged(walk):
     target = make_target(walk, {"legs": 1.3})
     res = retarget(walk, target, options=RetargetOptions(max_iter=2, tol=1e-12))
     assert not res.converged.all()
+
+
+def test_retarget_and_write_leave_no_reference_cycles(tmp_path):
+    """Nothing of a conversion waits for the garbage collector: a batch worker converting clip
+    after clip frees each one's arrays (hundreds of MB on long clips) as soon as it is done.
+    (A recursive closure in the foot lock once kept the output rotations alive.)"""
+    import gc
+
+    from mocap_retarget.bvh import write_bvh
+
+    m = read_bvh(shared("cmu_02_01_walk.bvh"))
+    target = make_target(m, scales={"legs": 1.3})
+    write_bvh(retarget(m, target).motion, tmp_path / "warm.bvh")
+    gc.collect()
+    was_enabled = gc.isenabled()
+    gc.disable()
+    gc.set_debug(gc.DEBUG_SAVEALL)
+    try:
+        res = retarget(m, target)
+        write_bvh(res.motion, tmp_path / "out.bvh")
+        assert res.motion.n_frames == m.n_frames
+        del res
+        gc.collect()
+        ours = [o for o in gc.garbage
+                if (getattr(o, "__module__", None) or type(o).__module__ or "").startswith("mocap_retarget")]
+        assert not ours, [getattr(o, "__qualname__", type(o).__name__) for o in ours]
+    finally:
+        gc.set_debug(0)
+        gc.garbage.clear()
+        if was_enabled:
+            gc.enable()
