@@ -76,7 +76,7 @@ def _run(db: Path, out: Path, report: Path, extra: list[str]) -> tuple[float, di
 
 TARGET = 1.7  # 2-worker throughput over 1-worker
 # The Dask rows: workers set up as README's cluster recipe says (the statistical profiler off:
-# it samples every thread of a worker each 10 ms, which costs these CPU-bound tasks ~5%); and,
+# it samples every thread of a worker each 10 ms, which costs these CPU-bound tasks 0-5%); and,
 # for comparison, Dask's default worker configuration (not checked against the target).
 README_WORKERS = {"distributed.worker.profile.enabled": False}
 CLUSTERS = [("2-worker Dask LocalCluster", README_WORKERS),
