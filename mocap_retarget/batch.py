@@ -51,6 +51,10 @@ SIDECAR_SUFFIX = ".json"
 SIDECAR_FORMAT = "mocap-retarget-batch/1"
 LOG_NAME = ".mocap-retarget-batch.log"
 LOCK_NAME = ".mocap-retarget-batch.lock"
+#: folder of OUT_DIR with the per-output conversion locks (:func:`_output_lock`), and their count
+OUTPUT_LOCKS = ".mocap-retarget-batch.locks"
+OUTPUT_LOCK_BUCKETS = 1024
+OUTPUT_LOCK_WAIT = 600.0  # seconds a task waits for another one converting the same output
 MAX_ATTEMPTS = 3
 #: run_retarget parameters that are not conversion options (the batch sets them per file)
 _NOT_OPTIONS = ("source_path", "output_path", "report_path", "plot_path", "quiet", "command")
@@ -310,7 +314,61 @@ def convert_one(job: Job) -> dict:
     return res
 
 
+_bucket_locks: dict[int, threading.Lock] = {}
+_bucket_guard = threading.Lock()
+
+
+@contextmanager
+def _output_lock(job: Job):
+    """Held while a task checks and converts ``job.output``.
+
+    A task resent after its worker was lost (``Client.restart``, a killed or closing worker) can
+    start while the first worker's process is still finishing the same conversion; the lock
+    makes it wait, and it then finds the output complete (converted by this run) instead of
+    converting it again. ``flock`` on one of ``OUTPUT_LOCK_BUCKETS`` files in OUT_DIR (outputs
+    hashed onto them; a clash only serializes two conversions), so the lock is released by the
+    OS when the process dies; a thread lock per bucket covers two threads of one worker. After
+    ``OUTPUT_LOCK_WAIT`` seconds the task goes ahead (a duplicate is better than a hang), and
+    where locking is unavailable it goes ahead at once.
+    """
+    import zlib
+
+    bucket = zlib.crc32(job.output.encode("utf-8", "surrogateescape")) % OUTPUT_LOCK_BUCKETS
+    with _bucket_guard:
+        tlock = _bucket_locks.setdefault(bucket, threading.Lock())
+    fd = None
+    with tlock:
+        try:
+            import fcntl
+
+            folder = Path(job.log_path).parent / OUTPUT_LOCKS if job.log_path else None
+            if folder is not None:
+                folder.mkdir(exist_ok=True)
+                fd = os.open(folder / f"{bucket:04d}", os.O_RDWR | os.O_CREAT, 0o644)
+                deadline = time.monotonic() + OUTPUT_LOCK_WAIT
+                while True:
+                    try:
+                        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+                        break
+                    except BlockingIOError:
+                        if time.monotonic() > deadline:
+                            break
+                        time.sleep(0.02)
+        except (ImportError, OSError):
+            pass
+        try:
+            yield
+        finally:
+            if fd is not None:
+                os.close(fd)  # releases the flock
+
+
 def _convert_one(job: Job) -> dict:
+    with _output_lock(job):
+        return _convert_locked(job)
+
+
+def _convert_locked(job: Job) -> dict:
     from .bvh import atomic_write_text
     from .pipeline import run_retarget
 

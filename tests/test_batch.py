@@ -380,3 +380,32 @@ def test_batch_takes_every_retarget_option(tmp_path):
     r = run_cli("batch", db, out, *SCALE, *extra, "--workers", "1", "--quiet")
     assert r.returncode == 0, r.stderr
     assert (out / "walk.bvh").read_bytes() == ref.read_bytes()
+
+
+def test_resent_task_waits_for_the_first_one(tmp_path):
+    """A task resent while the first one is still converting the same output (a Dask worker
+    that is closing after ``Client.restart`` finishes its task) waits for it and keeps its
+    output: one conversion, both tasks ok."""
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
+    from dataclasses import replace
+
+    from mocap_retarget.batch import Job, convert_one
+
+    src = tmp_path / "in" / "long.bvh"
+    src.parent.mkdir()
+    src.write_bytes(shared("cmu_01_01_jumps_long.bvh").read_bytes())  # 2752 frames: ~0.5 s to convert
+    out = tmp_path / "out"
+    out.mkdir()
+    job = Job(rel="long.bvh", source=str(src), output=str(out / "long.bvh"),
+              options={"scales": {"legs": 1.3}, "n_jobs": 1}, fingerprint={"test": 1},
+              log_path=str(out / LOG_NAME), run_id="run1")
+    with ProcessPoolExecutor(2, mp_context=multiprocessing.get_context("spawn")) as pool:
+        list(pool.map(time.sleep, [0.5, 0.5]))  # both workers up and idle
+        first = pool.submit(convert_one, job)
+        time.sleep(0.1)  # the first task is converting
+        again = pool.submit(convert_one, replace(job, retry=True))
+        a, b = first.result(timeout=120), again.result(timeout=120)
+    assert a["status"] == "ok" and b["status"] == "ok", (a, b)
+    assert len(log_entries(out)) == 1  # converted once
+    assert (out / "long.bvh").is_file() and not partials(out)
