@@ -260,10 +260,45 @@ def wahba_rotation(a: np.ndarray, b: np.ndarray, weights: np.ndarray, prior: flo
     return (U * D[..., None, :]) @ Vt
 
 
+def _fit_scale(offsets: np.ndarray) -> float:
+    return max(float(np.abs(offsets).max()) if offsets.size else 1.0, 1e-12)
+
+
+def fit_children(parents: np.ndarray, offsets: np.ndarray,
+                 translations: np.ndarray | None = None) -> tuple[list[list[int]], list[list[float]]]:
+    """The children :func:`fit_rotations` points each joint's bones at, and their weights.
+
+    A child is followed when its translation (``translations`` (F, J, 3), default the offsets)
+    is never zero in the clip; with several children, each weighs the length of its bone in the
+    first frame.
+
+    Returns
+    -------
+    kids : list of list of int
+        Per joint, the children followed.
+    weights : list of list of float
+        Per joint, the weights of those children.
+    """
+    n_joints = len(parents)
+    trans = offsets[None] if translations is None else translations
+    scale = _fit_scale(offsets)
+    children: list[list[int]] = [[] for _ in range(n_joints)]
+    for j, p in enumerate(parents):
+        if p >= 0:
+            children[p].append(j)
+    if trans.shape[0] == 0:
+        return [[] for _ in range(n_joints)], [[] for _ in range(n_joints)]
+    kids = [[c for c in children[j] if np.linalg.norm(trans[:, c], axis=-1).min() > 1e-9 * scale]
+            for j in range(n_joints)]
+    weights = [[float(x) for x in np.linalg.norm(trans[0, k], axis=-1)] if k else [] for k in kids]
+    return kids, weights
+
+
 def fit_rotations(parents: np.ndarray, offsets: np.ndarray, positions: np.ndarray,
                   reference_local: np.ndarray, fit_mask: np.ndarray | None = None,
                   root_positions: np.ndarray | None = None,
-                  translations: np.ndarray | None = None, out: np.ndarray | None = None) -> np.ndarray:
+                  translations: np.ndarray | None = None, out: np.ndarray | None = None,
+                  children: tuple[list[list[int]], list[list[float]]] | None = None) -> np.ndarray:
     """Local rotations that make forward kinematics follow given joint positions.
 
     Each joint starts from its reference local rotation (the source's, which fixes the twist
@@ -286,6 +321,9 @@ def fit_rotations(parents: np.ndarray, offsets: np.ndarray, positions: np.ndarra
     out : ndarray, shape (F, J, 3, 3), optional
         Where to write the result; may be ``reference_local`` itself (every reference rotation is
         read before its slot is written), which saves an (F, J, 3, 3) array on long clips.
+    children : (kids, weights), optional
+        :func:`fit_children` of the whole clip, when this call fits a block of its frames (the
+        children followed and their weights must not depend on the block).
 
     Returns
     -------
@@ -301,26 +339,19 @@ def fit_rotations(parents: np.ndarray, offsets: np.ndarray, positions: np.ndarra
     if fit_mask is None:
         fit_mask = np.ones(n_joints, dtype=bool)
     trans = np.broadcast_to(offsets, (n_frames, n_joints, 3)) if translations is None else translations
-    children: list[list[int]] = [[] for _ in range(n_joints)]
-    for j, p in enumerate(parents):
-        if p >= 0:
-            children[p].append(j)
-    scale = max(float(np.abs(offsets).max()) if offsets.size else 1.0, 1e-12)
+    scale = _fit_scale(offsets)
+    all_kids, all_weights = children if children is not None else fit_children(parents, offsets, trans)
     fast = _compiled(n_frames * n_joints)
     if fast is not None:
-        kids = [[c for c in children[j] if np.linalg.norm(trans[:, c], axis=-1).min() > 1e-9 * scale]
-                for j in range(n_joints)]
-        weights = [list(np.linalg.norm(trans[0, k], axis=-1)) if k else [] for k in kids]
         return fast.fit_rotations(parents, np.ascontiguousarray(np.broadcast_to(trans, (n_frames, n_joints, 3))),
-                                  positions, reference_local, fit_mask, kids, weights, 1e-9 * scale, 1e-10,
+                                  positions, reference_local, fit_mask, all_kids, all_weights, 1e-9 * scale, 1e-10,
                                   n_jobs=min(2, os.cpu_count() or 1), out=out)
     local = reference_local.copy()
     world = np.empty_like(reference_local)
     for j in range(n_joints):
         p = parents[j]
         w = reference_local[:, j] if p < 0 else _matmul(world[:, p], reference_local[:, j])
-        kids = [c for c in children[j]
-                if np.linalg.norm(trans[:, c], axis=-1).min() > 1e-9 * scale]
+        kids = all_kids[j]
         if fit_mask[j] and kids:
             a = np.einsum("fab,fkb->fka", w, trans[:, kids])
             b = positions[:, kids] - positions[:, j:j + 1]
@@ -330,7 +361,7 @@ def fit_rotations(parents: np.ndarray, offsets: np.ndarray, positions: np.ndarra
             if len(kids) == 1:
                 q = minimal_rotation(a[:, 0], b[:, 0])
             else:
-                lengths = np.linalg.norm(trans[0, kids], axis=-1)
+                lengths = np.array(all_weights[j])
                 an = a / np.linalg.norm(a, axis=-1, keepdims=True)
                 bu = b / np.linalg.norm(b, axis=-1, keepdims=True)
                 q = wahba_rotation(an, bu, lengths)

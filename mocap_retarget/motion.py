@@ -12,6 +12,9 @@ from .skeleton import Skeleton
 _POS_AXIS = {"Xposition": 0, "Yposition": 1, "Zposition": 2}
 #: bytes of (n, J, 3, 3) rotations per block of :func:`frame_blocks`
 BLOCK_BYTES = 16 << 20
+#: fewest frames in a block: the compiled kernels run on 256 frames or more (numpy below, which
+#: agrees only to rounding), so a clip of 256 frames or more has no block below that
+MIN_BLOCK = 256
 
 
 def frame_blocks(n_frames: int, n_joints: int, block_bytes: int | None = None) -> list[tuple[int, int]]:
@@ -23,8 +26,11 @@ def frame_blocks(n_frames: int, n_joints: int, block_bytes: int | None = None) -
     costs a page fault, and on a virtual machine much more the first time), and the cost per
     frame does not grow with the clip.
     """
-    n = max(256, (BLOCK_BYTES if block_bytes is None else block_bytes) // max(72 * n_joints, 1))
-    return [(a, min(a + n, n_frames)) for a in range(0, n_frames, n)] or [(0, 0)]
+    n = max(MIN_BLOCK, (BLOCK_BYTES if block_bytes is None else block_bytes) // max(72 * n_joints, 1))
+    starts = list(range(0, n_frames, n)) or [0]
+    if len(starts) > 1 and n_frames - starts[-1] < MIN_BLOCK:
+        starts.pop()  # a short last block joins the one before: every block takes the compiled
+    return [(a, b) for a, b in zip(starts, starts[1:] + [n_frames])]  # kernels if the clip does
 
 
 @dataclass(eq=False)

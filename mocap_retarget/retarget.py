@@ -27,8 +27,8 @@ from typing import Callable
 import numpy as np
 
 from .errors import SkeletonMismatchError, TargetError
-from .kinematics import (euler_to_matrix, fit_rotations, fk_positions, forward_kinematics, matrix_to_euler,
-                         world_rotation)
+from .kinematics import (euler_to_matrix, fit_children, fit_rotations, fk_positions, forward_kinematics,
+                         matrix_to_euler, world_rotation)
 from .motion import Motion, frame_blocks
 from .skeleton import GROUP_NAMES, POSITION_CHANNELS, BodyParts, Skeleton, find_body_parts, leg_length
 
@@ -496,14 +496,22 @@ def retarget(motion: Motion, target: Skeleton, mode: str = "rotations",
     t3 = time.perf_counter()
     # local translations: target offsets on bones; moving links and roots follow the solution
     trans = np.broadcast_to(target.offsets, (F, J, 3)).copy()
-    # block by block from the source's rotations, each block fitted in place into the output
+    # block by block from the source's rotations, each block fitted into the output; the
+    # translations used while fitting (moving links as solved) and the children each joint
+    # follows are those of the whole clip
+    blocks = frame_blocks(F, J)
+    moved = trans
+    if info.moving[1:].any():
+        moved = trans.copy()
+        for a, b in blocks:
+            moved[a:b] = _moving_translations(sk, solved[a:b], motion.local_rotations(a, b), trans[a:b],
+                                              info, target)
+    children = fit_children(sk.parents, target.offsets, moved)
     local_r = np.empty((F, J, 3, 3))
-    for a, b in frame_blocks(F, J):
-        r = motion.local_rotations(a, b)
-        moved = _moving_translations(sk, solved[a:b], r, trans[a:b], info, target)
-        fit_rotations(sk.parents, target.offsets, solved[a:b], r, translations=moved, out=local_r[a:b])
-    if F:
-        del r, moved
+    for a, b in blocks:
+        fit_rotations(sk.parents, target.offsets, solved[a:b], motion.local_rotations(a, b),
+                      translations=moved[a:b], out=local_r[a:b], children=children)
+    del moved
     moving_links = [j for j in np.flatnonzero(info.moving) if sk.parents[j] >= 0]
     for j in np.flatnonzero(info.moving & (sk.parents < 0)):
         trans[:, j] = solved[:, j]

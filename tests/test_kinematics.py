@@ -91,7 +91,8 @@ def test_fit_rotations_in_place_and_in_blocks(n_frames):
     np.testing.assert_array_equal(inplace, whole)
     blocks = np.empty_like(ref)
     spans = frame_blocks(n_frames, len(parents), block_bytes=72 * len(parents) * 256)
-    assert spans[0] == (0, min(256, n_frames)) and spans[-1][1] == n_frames
+    assert spans[0][0] == 0 and spans[-1][1] == n_frames and min(b - a for a, b in spans) >= min(256, n_frames)
+    assert len(spans) == max(1, n_frames // 256)
     for a, b in spans:
         fit_rotations(parents, offsets, pos[a:b], ref[a:b], out=blocks[a:b])
     np.testing.assert_array_equal(blocks, whole)
@@ -115,6 +116,52 @@ def test_blockwise_positions_and_retarget_match_whole_clip(monkeypatch):
     target = make_target(m, scales={"legs": 1.3})
     ref = retarget(m, target).motion.values
     monkeypatch.setattr(motion_mod, "BLOCK_BYTES", 72 * m.skeleton.n_joints * 256)  # 256-frame blocks
-    assert len(motion_mod.frame_blocks(m.n_frames, m.skeleton.n_joints)) == 3
+    assert len(motion_mod.frame_blocks(m.n_frames, m.skeleton.n_joints)) == 2  # 256 + 432 frames
     np.testing.assert_array_equal(m.positions(), whole)
     np.testing.assert_array_equal(retarget(m, target).motion.values, ref)
+
+
+def test_frame_blocks_never_leave_a_short_block():
+    from mocap_retarget.motion import MIN_BLOCK, frame_blocks
+
+    for F in (0, 1, MIN_BLOCK - 1, MIN_BLOCK, 2 * MIN_BLOCK + 1, 7772, 27520, 100_000):
+        for J in (5, 31, 60):
+            for size in (None, 72 * J * MIN_BLOCK):
+                spans = frame_blocks(F, J, block_bytes=size)
+                assert spans[0][0] == 0 and spans[-1][1] == F
+                assert all(b == c for (_, b), (c, _) in zip(spans, spans[1:]))
+                if F >= MIN_BLOCK:  # the compiled kernels' threshold: no block falls back to numpy
+                    assert min(b - a for a, b in spans) >= MIN_BLOCK
+
+
+@pytest.mark.parametrize("mode", ["rotations", "positions"])
+def test_blockwise_retarget_with_a_moving_link_among_siblings(monkeypatch, mode):
+    """A joint with position channels that move, beside other children of its parent (its
+    bone weighs in the parent's fit by its first-frame length), and a last block of one frame
+    before merging: block-by-block gives the whole-clip result bit for bit."""
+    from conftest import shared
+    from mocap_retarget import motion as motion_mod
+    from mocap_retarget.bvh import read_bvh
+    from mocap_retarget.retarget import analyse, make_target, retarget
+    from mocap_retarget.skeleton import Skeleton
+
+    m = read_bvh(shared("pymo_av_8walk_xyz.bvh"))
+    sk = m.skeleton
+    j = sk.index("LeftShoulder")
+    assert len(sk.children(sk.parents[j])) >= 2
+    F = 2 * motion_mod.MIN_BLOCK + 1
+    values = np.concatenate([m.values, m.values[::-1]])[:F]
+    t = np.arange(F) * m.frame_time
+    moving = np.array([2.0, -1.0, 0.5]) * (1 + 0.6 * np.sin(2 * np.pi * 0.7 * t))[:, None]
+    start = min(sk.channel_columns(j).values())
+    channels = list(sk.channels)
+    channels[j] = ("Xposition", "Yposition", "Zposition") + tuple(channels[j])
+    sk2 = Skeleton(sk.names, sk.parents, sk.offsets, channels, sk.end_sites)
+    m2 = motion_mod.Motion(sk2, np.concatenate([values[:, :start], moving, values[:, start:]], axis=1),
+                           m.frame_time)
+    assert analyse(m2).moving[j]
+    target = make_target(m2, scales={"legs": 1.3})
+    whole = retarget(m2, target, mode=mode).motion.values
+    monkeypatch.setattr(motion_mod, "BLOCK_BYTES", 72 * sk.n_joints * motion_mod.MIN_BLOCK)
+    assert len(motion_mod.frame_blocks(F, sk.n_joints)) == 2
+    np.testing.assert_array_equal(retarget(m2, target, mode=mode).motion.values, whole)
