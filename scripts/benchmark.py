@@ -382,7 +382,7 @@ def build_rows(R: dict, quick: bool) -> tuple[list[list[str]], list[str]]:
         rel = (med(r["total"]) / r["frames"]) / (med(base["total"]) / base["frames"])
         bound = (J / 31) ** 2
         add(f"time/frame, {J} joints ({r['frames']} frames)",
-            f"{med(r['total']) / r['frames'] * 1e6:.0f} us, {r['iterations']:.0f} it/frame", "-",
+            f"{med(r['total']) / r['frames'] * 1e6:.0f} us, {r['iterations']:.0f} it/frame, {r['rss_mb']:.0f} MB", "-",
             f"{rel:.2f}x of 31 joints", f"<= (J/31)^2 = {bound:.2f}", rel <= bound + 1e-9 if J != 31 else None)
     rss_clip = sc["rss_clip"]
     add("peak RSS, 2752 frames", f"{rss_clip['rss_mb']:.0f} MB", f"pybvh {R['full_pybvh_clip']['rss_mb']:.0f} MB",
