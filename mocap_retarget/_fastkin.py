@@ -54,43 +54,34 @@ def matvec33(A: np.ndarray, v: np.ndarray, transpose_a: bool = False) -> np.ndar
 
 
 @njit(cache=True, nogil=True)
+def _fk_frame(parents, R, T, W, P):
+    """One frame: local rotations R (J, 3, 3) and translations T (J, 3) -> world rotations W
+    (J, 3, 3) and positions P (J, 3), parents before children."""
+    for j in range(parents.shape[0]):
+        p = parents[j]
+        if p < 0:
+            for a in range(3):
+                for b in range(3):
+                    W[j, a, b] = R[j, a, b]
+                P[j, a] = T[j, a]
+        else:
+            for a in range(3):
+                for b in range(3):
+                    W[j, a, b] = W[p, a, 0] * R[j, 0, b] + W[p, a, 1] * R[j, 1, b] + W[p, a, 2] * R[j, 2, b]
+                P[j, a] = P[p, a] + (W[p, a, 0] * T[j, 0] + W[p, a, 1] * T[j, 1] + W[p, a, 2] * T[j, 2])
+
+
+@njit(cache=True, nogil=True)
 def _fk(parents, R, T, WR, P):
-    F, J = R.shape[0], R.shape[1]
-    for f in range(F):
-        for j in range(J):
-            p = parents[j]
-            if p < 0:
-                for a in range(3):
-                    for b in range(3):
-                        WR[f, j, a, b] = R[f, j, a, b]
-                    P[f, j, a] = T[f, j, a]
-            else:
-                for a in range(3):
-                    for b in range(3):
-                        WR[f, j, a, b] = (WR[f, p, a, 0] * R[f, j, 0, b] + WR[f, p, a, 1] * R[f, j, 1, b]
-                                          + WR[f, p, a, 2] * R[f, j, 2, b])
-                    P[f, j, a] = P[f, p, a] + (WR[f, p, a, 0] * T[f, j, 0] + WR[f, p, a, 1] * T[f, j, 1]
-                                               + WR[f, p, a, 2] * T[f, j, 2])
+    for f in range(R.shape[0]):
+        _fk_frame(parents, R[f], T[f], WR[f], P[f])
 
 
 @njit(cache=True, nogil=True)
 def _fk_pos(parents, R, T, P):
-    F, J = R.shape[0], R.shape[1]
-    W = np.empty((J, 3, 3))
-    for f in range(F):
-        for j in range(J):
-            p = parents[j]
-            if p < 0:
-                for a in range(3):
-                    for b in range(3):
-                        W[j, a, b] = R[f, j, a, b]
-                    P[f, j, a] = T[f, j, a]
-            else:
-                for a in range(3):
-                    for b in range(3):
-                        W[j, a, b] = W[p, a, 0] * R[f, j, 0, b] + W[p, a, 1] * R[f, j, 1, b] + W[p, a, 2] * R[f, j, 2, b]
-                    P[f, j, a] = P[f, p, a] + (W[p, a, 0] * T[f, j, 0] + W[p, a, 1] * T[f, j, 1]
-                                               + W[p, a, 2] * T[f, j, 2])
+    W = np.empty((parents.shape[0], 3, 3))  # one frame's world rotations, reused: no (F, J, 3, 3) array
+    for f in range(R.shape[0]):
+        _fk_frame(parents, R[f], T[f], W, P[f])
 
 
 def fk_positions(parents: np.ndarray, R: np.ndarray, T: np.ndarray) -> np.ndarray:
