@@ -403,10 +403,18 @@ def parse_bvh(data: bytes | str, path: str | os.PathLike = "<bvh>", check_with_b
     motion = _parse_lean(raw, path, check_with_bvhio)
     if motion is not None:
         return motion
-    text = _decode(raw, path)
-    lines = text.split("\n")
+    lines = _decode(raw, path).split("\n")
+    motion_at, skeleton = _parse_header(lines, path)
+    if check_with_bvhio:
+        _check_with_bvhio(lines, motion_at, path, skeleton)
+    values, frame_time = _parse_motion(lines, motion_at + 1, skeleton.n_channels, path)
+    return Motion(skeleton, values, frame_time)
+
+
+def _parse_header(lines: list[str], path: str) -> tuple[int, Skeleton]:
+    """``HIERARCHY`` ... ``MOTION``: the 0-based index of the ``MOTION`` line and the skeleton."""
     first = next((i for i, s in enumerate(lines) if s.strip()), None)
-    if first is None or lines[first].split()[0] != "HIERARCHY" or len(lines[first].split()) != 1:
+    if first is None or lines[first].split() != ["HIERARCHY"]:
         shown = lines[first].strip()[:40] if first is not None else ""
         raise BVHError(f"not a BVH file: expected 'HIERARCHY', found '{shown}'", path, (first or 0) + 1)
     motion_at = _find_keyword(lines, first + 1, "MOTION")
@@ -414,11 +422,7 @@ def parse_bvh(data: bytes | str, path: str | os.PathLike = "<bvh>", check_with_b
         raise BVHError("no MOTION section", path, _last_line(lines))
     if lines[motion_at].split() != ["MOTION"]:
         raise BVHError(f"unexpected text after MOTION: '{lines[motion_at].strip()}'", path, motion_at + 1)
-    skeleton = _scan_hierarchy(lines, first + 1, motion_at, path)
-    if check_with_bvhio:
-        _check_with_bvhio(lines, motion_at, path, skeleton)
-    values, frame_time = _parse_motion(lines, motion_at + 1, skeleton.n_channels, path)
-    return Motion(skeleton, values, frame_time)
+    return motion_at, _scan_hierarchy(lines, first + 1, motion_at, path)
 
 
 # the "Frame Time:" line that ends the header, and its line end
@@ -438,18 +442,11 @@ def _parse_lean(raw: bytes, path: str, check_with_bvhio: bool) -> Motion | None:
         return None
     end = m.end()
     try:
-        text = _decode(raw[:end], path)
-        lines = text.split("\n")
-        first = next((i for i, s in enumerate(lines) if s.strip()), None)
-        if first is None or lines[first].split() != ["HIERARCHY"]:
-            return None
-        motion_at = _find_keyword(lines, first + 1, "MOTION")
-        if motion_at is None or lines[motion_at].split() != ["MOTION"]:
-            return None
+        lines = _decode(raw[:end], path).split("\n")
+        motion_at, skeleton = _parse_header(lines, path)
         n_frames, frame_time, i, _ = _motion_header(lines, motion_at + 1, path)
         if any(s.strip() for s in lines[i + 1:]):  # the matched line is not the header's last
             return None
-        skeleton = _scan_hierarchy(lines, first + 1, motion_at, path)
         n_channels = skeleton.n_channels
         fast = _compiled(len(raw) - end)
         if fast is None or n_frames == 0 or n_channels == 0:
@@ -506,28 +503,30 @@ def _format_hierarchy(skeleton: Skeleton) -> list[str]:
         if p >= 0:
             children[p].append(j)
 
-    def emit(j: int, depth: int) -> None:
-        ind = "\t" * depth
-        out.append(f"{ind}{'ROOT' if skeleton.parents[j] < 0 else 'JOINT'} {skeleton.names[j]}")
-        out.append(f"{ind}{{")
-        out.append(f"{ind}\tOFFSET " + " ".join(_fmt(v) for v in skeleton.offsets[j]))
-        ch = skeleton.channels[j]
-        out.append(f"{ind}\tCHANNELS {len(ch)}" + "".join(" " + c for c in ch))
-        for c in children[j]:
-            emit(c, depth + 1)
-        if j in skeleton.end_sites:
-            out.append(f"{ind}\tEnd Site")
-            out.append(f"{ind}\t{{")
-            out.append(f"{ind}\t\tOFFSET " + " ".join(_fmt(v) for v in skeleton.end_sites[j]))
-            out.append(f"{ind}\t}}")
-        out.append(f"{ind}}}")
-
     roots = [j for j in range(skeleton.n_joints) if skeleton.parents[j] < 0]
     if len(roots) != 1:
         raise ValueError("a BVH file holds exactly one root joint")
-    emit(roots[0], 0)
-    del emit  # the recursive closure refers to itself: break the cycle
+    _emit_joint(skeleton, children, roots[0], 0, out)
     return out
+
+
+def _emit_joint(skeleton: Skeleton, children: list[list[int]], j: int, depth: int, out: list[str]) -> None:
+    """Joint ``j`` and its subtree as hierarchy lines (a module function: a recursive closure
+    would be a reference cycle, left to the garbage collector)."""
+    ind = "\t" * depth
+    out.append(f"{ind}{'ROOT' if skeleton.parents[j] < 0 else 'JOINT'} {skeleton.names[j]}")
+    out.append(f"{ind}{{")
+    out.append(f"{ind}\tOFFSET " + " ".join(_fmt(v) for v in skeleton.offsets[j]))
+    ch = skeleton.channels[j]
+    out.append(f"{ind}\tCHANNELS {len(ch)}" + "".join(" " + c for c in ch))
+    for c in children[j]:
+        _emit_joint(skeleton, children, c, depth + 1, out)
+    if j in skeleton.end_sites:
+        out.append(f"{ind}\tEnd Site")
+        out.append(f"{ind}\t{{")
+        out.append(f"{ind}\t\tOFFSET " + " ".join(_fmt(v) for v in skeleton.end_sites[j]))
+        out.append(f"{ind}\t}}")
+    out.append(f"{ind}}}")
 
 
 def format_values(values: np.ndarray, precision: int = 6) -> str:
