@@ -157,8 +157,7 @@ def two_bone_ik(hip: np.ndarray, knee: np.ndarray, ankle: np.ndarray, target: np
 
 def lock_feet(parents: np.ndarray, local_r: np.ndarray, trans: np.ndarray, legs: list[list[int]],
               bone_lengths: np.ndarray, corrections: np.ndarray, floor: float, up: np.ndarray,
-              feet: list[list[int]], lift: float = 1.0, world: np.ndarray | None = None,
-              positions: np.ndarray | None = None) -> np.ndarray:
+              feet: list[list[int]], lift: float = 1.0, positions: np.ndarray | None = None) -> np.ndarray:
     """Apply per-foot corrections (and the floor) to a leg's rotations by two-bone IK.
 
     Parameters
@@ -179,10 +178,10 @@ def lock_feet(parents: np.ndarray, local_r: np.ndarray, trans: np.ndarray, legs:
         Each leg's foot joints (ankle and below), in the same order as ``legs``.
     lift : float
         Fraction of the depth below the floor to lift (1: onto the floor).
-    world, positions : ndarray, shape (F, J, 3, 3) and (F, J, 3), optional
-        Forward kinematics of ``local_r`` and ``trans``, if already computed. Without ``world``,
-        the world rotations of the few joints a leg needs are computed along their paths (no
-        (F, J, 3, 3) array), before that leg's rotations change.
+    positions : ndarray, shape (F, J, 3), optional
+        Forward kinematics of ``local_r`` and ``trans``, if already computed. The world
+        rotations of the few joints a leg needs are computed along their paths (no (F, J, 3, 3)
+        array), before that leg's rotations change.
 
     Returns
     -------
@@ -201,8 +200,6 @@ def lock_feet(parents: np.ndarray, local_r: np.ndarray, trans: np.ndarray, legs:
         and the cache alive after the return until the garbage collector runs."""
         if j < 0:
             return np.broadcast_to(eye, (out.shape[0], 3, 3))
-        if world is not None:
-            return world[:, j]
         path = []
         k = j
         while k >= 0 and k not in cache:

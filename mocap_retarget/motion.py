@@ -111,15 +111,16 @@ class Motion:
         """World rotations (F, J, 3, 3) and positions (F, J, 3) of every joint."""
         return forward_kinematics(self.skeleton.parents, self.local_rotations(), self.local_translations())
 
-    def positions(self, translations: np.ndarray | None = None) -> np.ndarray:
+    def positions(self) -> np.ndarray:
         """World positions of every joint, shape (F, J, 3), computed block by block (no
-        (F, J, 3, 3) array); ``translations`` (F, J, 3) replace :meth:`local_translations`."""
+        (F, J, 3, 3) array)."""
         sk = self.skeleton
-        t = self.local_translations() if translations is None else translations
-        if self.n_frames <= 256:
+        t = self.local_translations()
+        blocks = frame_blocks(self.n_frames, sk.n_joints)
+        if len(blocks) == 1:
             return fk_positions(sk.parents, self.local_rotations(), t)
         out = np.empty((self.n_frames, sk.n_joints, 3))
-        for a, b in frame_blocks(self.n_frames, sk.n_joints):
+        for a, b in blocks:
             out[a:b] = fk_positions(sk.parents, self.local_rotations(a, b), t[a:b])
         return out
 

@@ -499,16 +499,10 @@ def retarget(motion: Motion, target: Skeleton, mode: str = "rotations",
     # block by block from the source's rotations, each block fitted into the output; the
     # translations used while fitting (moving links as solved) and the children each joint
     # follows are those of the whole clip
-    blocks = frame_blocks(F, J)
-    moved = trans
-    if info.moving[1:].any():
-        moved = trans.copy()
-        for a, b in blocks:
-            moved[a:b] = _moving_translations(sk, solved[a:b], motion.local_rotations(a, b), trans[a:b],
-                                              info, target)
+    moved = _moving_translations(motion, solved, trans, info)
     children = fit_children(sk.parents, target.offsets, moved)
     local_r = np.empty((F, J, 3, 3))
-    for a, b in blocks:
+    for a, b in frame_blocks(F, J):
         fit_rotations(sk.parents, target.offsets, solved[a:b], motion.local_rotations(a, b),
                       translations=moved[a:b], out=local_r[a:b], children=children)
     del moved
@@ -639,16 +633,20 @@ def _lock_feet(motion: Motion, info: SourceAnalysis, target: Skeleton, src_pos: 
                         ratio * floor_src, up, foot, lift=strength, positions=pos), shift
 
 
-def _moving_translations(sk: Skeleton, solved: np.ndarray, ref_local: np.ndarray, trans: np.ndarray,
-                         info: SourceAnalysis, target: Skeleton) -> np.ndarray:
-    """Local translations used while fitting: target offsets, with moving links as solved."""
-    if not info.moving[1:].any():
+def _moving_translations(motion: Motion, solved: np.ndarray, trans: np.ndarray,
+                         info: SourceAnalysis) -> np.ndarray:
+    """Local translations used while fitting: ``trans`` (target offsets), with moving links as
+    solved, in their parent's frame of the source's rotations (block by block)."""
+    sk = motion.skeleton
+    links = [j for j in np.flatnonzero(info.moving) if sk.parents[j] >= 0]
+    if not links:
         return trans
     out = trans.copy()
-    for j in np.flatnonzero(info.moving):
-        p = sk.parents[j]
-        if p >= 0:
-            out[:, j] = np.einsum("fba,fb->fa", world_rotation(sk.parents, ref_local, p), solved[:, j] - solved[:, p])
+    for a, b in frame_blocks(motion.n_frames, sk.n_joints):
+        r = motion.local_rotations(a, b)
+        for j in links:
+            p = sk.parents[j]
+            out[a:b, j] = np.einsum("fba,fb->fa", world_rotation(sk.parents, r, p), solved[a:b, j] - solved[a:b, p])
     return out
 
 
