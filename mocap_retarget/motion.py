@@ -6,7 +6,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .kinematics import euler_to_matrix, fk_positions, forward_kinematics
+from .kinematics import _matmul, euler_to_matrix, fk_positions, forward_kinematics
 from .skeleton import Skeleton
 
 _POS_AXIS = {"Xposition": 0, "Yposition": 1, "Zposition": 2}
@@ -107,6 +107,26 @@ class Motion:
             out[:, joints] = euler_to_matrix(angles, order)
         return out
 
+    def world_rotation(self, joint: int, start: int = 0, stop: int | None = None) -> np.ndarray:
+        """World rotation of one joint over frames ``start:stop``, shape (F, 3, 3).
+
+        Only the rotations of the joints from the root down to ``joint`` are computed (the
+        product of the local rotations along that path), not those of the whole skeleton.
+        """
+        sk = self.skeleton
+        values = self.values[start:stop]
+        out = None
+        for j in sk.path_to_root(int(joint))[::-1]:
+            order = sk.rotation_order(j)
+            if not order:
+                continue
+            cols = [c for n, c in sk.channel_columns(j).items() if n.endswith("rotation")]
+            r = euler_to_matrix(values[:, cols], order)
+            out = r if out is None else _matmul(out, r)
+        if out is None:
+            return np.broadcast_to(np.eye(3), (values.shape[0], 3, 3)).copy()
+        return out
+
     def world(self) -> tuple[np.ndarray, np.ndarray]:
         """World rotations (F, J, 3, 3) and positions (F, J, 3) of every joint."""
         return forward_kinematics(self.skeleton.parents, self.local_rotations(), self.local_translations())
@@ -148,15 +168,19 @@ class Motion:
         varying = np.zeros(sk.n_joints, dtype=bool)
         stretchy = np.zeros(sk.n_joints, dtype=bool)
         if with_pos:
-            t = np.broadcast_to(sk.offsets[with_pos], (self.n_frames, len(with_pos), 3)).copy()
-            for k, j in enumerate(with_pos):
-                for name, col in sk.channel_columns(j).items():
-                    if name in _POS_AXIS:
-                        t[:, k, _POS_AXIS[name]] = self.values[:, col]
-            spread = (t.max(axis=0) - t.min(axis=0)).max(axis=-1)
-            varying[with_pos] = spread > rtol * max(scale, 1.0)
-            length = np.linalg.norm(t, axis=-1)
-            stretchy[with_pos] = np.ptp(length, axis=0) > 0.25 * np.maximum(length.mean(axis=0), 1e-12)
+            # the spread of each position column first; lengths only for the joints that vary
+            cols = {j: {_POS_AXIS[n]: c for n, c in sk.channel_columns(j).items() if n in _POS_AXIS}
+                    for j in with_pos}
+            col_spread = self.values.max(axis=0) - self.values.min(axis=0)  # (C,): one pass each
+            limit = rtol * max(scale, 1.0)
+            for j in with_pos:
+                varying[j] = max(col_spread[c] for c in cols[j].values()) > limit
+            for j in np.flatnonzero(varying):
+                t = np.broadcast_to(sk.offsets[j], (self.n_frames, 3)).copy()
+                for axis, c in cols[j].items():
+                    t[:, axis] = self.values[:, c]
+                length = np.linalg.norm(t, axis=-1)
+                stretchy[j] = np.ptp(length) > 0.25 * max(length.mean(), 1e-12)
         # A varying translation is a free link where it carries the body: below a root (and
         # links) that stay still, as Bandai's Hips. Below a joint that moves, a varying link of
         # nearly constant length is a bone whose length the file does not keep exactly (our

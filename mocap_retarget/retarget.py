@@ -290,13 +290,15 @@ def _kabsch_about(points: np.ndarray, reference: np.ndarray, centre: int) -> np.
 
 
 def _channel_values(motion: Motion, out_sk: Skeleton, local_r: np.ndarray, trans: np.ndarray,
-                    mode: str, need_written: bool = True) -> tuple[Skeleton, np.ndarray, np.ndarray | None]:
+                    mode: str) -> tuple[Skeleton, np.ndarray, np.ndarray | None]:
     """Channel values of the output, from local rotations (F, J, 3, 3) and translations (F, J, 3).
 
     In ``rotations`` mode the source layout is kept: root and moving links get ``trans``,
     other position channels the target offset. In ``positions`` mode every joint carries
-    position channels and ``trans`` is recomputed from the rotations as written.
+    position channels and ``trans`` is recomputed from the rotations as written, which are
+    returned (F, J, 3, 3) in that mode only (None otherwise).
     """
+    need_written = mode == "positions"
     src = motion.skeleton
     F = motion.n_frames
     if mode == "positions":
@@ -383,7 +385,7 @@ def rotation_copy(motion: Motion, target: Skeleton, analysis: SourceAnalysis | N
                           leg_ratio=ratio, analysis=info, target=target)
 
 
-def retarget(motion: Motion, target: Skeleton, mode: str = "rotations",
+def retarget(motion: Motion, target: Skeleton, mode: str | None = None,
              options: RetargetOptions | None = None,
              progress: Callable[[int], None] | None = None,
              analysis: SourceAnalysis | None = None) -> RetargetResult:
@@ -395,8 +397,8 @@ def retarget(motion: Motion, target: Skeleton, mode: str = "rotations",
         Source clip.
     target : Skeleton
         Target skeleton from :func:`make_target` (same joints and channels as the source).
-    mode : {'rotations', 'positions'}
-        Output kind (overrides ``options.mode``).
+    mode : {'rotations', 'positions'}, optional
+        Output kind; overrides ``options.mode`` when given (default: ``options.mode``).
     options : RetargetOptions, optional
     progress : callable, optional
         Called with the number of frames finished since the last call.
@@ -411,7 +413,7 @@ def retarget(motion: Motion, target: Skeleton, mode: str = "rotations",
     from . import distances, solver
 
     opts = options or RetargetOptions()
-    if mode != opts.mode:
+    if mode is not None and mode != opts.mode:
         opts = RetargetOptions(**{**opts.__dict__, "mode": mode})
     times: dict[str, float] = {}
     t0 = time.perf_counter()
@@ -465,24 +467,37 @@ def retarget(motion: Motion, target: Skeleton, mode: str = "rotations",
         far = problem.counts >= 4
         kw.update(contact_weight=np.where(far, opts.contact_weight, 0.0),
                   inv_tau=np.divide(1.0, problem.tau1, out=np.zeros_like(problem.tau1), where=problem.tau1 > 0))
-    sol = solver.solve_sequence(src_pts, problem.ratio, W, tol=opts.tol, max_iter=opts.max_iter,
+    # the main body: the tree (component) with the most points is solved; the others (a static
+    # root above a moving link, as Bandai's joint_Root) share no weighted pair with it and
+    # follow rotation copy, so they are left out of the solve
+    comp = _components(pm.point_parents)
+    main = np.bincount(comp).argmax() if comp.size else 0
+    in_main = comp == main
+    ratio_m = problem.ratio
+    if not in_main.all():
+        keep = np.flatnonzero(in_main)
+        pair = np.ix_(keep, keep)
+        src_pts, W, ratio_m = np.ascontiguousarray(src_pts[:, keep]), W[pair], ratio_m[pair]
+        for key in ("contact_weight", "inv_tau"):
+            if key in kw:
+                kw[key] = kw[key][pair]
+        if "start" in kw:
+            kw["start"] = np.ascontiguousarray(kw["start"][:, keep])
+        if isinstance(kw.get("anchor_weight"), np.ndarray):
+            kw["anchor_weight"] = np.ascontiguousarray(kw["anchor_weight"][:, keep])
+    sol = solver.solve_sequence(src_pts, ratio_m, W, tol=opts.tol, max_iter=opts.max_iter,
                                 method=opts.solver, n_jobs=opts.n_jobs, **kw)
     times["solve"] = time.perf_counter() - t1
     if progress:
         progress(F)
 
     t2 = time.perf_counter()
-    pts = sol.X
     ref_pts = copy_pts
     del copy_pos, kw, src_pts
     if opts.anchor > 0:
         del anchor_pts, mu
-    # the main body: the tree (component) with the most points; others follow rotation copy
-    comp = _components(pm.point_parents)
-    main = np.bincount(comp).argmax() if comp.size else 0
-    in_main = comp == main
     centre_point = int(np.flatnonzero(in_main)[0])
-    main_pts = pts[:, in_main]
+    main_pts = sol.X
     if opts.anchor <= 0:  # unanchored solutions drift in orientation: turn them back onto the source's
         main_pts = _kabsch_about(main_pts, ref_pts[:, in_main], 0)
     pts = ref_pts.copy()
@@ -519,8 +534,7 @@ def retarget(motion: Motion, target: Skeleton, mode: str = "rotations",
         solved = solved.copy()
         solved[:, sk.subtree(body)] += shift[:, None, :]
     out_sk = target
-    need_written = opts.mode == "positions" or bool(moving_links)
-    out_sk, values, written_r = _channel_values(motion, out_sk, local_r, trans, opts.mode, need_written)
+    out_sk, values, written_r = _channel_values(motion, out_sk, local_r, trans, opts.mode)
     del local_r
     if opts.mode == "positions":
         w_r, _ = forward_kinematics(sk.parents, written_r, trans)
@@ -532,10 +546,12 @@ def retarget(motion: Motion, target: Skeleton, mode: str = "rotations",
                 values[:, cols[name]] = t[:, axis]
     elif moving_links:
         # moving links were fitted with the rotations as computed; refresh with those written
+        # (the parent's world rotation from the written angles, along its path only)
+        written = Motion(out_sk, values, motion.frame_time)
         for j in moving_links:
             p = sk.parents[j]
             if p >= 0:
-                t = np.einsum("fba,fb->fa", world_rotation(sk.parents, written_r, p), solved[:, j] - solved[:, p])
+                t = np.einsum("fba,fb->fa", written.world_rotation(p), solved[:, j] - solved[:, p])
                 cols = out_sk.channel_columns(j)
                 for axis, name in enumerate(POSITION_CHANNELS):
                     if name in cols:
@@ -643,10 +659,9 @@ def _moving_translations(motion: Motion, solved: np.ndarray, trans: np.ndarray,
         return trans
     out = trans.copy()
     for a, b in frame_blocks(motion.n_frames, sk.n_joints):
-        r = motion.local_rotations(a, b)
         for j in links:
             p = sk.parents[j]
-            out[a:b, j] = np.einsum("fba,fb->fa", world_rotation(sk.parents, r, p), solved[a:b, j] - solved[a:b, p])
+            out[a:b, j] = np.einsum("fba,fb->fa", motion.world_rotation(p, a, b), solved[a:b, j] - solved[a:b, p])
     return out
 
 
@@ -671,7 +686,7 @@ def gaussian_smooth(x: np.ndarray, sigma: float) -> np.ndarray:
     padded = np.concatenate([x[radius:0:-1], x, x[-2:-radius - 2:-1]], axis=0)
     from . import _jit
 
-    if _jit.ready() and F * k.size > 1_000_000:  # long clips: compiled, both cores
+    if _jit.ready() and F >= 256:  # compiled (both cores on long clips): one pass, not k.size
         from ._fastkin import convolve_frames
 
         flat = padded.reshape(padded.shape[0], -1)

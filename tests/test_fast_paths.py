@@ -194,3 +194,15 @@ def test_lean_reader_takes_frames_straight_from_the_bytes(variant, monkeypatch):
     slow = parse_bvh(data, "x.bvh", check_with_bvhio=False)
     assert np.array_equal(lean.values.view(np.int64), slow.values.view(np.int64))
     assert lean.values.shape == (343, 96) and lean.frame_time == slow.frame_time
+
+
+@pytest.mark.parametrize("frames, sigma", [(300, 3.0), (9000, 12.0), (5000, 0.7)])
+def test_smoothing_kernel_equals_numpy_loop(frames, sigma, monkeypatch):
+    from mocap_retarget import _jit
+    from mocap_retarget.retarget import gaussian_smooth
+
+    x = np.random.default_rng(3).normal(size=(frames, 7, 3))
+    fast = gaussian_smooth(x, sigma)
+    monkeypatch.setattr(_jit, "ready", lambda: False)
+    slow = gaussian_smooth(x, sigma)
+    assert np.array_equal(fast, slow)

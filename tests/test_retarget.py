@@ -64,6 +64,15 @@ def test_method_beats_rotation_copy_on_distances(walk):
     assert d_res < 0.9 * d_copy
 
 
+def test_mode_of_the_options_is_kept(walk):
+    # ``mode`` overrides the options only when given
+    target = make_target(walk, {"arms": 1.2})
+    res = retarget(walk, target, options=RetargetOptions(mode="positions"))
+    assert all(c[:3] == ("Xposition", "Yposition", "Zposition") for c in res.motion.skeleton.channels)
+    res = retarget(walk, target, mode="rotations", options=RetargetOptions(mode="positions"))
+    assert res.motion.skeleton.channels == walk.skeleton.channels
+
+
 def test_positions_mode_writes_the_solution(walk):
     target = make_target(walk, {"arms": 1.2})
     res = retarget(walk, target, mode="positions")
