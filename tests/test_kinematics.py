@@ -165,3 +165,16 @@ def test_blockwise_retarget_with_a_moving_link_among_siblings(monkeypatch, mode)
     monkeypatch.setattr(motion_mod, "BLOCK_BYTES", 72 * sk.n_joints * motion_mod.MIN_BLOCK)
     assert len(motion_mod.frame_blocks(F, sk.n_joints)) == 2
     np.testing.assert_array_equal(retarget(m2, target, mode=mode).motion.values, whole)
+
+
+@pytest.mark.parametrize("name", ["pybvh_test3_60j_mixed_orders.bvh", "bandai_bow_old_001.bvh"])
+def test_world_rotation_of_one_joint_equals_forward_kinematics(name):
+    """``Motion.world_rotation`` converts only the path's angles; it gives FK's world rotation."""
+    from conftest import shared
+    from mocap_retarget.bvh import read_bvh
+
+    m = read_bvh(shared(name))
+    world, _ = forward_kinematics(m.skeleton.parents, m.local_rotations(), m.local_translations())
+    for j in range(m.skeleton.n_joints):
+        np.testing.assert_allclose(m.world_rotation(j), world[:, j], atol=1e-12)
+        np.testing.assert_allclose(m.world_rotation(j, 5, 40), world[5:40, j], atol=1e-12)
