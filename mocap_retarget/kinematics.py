@@ -298,7 +298,8 @@ def fit_rotations(parents: np.ndarray, offsets: np.ndarray, positions: np.ndarra
                   reference_local: np.ndarray, fit_mask: np.ndarray | None = None,
                   root_positions: np.ndarray | None = None,
                   translations: np.ndarray | None = None, out: np.ndarray | None = None,
-                  children: tuple[list[list[int]], list[list[float]]] | None = None) -> np.ndarray:
+                  children: tuple[list[list[int]], list[list[float]]] | None = None,
+                  n_jobs: int | None = None) -> np.ndarray:
     """Local rotations that make forward kinematics follow given joint positions.
 
     Each joint starts from its reference local rotation (the source's, which fixes the twist
@@ -324,6 +325,9 @@ def fit_rotations(parents: np.ndarray, offsets: np.ndarray, positions: np.ndarra
     children : (kids, weights), optional
         :func:`fit_children` of the whole clip, when this call fits a block of its frames (the
         children followed and their weights must not depend on the block).
+    n_jobs : int, optional
+        Threads of the compiled fit (default: up to 2 cores on long clips). Results do not
+        depend on it.
 
     Returns
     -------
@@ -345,7 +349,7 @@ def fit_rotations(parents: np.ndarray, offsets: np.ndarray, positions: np.ndarra
     if fast is not None:
         return fast.fit_rotations(parents, np.ascontiguousarray(np.broadcast_to(trans, (n_frames, n_joints, 3))),
                                   positions, reference_local, fit_mask, all_kids, all_weights, 1e-9 * scale, 1e-10,
-                                  n_jobs=min(2, os.cpu_count() or 1), out=out)
+                                  n_jobs=min(2, os.cpu_count() or 1) if n_jobs is None else n_jobs, out=out)
     local = reference_local.copy()
     world = np.empty_like(reference_local)
     for j in range(n_joints):

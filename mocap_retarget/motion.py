@@ -17,20 +17,40 @@ BLOCK_BYTES = 16 << 20
 MIN_BLOCK = 256
 
 
-def frame_blocks(n_frames: int, n_joints: int, block_bytes: int | None = None) -> list[tuple[int, int]]:
+def frame_blocks(n_frames: int, n_joints: int, block_bytes: int | None = None,
+                 n_jobs: int = 1) -> list[tuple[int, int]]:
     """Consecutive frame ranges [a, b) whose (b - a, J, 3, 3) rotations take about ``block_bytes``.
 
     Stages that need per-frame rotation matrices only for a while (forward kinematics from the
     channel values, the rotation fit's reference) run block by block, so that a long clip never
     holds an (F, J, 3, 3) array of them: the memory is reused from block to block (a fresh page
     costs a page fault, and on a virtual machine much more the first time), and the cost per
-    frame does not grow with the clip.
+    frame does not grow with the clip. With ``n_jobs`` blocks in flight at once (threads of
+    :func:`run_blocks`), each takes ``block_bytes / n_jobs``.
     """
-    n = max(MIN_BLOCK, (BLOCK_BYTES if block_bytes is None else block_bytes) // max(72 * n_joints, 1))
+    n = max(MIN_BLOCK, (BLOCK_BYTES if block_bytes is None else block_bytes) // max(int(n_jobs), 1)
+            // max(72 * n_joints, 1))
     starts = list(range(0, n_frames, n)) or [0]
     if len(starts) > 1 and n_frames - starts[-1] < MIN_BLOCK:
         starts.pop()  # a short last block joins the one before: every block takes the compiled
     return [(a, b) for a, b in zip(starts, starts[1:] + [n_frames])]  # kernels if the clip does
+
+
+def run_blocks(fn, blocks: list[tuple[int, int]], n_jobs: int = 1) -> None:
+    """Call ``fn(a, b)`` for every frame block, in up to ``n_jobs`` threads.
+
+    The blocks must be independent (each writes its own frames). The compiled kernels release
+    the GIL, so two threads use two cores; an exception of any block is raised here.
+    """
+    if n_jobs <= 1 or len(blocks) <= 1:
+        for a, b in blocks:
+            fn(a, b)
+        return
+    from concurrent.futures import ThreadPoolExecutor
+
+    with ThreadPoolExecutor(min(int(n_jobs), len(blocks))) as ex:
+        for _ in ex.map(lambda ab: fn(*ab), blocks):
+            pass
 
 
 @dataclass(eq=False)

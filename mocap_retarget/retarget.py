@@ -29,7 +29,7 @@ import numpy as np
 from .errors import SkeletonMismatchError, TargetError
 from .kinematics import (euler_to_matrix, fit_children, fit_rotations, fk_positions, forward_kinematics,
                          matrix_to_euler, world_rotation)
-from .motion import Motion, frame_blocks
+from .motion import Motion, frame_blocks, run_blocks
 from .skeleton import GROUP_NAMES, POSITION_CHANNELS, BodyParts, Skeleton, find_body_parts, leg_length
 
 __all__ = ["RetargetOptions", "make_target", "retarget", "rotation_copy", "SourceAnalysis", "analyse"]
@@ -60,7 +60,8 @@ class RetargetOptions:
         from the source posture); 'source': every frame from the source posture (the paper).
         With ``anchor > 0`` the postures moved are the anchors (rotation copy) instead.
     n_jobs : int or None
-        Threads for the solve (None: both cores on long clips).
+        Threads for the solve, forward kinematics, rotation fit and smoothing (None: all cores
+        on clips of 2000 frames or more, else 1). Results do not depend on it.
     up : str or None
         Up axis ('y', 'z', ...); detected from the motion when None.
     anchor : float
@@ -290,13 +291,14 @@ def _kabsch_about(points: np.ndarray, reference: np.ndarray, centre: int) -> np.
 
 
 def _channel_values(motion: Motion, out_sk: Skeleton, local_r: np.ndarray, trans: np.ndarray,
-                    mode: str) -> tuple[Skeleton, np.ndarray, np.ndarray | None]:
+                    mode: str, n_jobs: int = 1) -> tuple[Skeleton, np.ndarray, np.ndarray | None]:
     """Channel values of the output, from local rotations (F, J, 3, 3) and translations (F, J, 3).
 
     In ``rotations`` mode the source layout is kept: root and moving links get ``trans``,
     other position channels the target offset. In ``positions`` mode every joint carries
     position channels and ``trans`` is recomputed from the rotations as written, which are
-    returned (F, J, 3, 3) in that mode only (None otherwise).
+    returned (F, J, 3, 3) in that mode only (None otherwise). The joints' angles are computed
+    in ``n_jobs`` threads.
     """
     need_written = mode == "positions"
     src = motion.skeleton
@@ -309,20 +311,30 @@ def _channel_values(motion: Motion, out_sk: Skeleton, local_r: np.ndarray, trans
         out_sk = out_sk.with_channels(channels)
     values = np.zeros((F, out_sk.n_channels))
     written_r = np.empty_like(local_r) if need_written else None
+
+    def joint_angles(j: int) -> np.ndarray | None:
+        order = src.rotation_order(j)
+        return _angles(local_r[:, j], order, motion.rotation_angles(j)) if order else None
+
+    if n_jobs > 1 and src.n_joints > 1:
+        from concurrent.futures import ThreadPoolExecutor
+
+        with ThreadPoolExecutor(min(n_jobs, src.n_joints)) as ex:
+            angles = list(ex.map(joint_angles, range(src.n_joints)))
+    else:
+        angles = [joint_angles(j) for j in range(src.n_joints)]
     for j in range(src.n_joints):
         order = src.rotation_order(j)
         cols = out_sk.channel_columns(j)
         if order:
-            ang = _angles(local_r[:, j], order, motion.rotation_angles(j))
+            ang = angles[j]
+            angles[j] = None
             for k, a in enumerate(order):
                 values[:, cols[a + "rotation"]] = ang[:, k]
             if need_written:
                 written_r[:, j] = euler_to_matrix(ang, order)
         elif need_written:
             written_r[:, j] = np.eye(3)
-    if mode == "positions":
-        # translations from the rotations as written, so FK of the file gives the positions
-        pass
     for j in range(src.n_joints):
         cols = out_sk.channel_columns(j)
         for axis, name in enumerate(POSITION_CHANNELS):
@@ -426,18 +438,23 @@ def retarget(motion: Motion, target: Skeleton, mode: str | None = None,
     sk = motion.skeleton
     F, J = motion.n_frames, sk.n_joints
     ratio = _leg_ratio(motion, info, target)
+    jobs = int(opts.n_jobs) if opts.n_jobs is not None else solver._default_jobs(F, 2000)
     # rotation copy on the target skeleton (the reference for placement and orientation) and the
-    # source, by forward kinematics block by block: no (F, J, 3, 3) array of rotations is kept
+    # source, by forward kinematics block by block (blocks in ``jobs`` threads): no (F, J, 3, 3)
+    # array of rotations is kept
     src_t_local = motion.local_translations()
     static = info.bones
     src_pos, copy_pos = np.empty((F, J, 3)), np.empty((F, J, 3))
-    for a, b in frame_blocks(F, J):
+
+    def fk_block(a, b):
         r = motion.local_rotations(a, b)
         src_pos[a:b] = fk_positions(sk.parents, r, src_t_local[a:b])
         copy_t = src_t_local[a:b].copy()
         copy_t[:, static] = target.offsets[static]
         copy_t[:, info.moving] *= ratio
         copy_pos[a:b] = fk_positions(sk.parents, r, copy_t)
+
+    run_blocks(fk_block, frame_blocks(F, J, n_jobs=jobs), jobs)
     del src_t_local
     times["fk"] = time.perf_counter() - t0
 
@@ -486,7 +503,7 @@ def retarget(motion: Motion, target: Skeleton, mode: str | None = None,
         if isinstance(kw.get("anchor_weight"), np.ndarray):
             kw["anchor_weight"] = np.ascontiguousarray(kw["anchor_weight"][:, keep])
     sol = solver.solve_sequence(src_pts, ratio_m, W, tol=opts.tol, max_iter=opts.max_iter,
-                                method=opts.solver, n_jobs=opts.n_jobs, **kw)
+                                method=opts.solver, n_jobs=jobs, **kw)
     times["solve"] = time.perf_counter() - t1
     if progress:
         progress(F)
@@ -504,7 +521,7 @@ def retarget(motion: Motion, target: Skeleton, mode: str | None = None,
     pts[:, in_main] = main_pts + (ref_pts[:, centre_point:centre_point + 1] - main_pts[:, :1])
     if opts.smooth > 0 and F > 2:
         # the method's correction of rotation copy varies slowly: low-pass it in time
-        pts = ref_pts + gaussian_smooth(pts - ref_pts, opts.smooth / motion.frame_time)
+        pts = ref_pts + gaussian_smooth(pts - ref_pts, opts.smooth / motion.frame_time, n_jobs=jobs)
     solved = pm.to_joints(pts)
     times["place"] = time.perf_counter() - t2
 
@@ -517,9 +534,12 @@ def retarget(motion: Motion, target: Skeleton, mode: str | None = None,
     moved = _moving_translations(motion, solved, trans, info)
     children = fit_children(sk.parents, target.offsets, moved)
     local_r = np.empty((F, J, 3, 3))
-    for a, b in frame_blocks(F, J):
+
+    def fit_block(a, b):
         fit_rotations(sk.parents, target.offsets, solved[a:b], motion.local_rotations(a, b),
-                      translations=moved[a:b], out=local_r[a:b], children=children)
+                      translations=moved[a:b], out=local_r[a:b], children=children, n_jobs=1)
+
+    run_blocks(fit_block, frame_blocks(F, J, n_jobs=jobs), jobs)
     del moved
     moving_links = [j for j in np.flatnonzero(info.moving) if sk.parents[j] >= 0]
     for j in np.flatnonzero(info.moving & (sk.parents < 0)):
@@ -534,7 +554,7 @@ def retarget(motion: Motion, target: Skeleton, mode: str | None = None,
         solved = solved.copy()
         solved[:, sk.subtree(body)] += shift[:, None, :]
     out_sk = target
-    out_sk, values, written_r = _channel_values(motion, out_sk, local_r, trans, opts.mode)
+    out_sk, values, written_r = _channel_values(motion, out_sk, local_r, trans, opts.mode, jobs)
     del local_r
     if opts.mode == "positions":
         w_r, _ = forward_kinematics(sk.parents, written_r, trans)
@@ -665,13 +685,15 @@ def _moving_translations(motion: Motion, solved: np.ndarray, trans: np.ndarray,
     return out
 
 
-def gaussian_smooth(x: np.ndarray, sigma: float) -> np.ndarray:
+def gaussian_smooth(x: np.ndarray, sigma: float, n_jobs: int | None = None) -> np.ndarray:
     """Gaussian low-pass along axis 0 (frames), ``sigma`` in frames, edges reflected.
 
     Parameters
     ----------
     x : ndarray, shape (F, ...)
     sigma : float
+    n_jobs : int, optional
+        Threads of the compiled convolution (default: up to 2 cores on long clips).
 
     Returns
     -------
@@ -690,7 +712,8 @@ def gaussian_smooth(x: np.ndarray, sigma: float) -> np.ndarray:
         from ._fastkin import convolve_frames
 
         flat = padded.reshape(padded.shape[0], -1)
-        return convolve_frames(flat, k, F, n_jobs=min(2, os.cpu_count() or 1)).reshape(x.shape)
+        jobs = min(2, os.cpu_count() or 1) if n_jobs is None else n_jobs
+        return convolve_frames(flat, k, F, n_jobs=jobs).reshape(x.shape)
     out = np.zeros_like(x)
     for i, w in enumerate(k):
         out += w * padded[i:i + F]
