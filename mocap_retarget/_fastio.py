@@ -19,11 +19,13 @@ anyway (the solver needs it) or when the data are large enough to pay for it.
 
 from __future__ import annotations
 
+import threading
+
 import numpy as np
 from . import _jit
 from ._jit import njit  # deferred numba.njit: numba is imported only where no AOT kernel is built
 
-__all__ = ["parse_rows", "parse_buffer", "format_rows"]
+__all__ = ["parse_rows", "parse_buffer", "format_rows", "format_chunks"]
 
 _P10 = np.array([10.0 ** k for k in range(23)])  # all exact in float64
 _TWO53 = 9007199254740992
@@ -241,24 +243,48 @@ def _format(values, prec, scale, iscale, out):
     return pos
 
 
-def format_rows(values: np.ndarray, precision: int) -> str | None:
-    """``'%.{p}f'``-formatted frame lines, exactly as Python prints them; None if not applicable."""
+def format_chunks(values: np.ndarray, precision: int, n_jobs: int = 1) -> list[bytes] | None:
+    """:func:`format_rows` as ASCII bytes, one chunk per block of rows; None if not applicable.
+
+    Blocks of rows are formatted in up to ``n_jobs`` threads (the kernel releases the GIL).
+    """
     if not (0 <= precision <= 9):
         return None
     values = np.ascontiguousarray(values, dtype=np.float64)
     F, C = values.shape
     scale = float(10 ** precision)
-    parts = []
-    step = max(1, 1_000_000 // max(C, 1))
+    step = max(1, 65_536 // max(C, 1))  # rows per block: the block's text stays in cache
     width = 1 + 10 + 1 + precision + 1
-    buf = np.empty(min(F, step) * C * width, dtype=np.uint8)
-    for a in range(0, F, step):
-        block = values[a:a + step]
-        n = _format(block, precision, scale, 10 ** precision, buf)
-        if n < 0:
-            return None
-        parts.append(buf[:n].tobytes().decode("ascii"))
-    return "".join(parts)
+    starts = range(0, F, step)
+    local = threading.local()
+
+    def block(a: int) -> bytes | None:
+        buf = getattr(local, "buf", None)
+        if buf is None:
+            buf = local.buf = np.empty(min(F, step) * C * width, dtype=np.uint8)
+        n = _format(values[a:a + step], precision, scale, 10 ** precision, buf)
+        return None if n < 0 else buf[:n].tobytes()
+
+    n_jobs = max(1, min(int(n_jobs), len(starts)))
+    if n_jobs == 1:
+        parts = [block(a) for a in starts]
+    else:
+        from concurrent.futures import ThreadPoolExecutor
+
+        with ThreadPoolExecutor(n_jobs) as ex:
+            parts = list(ex.map(block, starts))
+    if any(p is None for p in parts):
+        return None
+    return parts
+
+
+def format_rows(values: np.ndarray, precision: int, n_jobs: int = 1) -> str | None:
+    """``'%.{p}f'``-formatted frame lines, exactly as Python prints them; None if not applicable.
+
+    Blocks of rows are formatted in up to ``n_jobs`` threads (the kernel releases the GIL).
+    """
+    parts = format_chunks(values, precision, n_jobs)
+    return None if parts is None else b"".join(parts).decode("ascii")
 
 
 _jit.bind(globals())  # AOT-compiled kernels, where the extension is built

@@ -529,40 +529,69 @@ def _emit_joint(skeleton: Skeleton, children: list[list[int]], j: int, depth: in
     out.append(f"{ind}}}")
 
 
-def format_values(values: np.ndarray, precision: int = 6) -> str:
-    """Frame lines for values (F, C): one line per frame, ``precision`` decimals."""
+def _jobs(n_jobs: int | None, n_frames: int) -> int:
+    """Threads of the formatter: ``n_jobs``, else the cores on 2000 frames or more."""
+    if n_jobs is not None:
+        return max(1, int(n_jobs))
+    if n_frames < 2000:
+        return 1
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # pragma: no cover
+        return os.cpu_count() or 1
+
+
+def _value_chunks(values: np.ndarray, precision: int, n_jobs: int | None) -> list[bytes]:
+    """Frame lines of values (F, C) as ASCII chunks (see :func:`format_values`)."""
     values = np.asarray(values, dtype=np.float64)
     n_frames, n_channels = values.shape
     if n_frames == 0:
-        return ""
+        return []
     if n_channels == 0:
-        return "\n" * n_frames
+        return [b"\n" * n_frames]
     # values that print as zero are written as '0.000...' (never '-0.000000'), so a file that
     # is read and written again is byte-identical
     values = np.where(np.abs(values) < 0.5 * 10.0 ** -precision, 0.0, values)
     fast = _compiled(values.size * 10)
     if fast is not None:  # the same text as the %-format below, byte for byte
-        text = fast.format_rows(values, precision)
-        if text is not None:
-            return text
+        chunks = fast.format_chunks(values, precision, _jobs(n_jobs, n_frames))
+        if chunks is not None:
+            return chunks
     row = " ".join([f"%.{precision}f"] * n_channels) + "\n"
     parts = []
     step = max(1, 200_000 // n_channels)
     for a in range(0, n_frames, step):
         block = values[a:a + step]
-        parts.append((row * len(block)) % tuple(block.ravel().tolist()))
-    return "".join(parts)
+        parts.append(((row * len(block)) % tuple(block.ravel().tolist())).encode("ascii"))
+    return parts
 
 
-def format_bvh(motion: Motion, precision: int = 6) -> str:
-    """The whole BVH file as text (LF line ends)."""
+def format_values(values: np.ndarray, precision: int = 6, n_jobs: int | None = None) -> str:
+    """Frame lines for values (F, C): one line per frame, ``precision`` decimals.
+
+    ``n_jobs`` threads format blocks of frames (default: the cores on 2000 frames or more);
+    the text does not depend on it."""
+    return b"".join(_value_chunks(values, precision, n_jobs)).decode("ascii")
+
+
+def _bvh_chunks(motion: Motion, precision: int, n_jobs: int | None) -> list[bytes]:
     if motion.values.shape[1] != motion.skeleton.n_channels:
         raise ValueError("motion values do not match the skeleton's channels")
     if not np.isfinite(motion.values).all():
         raise ValueError("motion values contain NaN or inf")
     head = _format_hierarchy(motion.skeleton)
     head += ["MOTION", f"Frames: {motion.n_frames}", f"Frame Time: {_fmt(motion.frame_time)}"]
-    return "\n".join(head) + "\n" + format_values(motion.values, precision)
+    return [("\n".join(head) + "\n").encode("utf-8")] + _value_chunks(motion.values, precision, n_jobs)
+
+
+def format_bvh(motion: Motion, precision: int = 6, n_jobs: int | None = None) -> str:
+    """The whole BVH file as text (LF line ends); ``n_jobs`` as in :func:`format_values`."""
+    return format_bvh_bytes(motion, precision, n_jobs).decode("utf-8")
+
+
+def format_bvh_bytes(motion: Motion, precision: int = 6, n_jobs: int | None = None) -> bytes:
+    """:func:`format_bvh` encoded as UTF-8: the bytes :func:`write_bvh` writes."""
+    return b"".join(_bvh_chunks(motion, precision, n_jobs))
 
 
 def _umask_mode() -> int:
@@ -573,18 +602,25 @@ def _umask_mode() -> int:
 
 
 def atomic_write_text(path: str | os.PathLike, text: str) -> None:
-    """Write ``text`` to ``path`` through a temporary file and a rename.
+    """Write ``text`` (UTF-8) to ``path`` through a temporary file and a rename (see
+    :func:`atomic_write_bytes`)."""
+    atomic_write_bytes(path, [text.encode("utf-8")])
 
-    The temporary file (``.NAME.*.part`` beside the target) gets the permissions a plain
-    ``open`` would give, and never stays behind on failure.
+
+def atomic_write_bytes(path: str | os.PathLike, chunks) -> None:
+    """Write the byte strings ``chunks`` one after another to ``path``, atomically.
+
+    They go to a temporary file (``.NAME.*.part`` beside the target, with the permissions a
+    plain ``open`` would give) which is then renamed onto ``path``; it never stays behind on
+    failure.
     """
     path = Path(path)
     fd, tmp = tempfile.mkstemp(dir=path.parent if str(path.parent) else ".", prefix=f".{path.name}.",
                                suffix=".part")
     try:
         os.fchmod(fd, _umask_mode())
-        with os.fdopen(fd, "w", encoding="utf-8", newline="\n") as fh:
-            fh.write(text)
+        with os.fdopen(fd, "wb") as fh:
+            fh.writelines(chunks)
         os.replace(tmp, path)
     except BaseException:
         try:
@@ -594,7 +630,7 @@ def atomic_write_text(path: str | os.PathLike, text: str) -> None:
         raise
 
 
-def write_bvh(motion: Motion, path: str | os.PathLike, precision: int = 6) -> None:
+def write_bvh(motion: Motion, path: str | os.PathLike, precision: int = 6, n_jobs: int | None = None) -> None:
     """Write a Motion as a BVH file, atomically.
 
     Parameters
@@ -603,5 +639,7 @@ def write_bvh(motion: Motion, path: str | os.PathLike, precision: int = 6) -> No
     path : str or PathLike
     precision : int
         Decimals of the motion values (offsets are written exactly).
+    n_jobs : int, optional
+        Threads formatting the frames (default: the cores on 2000 frames or more).
     """
-    atomic_write_text(path, format_bvh(motion, precision))
+    atomic_write_bytes(path, _bvh_chunks(motion, precision, n_jobs))

@@ -38,8 +38,7 @@ def run_retarget(source_path: str, output_path: str, *, scales: dict[str, str] |
     ``extra_options`` are further :class:`~mocap_retarget.retarget.RetargetOptions` fields
     (anchor, bone_weight, contact_weight, smooth, foot_lock, foot_strength...).
     """
-    from .bvh import format_bvh, parse_bvh, read_bvh
-    from .bvh import atomic_write_text
+    from .bvh import atomic_write_bytes, atomic_write_text, format_bvh_bytes, parse_bvh, read_bvh
     from .errors import SkeletonMismatchError, TargetError
     from .report import dumps, evaluate, make_report
     from .retarget import RetargetOptions, analyse, make_target, retarget
@@ -63,13 +62,13 @@ def run_retarget(source_path: str, output_path: str, *, scales: dict[str, str] |
     finally:
         if bar is not None:
             bar.close()
-    text = format_bvh(result.motion, precision)
-    written = parse_bvh(text, output_path, check_with_bvhio=False)  # exactly what the file holds
+    data = format_bvh_bytes(result.motion, precision, n_jobs=n_jobs)
+    written = parse_bvh(data, output_path, check_with_bvhio=False)  # exactly what the file holds
     metrics = evaluate(motion, written, result)
     n_bad = int((~metrics["converged"]).sum())
     if n_bad:
         warnings.append(f"{n_bad} frame(s) did not converge within {max_iter} iterations (see per_frame.converged)")
-    atomic_write_text(output_path, text)
+    atomic_write_bytes(output_path, [data])
     seconds = time.perf_counter() - t0
     report = make_report(motion, written, result, command=command, input_path=str(source_path),
                          output_path=str(output_path), options={**options.__dict__, "scales": scales or {},

@@ -128,6 +128,8 @@ def test_formatter_equals_percent_format(precision):
     v = v[: len(v) // 3 * 3].reshape(-1, 3)
     cleaned = np.where(np.abs(v) < 0.5 * 10.0 ** -precision, 0.0, v)
     assert _fastio.format_rows(cleaned, precision) == _percent_format(v, precision)
+    many = np.concatenate([cleaned] * 6)  # blocks of 21,845 rows: 5 blocks over 3 threads
+    assert _fastio.format_rows(many, precision, n_jobs=3) == _percent_format(many, precision)
 
 
 def test_format_values_both_paths(shared_file, monkeypatch):
@@ -140,6 +142,9 @@ def test_format_values_both_paths(shared_file, monkeypatch):
 
 def test_formatter_declines_huge_values():
     assert _fastio.format_rows(np.array([[1e10, 1.0]]), 6) is None
+    late = np.zeros((200_000, 3))
+    late[-1, 1] = 1e10  # in the last block of a threaded run
+    assert _fastio.format_rows(late, 6, n_jobs=2) is None
     assert _fastio.format_rows(np.array([[np.nan, 1.0]]), 6) is None
     assert format_values(np.array([[1e10, 1.0]])) == "10000000000.000000 1.000000\n"
 
