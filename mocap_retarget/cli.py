@@ -103,7 +103,7 @@ def _solve_options(r: argparse.ArgumentParser) -> None:
     g.add_argument("--start", choices=("warm", "source"), default="warm",
                    help="warm: previous solution moved by the source motion; source: each frame from the "
                         "source posture")
-    g.add_argument("--jobs", type=int, default=None, help="solver threads per file (default: all cores on long clips; batch: 1, a worker is a core)")
+    g.add_argument("--jobs", type=int, default=None, help="threads per file: solve, fit and writing (default: all cores on long clips; batch: 1, a worker is a core)")
     g.add_argument("--up", default=None, help="up axis (x, y, z, -y...); detected when omitted")
     q = r.add_argument_group("looking like the source (each part can be switched off; see README)")
     q.add_argument("--anchor", type=float, default=0.2, metavar="W",
