@@ -61,7 +61,8 @@ class RetargetOptions:
         With ``anchor > 0`` the postures moved are the anchors (rotation copy) instead.
     n_jobs : int or None
         Threads for the solve, forward kinematics, rotation fit and smoothing (None: all cores
-        on clips of 2000 frames or more, else 1). Results do not depend on it.
+        on clips of 2000 frames or more, else 1). Only the solve's results depend on it (each
+        thread's chunk of frames is warm-started on its own); the other stages' do not.
     up : str or None
         Up axis ('y', 'z', ...); detected from the motion when None.
     anchor : float

@@ -178,3 +178,22 @@ def test_world_rotation_of_one_joint_equals_forward_kinematics(name):
     for j in range(m.skeleton.n_joints):
         np.testing.assert_allclose(m.world_rotation(j), world[:, j], atol=1e-12)
         np.testing.assert_allclose(m.world_rotation(j, 5, 40), world[5:40, j], atol=1e-12)
+
+
+def test_threaded_stages_match_one_thread(monkeypatch):
+    """FK, fit, Euler conversion, smoothing and formatting give the same file in 1 or 2 threads
+    (only the solve's chunks may differ, so the solve is kept on one thread here)."""
+    from conftest import shared
+    from mocap_retarget import motion as motion_mod
+    from mocap_retarget import solver
+    from mocap_retarget.bvh import format_bvh, read_bvh
+    from mocap_retarget.retarget import RetargetOptions, make_target, retarget
+
+    m = read_bvh(shared("cmu_01_01_jumps_long.bvh"))  # 2752 frames: threaded by default
+    target = make_target(m, scales={"legs": 1.3})
+    one = format_bvh(retarget(m, target, options=RetargetOptions(n_jobs=1)).motion, n_jobs=1)
+    plain = solver.solve_sequence
+    monkeypatch.setattr(solver, "solve_sequence", lambda *a, **k: plain(*a, **{**k, "n_jobs": 1}))
+    monkeypatch.setattr(motion_mod, "BLOCK_BYTES", 72 * m.skeleton.n_joints * 1024)  # blocks of 512 frames
+    two = format_bvh(retarget(m, target, options=RetargetOptions(n_jobs=2)).motion, n_jobs=2)
+    assert two == one
