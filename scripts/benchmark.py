@@ -269,6 +269,7 @@ def measure_io(reps: int) -> dict:
     bv = bvhio.readAsBvh(path)
     with tempfile.TemporaryDirectory() as d:
         out["write_ours"] = timeit(lambda: write_bvh(motion, f"{d}/a.bvh"), reps, warmup=2)
+        out["write_ours_1"] = timeit(lambda: write_bvh(motion, f"{d}/a1.bvh", n_jobs=1), reps, warmup=1)
         out["write_pybvh"] = timeit(lambda: pybvh.write_bvh_file(pb, f"{d}/b.bvh"), reps)
         out["write_bvhio"] = timeit(lambda: bvhio.writeBvh(f"{d}/c.bvh", bv, percision=6), max(1, reps // 3),
                                     warmup=0)
@@ -337,6 +338,10 @@ def build_rows(R: dict, quick: bool) -> tuple[list[list[str]], list[str]]:
         f"{med(io['write_pybvh']) / w:.1f}x faster", ">= 1x pybvh", w <= med(io["write_pybvh"]))
     add("write 2752 frames", fmt_s(io["write_ours"]), "bvhio " + fmt_s(io["write_bvhio"]),
         f"{med(io['write_bvhio']) / w:.0f}x faster", "-", None)
+    if "write_ours_1" in io:  # the default formats in both cores from 2000 frames on; pybvh uses one
+        w1 = med(io["write_ours_1"])
+        add("write 2752 frames, one thread (`n_jobs=1`)", fmt_s(io["write_ours_1"]), "pybvh " + fmt_s(io["write_pybvh"]),
+            f"{med(io['write_pybvh']) / w1:.1f}x faster", "(info only)", None)
 
     full, peer = R["full"], R["full_pybvh"]
     F = full["frames"]
