@@ -327,7 +327,12 @@ def _parse_motion(lines: list[str], start: int, n_channels: int, path: str) -> t
     """Parse ``Frames:``, ``Frame Time:`` and the frame lines from line ``start`` (0-based)."""
     n_frames, frame_time, i, frames_line = _motion_header(lines, start, path)
     first = i + 1
-    rows = [k for k in range(first, len(lines)) if lines[k].strip()] if n_channels else []
+    rows = [k for k in range(first, len(lines)) if lines[k].strip()]
+    if n_channels == 0:  # no channels: every frame line is empty (as the writer leaves them)
+        if rows:
+            raise BVHError(f"frame has {len(lines[rows[0]].split())} values, expected 0 (the skeleton has no "
+                           f"channels)", path, rows[0] + 1, frame=0)
+        return np.zeros((n_frames, 0)), frame_time
     if len(rows) != n_frames:  # a line with the wrong number of values says more than the count
         for f, k in enumerate(rows[:n_frames + 1]):
             n = len(lines[k].split())
@@ -550,8 +555,11 @@ def _value_chunks(values: np.ndarray, precision: int, n_jobs: int | None) -> lis
     if n_channels == 0:
         return [b"\n" * n_frames]
     # values that print as zero are written as '0.000...' (never '-0.000000'), so a file that
-    # is read and written again is byte-identical
-    values = np.where(np.abs(values) < 0.5 * 10.0 ** -precision, 0.0, values)
+    # is read and written again is byte-identical; the half-way value itself prints as zero
+    # where its double lies below the decimal half (precision 0, 6, 7) or is it (ties to even)
+    half = 0.5 * 10.0 ** -precision
+    zero = np.abs(values) <= half if float(f"{half:.{precision}f}") == 0.0 else np.abs(values) < half
+    values = np.where(zero, 0.0, values)
     fast = _compiled(values.size * 10)
     if fast is not None:  # the same text as the %-format below, byte for byte
         chunks = fast.format_chunks(values, precision, _jobs(n_jobs, n_frames))

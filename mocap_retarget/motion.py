@@ -26,10 +26,12 @@ def frame_blocks(n_frames: int, n_joints: int, block_bytes: int | None = None,
     holds an (F, J, 3, 3) array of them: the memory is reused from block to block (a fresh page
     costs a page fault, and on a virtual machine much more the first time), and the cost per
     frame does not grow with the clip. With ``n_jobs`` blocks in flight at once (threads of
-    :func:`run_blocks`), each takes ``block_bytes / n_jobs``.
+    :func:`run_blocks`), each takes ``block_bytes / n_jobs``, and a clip of ``n_jobs * MIN_BLOCK``
+    frames or more has at least ``n_jobs`` blocks.
     """
-    n = max(MIN_BLOCK, (BLOCK_BYTES if block_bytes is None else block_bytes) // max(int(n_jobs), 1)
-            // max(72 * n_joints, 1))
+    jobs = max(int(n_jobs), 1)
+    n = (BLOCK_BYTES if block_bytes is None else block_bytes) // jobs // max(72 * n_joints, 1)
+    n = max(MIN_BLOCK, min(n, -(-n_frames // jobs)))  # at least one block per thread
     starts = list(range(0, n_frames, n)) or [0]
     if len(starts) > 1 and n_frames - starts[-1] < MIN_BLOCK:
         starts.pop()  # a short last block joins the one before: every block takes the compiled
@@ -71,7 +73,12 @@ class Motion:
     frame_time: float
 
     def __post_init__(self) -> None:
-        self.values = np.asarray(self.values, dtype=np.float64).reshape(-1, self.skeleton.n_channels)
+        values = np.asarray(self.values, dtype=np.float64)
+        C = self.skeleton.n_channels
+        if C == 0:  # no channels: (F, 0), F from the given shape (reshape(-1, 0) is ambiguous)
+            self.values = values.reshape(values.shape[0] if values.ndim == 2 else 0, 0)
+        else:
+            self.values = values.reshape(-1, C)
         self.frame_time = float(self.frame_time)
 
     @property

@@ -140,6 +140,22 @@ def test_format_values_both_paths(shared_file, monkeypatch):
     assert fast == format_values(motion.values)
 
 
+@pytest.mark.parametrize("precision", range(10))
+def test_no_negative_zero_is_written(precision):
+    half = 0.5 * 10.0 ** -precision
+    v = np.array([[-half, half, -np.nextafter(half, 0), -np.nextafter(half, 1), -0.0]])
+    text = format_values(v, precision)
+    assert not any(t.lstrip("-").strip("0.") == "" and t.startswith("-") for t in text.split())
+    zero = "0" if precision == 0 else "0." + "0" * precision
+    expected = " ".join(zero if float(f"{x:.{precision}f}") == 0.0 else f"{x:.{precision}f}" for x in v[0])
+    assert text == expected + "\n"
+    assert format_values(parse_bvh_values(text), precision) == text  # read and written again
+
+
+def parse_bvh_values(text):
+    return np.array([[float(t) for t in text.split()]])
+
+
 def test_formatter_declines_huge_values():
     assert _fastio.format_rows(np.array([[1e10, 1.0]]), 6) is None
     late = np.zeros((200_000, 3))

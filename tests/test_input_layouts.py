@@ -75,6 +75,30 @@ def test_zero_and_one_frames():
     assert parse_bvh(format_bvh(z)).n_frames == 0
 
 
+_NO_CHANNELS = ("HIERARCHY\nROOT A\n{\n\tOFFSET 0 0 0\n\tCHANNELS 0\n\tEnd Site\n\t{\n\t\tOFFSET 0 1 0\n\t}\n}\n"
+                "MOTION\nFrames: {n}\nFrame Time: 0.033\n")  # as the writer lays it out
+
+
+@pytest.mark.parametrize("n_frames", [0, 3])
+def test_a_skeleton_without_channels(n_frames, tmp_path):
+    """No channels at all: frames are empty lines; the clip reads, writes back the same and
+    converts (it used to end in an internal error)."""
+    text = _NO_CHANNELS.replace("{n}", str(n_frames)) + "\n" * n_frames
+    m = parse_bvh(text, check_with_bvhio=False)
+    assert m.values.shape == (n_frames, 0)
+    assert format_bvh(m) == text
+    src = tmp_path / "a.bvh"
+    src.write_text(text)
+    r = _cli("retarget", str(src), "-o", str(tmp_path / "b.bvh"), "--quiet")
+    assert r.returncode == 0, r.stderr
+    assert read_bvh(tmp_path / "b.bvh").values.shape == (n_frames, 0)
+    src.write_text(text + "1 2\n")
+    r = _cli("info", str(src))
+    assert r.returncode == 1
+    assert r.stderr.strip() == (f"mocap-retarget: error: {src}:{14 + n_frames}: frame has 2 values, expected 0 "
+                                f"(the skeleton has no channels) (frame 0)")
+
+
 def test_names_with_colons():
     m = read_bvh(FIXTURES / "colon_names.bvh")
     assert all(n.startswith("mixamorig:") for n in m.skeleton.names)

@@ -133,3 +133,22 @@ def test_retarget_and_write_leave_no_reference_cycles(tmp_path):
         gc.garbage.clear()
         if was_enabled:
             gc.enable()
+
+
+def test_result_does_not_depend_on_where_a_static_root_is():
+    """Bandai's static joint_Root (at the origin, above the moving Hips) shares no pair with the
+    body and is left out of the solve: moving the clip away from it changes no joint angle. It
+    used to stay in, and its distance from the body loosened the relative stopping test (up to
+    1.8 degrees of difference for a 300-unit move)."""
+    from mocap_retarget.motion import Motion
+
+    m = read_bvh(shared("bandai_bow_old_001.bvh"))
+    sk = m.skeleton
+    moved = m.values.copy()
+    moved[:, sk.channel_columns(sk.index("Hips"))["Xposition"]] += 300.0
+    target = make_target(m, {"legs": 1.3})
+    a = retarget(m, target)
+    b = retarget(Motion(sk, moved, m.frame_time), target)
+    rot = [c for j in range(sk.n_joints) for n, c in sk.channel_columns(j).items() if n.endswith("rotation")]
+    assert np.abs(a.motion.values[:, rot] - b.motion.values[:, rot]).max() < 0.01
+    np.testing.assert_array_equal(a.iterations, b.iterations)
