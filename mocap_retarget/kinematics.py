@@ -264,13 +264,14 @@ def _fit_scale(offsets: np.ndarray) -> float:
     return max(float(np.abs(offsets).max()) if offsets.size else 1.0, 1e-12)
 
 
-def fit_children(parents: np.ndarray, offsets: np.ndarray,
-                 translations: np.ndarray | None = None) -> tuple[list[list[int]], list[list[float]]]:
+def fit_children(parents: np.ndarray, offsets: np.ndarray, translations: np.ndarray | None = None,
+                 varying: np.ndarray | None = None) -> tuple[list[list[int]], list[list[float]]]:
     """The children :func:`fit_rotations` points each joint's bones at, and their weights.
 
     A child is followed when its translation (``translations`` (F, J, 3), default the offsets)
     is never zero in the clip; with several children, each weighs the length of its bone in the
-    first frame.
+    first frame. ``varying`` (J,) bool, if given, marks the joints whose translation may change
+    over the clip; the others are read in the first frame only (same result, no pass over F).
 
     Returns
     -------
@@ -288,8 +289,12 @@ def fit_children(parents: np.ndarray, offsets: np.ndarray,
             children[p].append(j)
     if trans.shape[0] == 0:
         return [[] for _ in range(n_joints)], [[] for _ in range(n_joints)]
-    kids = [[c for c in children[j] if np.linalg.norm(trans[:, c], axis=-1).min() > 1e-9 * scale]
-            for j in range(n_joints)]
+    def shortest(c: int) -> float:
+        if varying is not None and not varying[c]:
+            return float(np.linalg.norm(trans[0, c]))
+        return float(np.linalg.norm(trans[:, c], axis=-1).min())
+
+    kids = [[c for c in children[j] if shortest(c) > 1e-9 * scale] for j in range(n_joints)]
     weights = [[float(x) for x in np.linalg.norm(trans[0, k], axis=-1)] if k else [] for k in kids]
     return kids, weights
 

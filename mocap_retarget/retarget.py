@@ -291,57 +291,73 @@ def _kabsch_about(points: np.ndarray, reference: np.ndarray, centre: int) -> np.
     return points[:, centre:centre + 1] + np.einsum("fij,fnj->fni", R, a)
 
 
-def _channel_values(motion: Motion, out_sk: Skeleton, local_r: np.ndarray, trans: np.ndarray,
-                    mode: str, n_jobs: int = 1) -> tuple[Skeleton, np.ndarray, np.ndarray | None]:
-    """Channel values of the output, from local rotations (F, J, 3, 3) and translations (F, J, 3).
-
-    In ``rotations`` mode the source layout is kept: root and moving links get ``trans``,
-    other position channels the target offset. In ``positions`` mode every joint carries
-    position channels and ``trans`` is recomputed from the rotations as written, which are
-    returned (F, J, 3, 3) in that mode only (None otherwise). The joints' angles are computed
-    in ``n_jobs`` threads.
-    """
-    need_written = mode == "positions"
+def _output_skeleton(motion: Motion, target: Skeleton, mode: str) -> Skeleton:
+    """The target skeleton with the output's channels: the source's layout in ``rotations``
+    mode; position channels (then the rotation ones) on every joint in ``positions`` mode."""
+    if mode != "positions":
+        return target
     src = motion.skeleton
-    F = motion.n_frames
-    if mode == "positions":
-        channels = []
-        for j in range(src.n_joints):
-            rot = tuple(c for c in src.channels[j] if c.endswith("rotation"))
-            channels.append(POSITION_CHANNELS + rot)
-        out_sk = out_sk.with_channels(channels)
-    values = np.zeros((F, out_sk.n_channels))
-    written_r = np.empty_like(local_r) if need_written else None
+    return target.with_channels([POSITION_CHANNELS + tuple(c for c in src.channels[j] if c.endswith("rotation"))
+                                 for j in range(src.n_joints)])
 
-    def joint_angles(j: int) -> np.ndarray | None:
+
+def _put_angles(values: np.ndarray, out_sk: Skeleton, motion: Motion, joints, rotations: np.ndarray,
+                a: int, b: int) -> None:
+    """Write the Euler angles of ``joints`` for frames ``a:b`` into ``values`` (F, C).
+
+    ``rotations`` (b - a, len(joints), 3, 3) are their local rotations; the angles are those
+    nearest to the source's values (continuous curves)."""
+    src = motion.skeleton
+    for i, j in enumerate(joints):
         order = src.rotation_order(j)
-        return _angles(local_r[:, j], order, motion.rotation_angles(j)) if order else None
-
-    if n_jobs > 1 and src.n_joints > 1:
-        from concurrent.futures import ThreadPoolExecutor
-
-        with ThreadPoolExecutor(min(n_jobs, src.n_joints)) as ex:
-            angles = list(ex.map(joint_angles, range(src.n_joints)))
-    else:
-        angles = [joint_angles(j) for j in range(src.n_joints)]
-    for j in range(src.n_joints):
-        order = src.rotation_order(j)
+        if not order:
+            continue
+        near = motion.values[a:b, [c for n, c in src.channel_columns(j).items() if n.endswith("rotation")]]
+        ang = _angles(rotations[:, i], order, near)
         cols = out_sk.channel_columns(j)
-        if order:
-            ang = angles[j]
-            angles[j] = None
-            for k, a in enumerate(order):
-                values[:, cols[a + "rotation"]] = ang[:, k]
-            if need_written:
-                written_r[:, j] = euler_to_matrix(ang, order)
-        elif need_written:
-            written_r[:, j] = np.eye(3)
-    for j in range(src.n_joints):
+        for k, axis in enumerate(order):
+            values[a:b, cols[axis + "rotation"]] = ang[:, k]
+
+
+def _put_translations(values: np.ndarray, out_sk: Skeleton, trans: np.ndarray) -> None:
+    """Write the local translations (F, J, 3) into the position channels of ``values``."""
+    for j in range(out_sk.n_joints):
         cols = out_sk.channel_columns(j)
         for axis, name in enumerate(POSITION_CHANNELS):
             if name in cols:
                 values[:, cols[name]] = trans[:, j, axis]
-    return out_sk, values, written_r
+
+
+def _written_rotations(values: np.ndarray, out_sk: Skeleton) -> np.ndarray:
+    """Local rotations (F, J, 3, 3) as the written angles give them."""
+    F = values.shape[0]
+    out = np.empty((F, out_sk.n_joints, 3, 3))
+    for j in range(out_sk.n_joints):
+        order = out_sk.rotation_order(j)
+        if order:
+            cols = out_sk.channel_columns(j)
+            out[:, j] = euler_to_matrix(values[:, [cols[a + "rotation"] for a in order]], order)
+        else:
+            out[:, j] = np.eye(3)
+    return out
+
+
+def _kept_joints(sk: Skeleton, info: SourceAnalysis, moving_links: list[int], lock: bool, mode: str) -> np.ndarray:
+    """Joints whose fitted rotations are needed after the fit (the others go straight to Euler
+    angles block by block): the legs and feet with their ancestors for the foot lock, the
+    moving links' parents with theirs, every joint in ``positions`` mode. Sorted (parents first)."""
+    if mode == "positions":
+        return np.arange(sk.n_joints)
+    need: set[int] = set()
+    if lock:
+        for chain in info.parts.leg_chains:
+            need.update(int(j) for j in chain)
+        need.add(_body_joint(info))
+    need.update(int(sk.parents[j]) for j in moving_links)
+    keep: set[int] = set()
+    for j in need:
+        keep.update(sk.path_to_root(j))
+    return np.array(sorted(keep), dtype=np.int64)
 
 
 # ------------------------------------------------------------------------------ pipeline
@@ -466,6 +482,8 @@ def retarget(motion: Motion, target: Skeleton, mode: str | None = None,
     problem = distances.build_problem(parents_d, len1, len2)
     foot_strength = opts.foot_strength * cleanup_strength(len1, len2) if opts.foot_lock else 0.0
     pm = problem.points
+    lock = bool(foot_strength > 0 and info.parts.leg_chains and F > 1)
+    planted = _planted_feet(motion, info, src_pos) if lock else None  # for the anchors and the lock
 
     t1 = time.perf_counter()
     src_pts = np.ascontiguousarray(pm.to_points(src_pos))
@@ -477,7 +495,7 @@ def retarget(motion: Motion, target: Skeleton, mode: str | None = None,
     if opts.anchor > 0:
         anchor_pts, mu = copy_pts, opts.anchor
         if foot_strength > 0 and opts.foot_weight > 0 and info.parts.leg_chains and F > 1:
-            anchor_pts, mu = _planted_anchors(motion, info, src_pos, copy_pos, pm, opts, foot_strength)
+            anchor_pts, mu = _planted_anchors(motion, info, src_pos, copy_pos, pm, opts, foot_strength, planted)
         kw.update(start=anchor_pts, anchor_weight=mu, mode="warm_start" if opts.start == "warm" else "start")
     else:
         kw.update(mode="warm" if opts.start == "warm" else "start")
@@ -529,36 +547,50 @@ def retarget(motion: Motion, target: Skeleton, mode: str | None = None,
     t3 = time.perf_counter()
     # local translations: target offsets on bones; moving links and roots follow the solution
     trans = np.broadcast_to(target.offsets, (F, J, 3)).copy()
-    # block by block from the source's rotations, each block fitted into the output; the
-    # translations used while fitting (moving links as solved) and the children each joint
-    # follows are those of the whole clip
+    # block by block from the source's rotations, fitted in place of them; the translations
+    # used while fitting (moving links as solved) and the children each joint follows are those
+    # of the whole clip. The joints nothing needs afterwards go straight to Euler angles; the
+    # rotations of the others (legs, feet and their ancestors for the foot lock) are kept, so no
+    # (F, J, 3, 3) array is held in rotations mode.
     moved = _moving_translations(motion, solved, trans, info)
-    children = fit_children(sk.parents, target.offsets, moved)
-    local_r = np.empty((F, J, 3, 3))
+    children = fit_children(sk.parents, target.offsets, moved, varying=info.moving)
+    moving_links = [j for j in np.flatnonzero(info.moving) if sk.parents[j] >= 0]
+    keep = _kept_joints(sk, info, moving_links, lock, opts.mode)
+    sub = np.full(J, -1, dtype=np.int64)
+    sub[keep] = np.arange(keep.size)
+    parents_k = np.array([sub[sk.parents[j]] if sk.parents[j] >= 0 else -1 for j in keep], dtype=np.int64)
+    others = [j for j in range(J) if sub[j] < 0]
+    out_sk = _output_skeleton(motion, target, opts.mode)
+    values = np.zeros((F, out_sk.n_channels))
+    local_k = np.empty((F, keep.size, 3, 3))
+    blocks = frame_blocks(F, J, n_jobs=jobs)
 
     def fit_block(a, b):
-        fit_rotations(sk.parents, target.offsets, solved[a:b], motion.local_rotations(a, b),
-                      translations=moved[a:b], out=local_r[a:b], children=children, n_jobs=1)
+        r = motion.local_rotations(a, b)
+        fit_rotations(sk.parents, target.offsets, solved[a:b], r, translations=moved[a:b], out=r,
+                      children=children, n_jobs=1)
+        local_k[a:b] = r[:, keep]
+        _put_angles(values, out_sk, motion, others, r[:, others], a, b)
 
-    run_blocks(fit_block, frame_blocks(F, J, n_jobs=jobs), jobs)
+    run_blocks(fit_block, blocks, jobs)
     del moved
-    moving_links = [j for j in np.flatnonzero(info.moving) if sk.parents[j] >= 0]
     for j in np.flatnonzero(info.moving & (sk.parents < 0)):
         trans[:, j] = solved[:, j]
     for j in moving_links:  # translation in the parent's frame, from the parent's world rotation
         p = sk.parents[j]
-        trans[:, j] = np.einsum("fba,fb->fa", world_rotation(sk.parents, local_r, p), solved[:, j] - solved[:, p])
-    if foot_strength > 0 and info.parts.leg_chains and F > 1:
-        local_r, shift = _lock_feet(motion, info, target, src_pos, local_r, trans, ratio, opts.foot_blend,
-                                    foot_strength, opts.root_smooth)
-        body = _body_joint(info)
-        solved = solved.copy()
-        solved[:, sk.subtree(body)] += shift[:, None, :]
-    out_sk = target
-    out_sk, values, written_r = _channel_values(motion, out_sk, local_r, trans, opts.mode, jobs)
-    del local_r
+        trans[:, j] = np.einsum("fba,fb->fa", world_rotation(parents_k, local_k, sub[p]), solved[:, j] - solved[:, p])
+    if lock:
+        local_k, shift = _lock_feet(motion, info, target, src_pos, local_k, keep, trans, ratio, opts.foot_blend,
+                                    foot_strength, opts.root_smooth, planted)
+        if opts.mode == "positions" or moving_links:  # the solution is read again below
+            body = _body_joint(info)
+            solved = solved.copy()
+            solved[:, sk.subtree(body)] += shift[:, None, :]
+    run_blocks(lambda a, b: _put_angles(values, out_sk, motion, keep, local_k[a:b], a, b), blocks, jobs)
+    del local_k
+    _put_translations(values, out_sk, trans)
     if opts.mode == "positions":
-        w_r, _ = forward_kinematics(sk.parents, written_r, trans)
+        w_r, _ = forward_kinematics(sk.parents, _written_rotations(values, out_sk), trans)
         for j in range(J):
             p = sk.parents[j]
             t = solved[:, j] if p < 0 else np.einsum("fba,fb->fa", w_r[:, p], solved[:, j] - solved[:, p])
@@ -616,15 +648,16 @@ def _planted_feet(motion: Motion, info: SourceAnalysis, src_pos: np.ndarray):
 
 
 def _planted_anchors(motion: Motion, info: SourceAnalysis, src_pos: np.ndarray, copy_pos: np.ndarray, pm,
-                     opts: RetargetOptions, strength: float) -> tuple[np.ndarray, np.ndarray]:
+                     opts: RetargetOptions, strength: float, planted=None) -> tuple[np.ndarray, np.ndarray]:
     """Anchor postures and weights (F, n) for the solve: rotation copy, with planted feet held.
 
     While a source foot is planted, the points of that foot are anchored (weight
     ``opts.foot_weight``, faded in and out) at the rotation copy's foot shifted to stand still.
+    ``planted`` is :func:`_planted_feet` of the source, if computed already.
     """
     from . import feet as ft
 
-    foot, mask, lowest, _ = _planted_feet(motion, info, src_pos)
+    foot, mask, lowest, _ = planted if planted is not None else _planted_feet(motion, info, src_pos)
     corr, weight = ft.lock_corrections(copy_pos, mask, lowest, info.parts.up,
                                        opts.foot_blend / motion.frame_time, with_weights=True)
     anchors = copy_pos.copy()
@@ -642,32 +675,44 @@ def _body_joint(info: SourceAnalysis) -> int:
 
 
 def _lock_feet(motion: Motion, info: SourceAnalysis, target: Skeleton, src_pos: np.ndarray,
-               local_r: np.ndarray, trans: np.ndarray, ratio: float, blend: float,
-               strength: float = 1.0, root_smooth: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+               local_k: np.ndarray, keep: np.ndarray, trans: np.ndarray, ratio: float, blend: float,
+               strength: float = 1.0, root_smooth: float = 0.0, planted=None) -> tuple[np.ndarray, np.ndarray]:
     """Hold the feet where the source's are planted, and above the floor (see :mod:`.feet`).
 
-    Returns the new local rotations (F, J, 3, 3) and the world shift of the body (F, 3), which
-    is also added to the body's translation in ``trans`` (in place).
+    ``local_k`` (F, k, 3, 3) are the local rotations of the joints ``keep`` (k,) only: the legs,
+    the feet and all their ancestors (sorted, so each joint's parent is kept before it).
+    Returns the new rotations of those joints (F, k, 3, 3) and the world shift of the body
+    (F, 3), which is also added to the body's translation in ``trans`` (F, J, 3) (in place).
+    ``planted`` is :func:`_planted_feet` of the source, if computed already.
     """
     from . import feet as ft
 
     sk = motion.skeleton
     up = info.parts.up
-    foot, mask, lowest, floor_src = _planted_feet(motion, info, src_pos)
-    pos = fk_positions(sk.parents, local_r, trans)  # world rotations: only of the joints needed
+    sub = np.full(sk.n_joints, -1, dtype=np.int64)
+    sub[keep] = np.arange(keep.size)
+    parents_k = np.array([sub[sk.parents[j]] if sk.parents[j] >= 0 else -1 for j in keep], dtype=np.int64)
+    trans_k = np.ascontiguousarray(trans[:, keep])
+    foot, mask, lowest, floor_src = planted if planted is not None else _planted_feet(motion, info, src_pos)
+    foot_k = [[int(sub[j]) for j in f] for f in foot]
+    lowest_k = sub[lowest]
+    pos = fk_positions(parents_k, local_k, trans_k)  # of the kept joints only
     # 1. move the whole body so the planted feet stand still (no distance changes)
-    shift = strength * ft.root_shift(pos, mask, lowest, up, blend / motion.frame_time)
+    shift = strength * ft.root_shift(pos, mask, lowest_k, up, blend / motion.frame_time)
     if root_smooth > 0:
         shift = gaussian_smooth(shift, root_smooth / motion.frame_time)
     body = _body_joint(info)
-    p = sk.parents[body]
-    trans[:, body] += shift if p < 0 else np.einsum("fba,fb->fa", world_rotation(sk.parents, local_r, p), shift)
+    p = parents_k[sub[body]]
+    delta = shift if p < 0 else np.einsum("fba,fb->fa", world_rotation(parents_k, local_k, p), shift)
+    trans[:, body] += delta
+    trans_k[:, sub[body]] += delta
     pos += shift[:, None, :]
     # 2. what is left (double support, legs that disagree): two-bone IK on each leg
-    corr = strength * ft.lock_corrections(pos, mask, lowest, up, blend / motion.frame_time)
-    lengths = np.where(info.bones, np.linalg.norm(target.offsets, axis=1), 0.0)
-    return ft.lock_feet(sk.parents, local_r, trans, info.parts.leg_chains, lengths, corr,
-                        ratio * floor_src, up, foot, lift=strength, positions=pos), shift
+    corr = strength * ft.lock_corrections(pos, mask, lowest_k, up, blend / motion.frame_time)
+    lengths = np.where(info.bones, np.linalg.norm(target.offsets, axis=1), 0.0)[keep]
+    legs_k = [[int(sub[j]) for j in chain] for chain in info.parts.leg_chains]
+    return ft.lock_feet(parents_k, local_k, trans_k, legs_k, lengths, corr, ratio * floor_src, up, foot_k,
+                        lift=strength, positions=pos), shift
 
 
 def _moving_translations(motion: Motion, solved: np.ndarray, trans: np.ndarray,
