@@ -222,90 +222,16 @@ def _log(job: Job, frames: int, seconds: float) -> None:
         os.close(fd)
 
 
-# ------------------------------------------------------------------------------ malloc while converting
-# glibc's malloc sizes its mmap threshold dynamically (a freed mmapped block raises it, up to
-# 32 MiB, and the trim threshold follows at twice that), so that the arrays a conversion allocates
-# and frees over and over come from the heap. Setting MALLOC_TRIM_THRESHOLD_ (or
-# MALLOC_MMAP_THRESHOLD_) in the environment turns that off for the whole process, and Dask's
-# nanny does so for every worker (``distributed.nanny.pre-spawn-environ``: 64 KiB): every array
-# of 128 KiB or more is then a fresh mmap (zeroed pages, one page fault per 4 KiB, then munmap),
-# and the heap is trimmed as soon as 64 KiB are free. A conversion then costs ~25% more CPU in a
-# Dask worker than in a local pool worker (6x the page faults, 3-4x the system time). While a task
-# runs, the thresholds are set to glibc's dynamic maxima; when the last running task ends, the
-# values of the environment are put back and the free memory is returned to the OS
-# (malloc_trim), which is what the environment asked for.
-_M_TRIM_THRESHOLD, _M_MMAP_THRESHOLD = -1, -3  # mallopt parameters (malloc.h)
-_GLIBC_TRIM, _GLIBC_MMAP = 128 * 1024, 128 * 1024  # glibc's initial values
-_TASK_MMAP, _TASK_TRIM = 32 << 20, 64 << 20  # glibc's dynamic maximum (64-bit), and twice that
-_malloc_lock = threading.Lock()
-_malloc_running = 0
-_libc = None  # the C library with mallopt and malloc_trim, False when not glibc
-
-
-def _malloc_env() -> tuple[int, int] | None:
-    """The (trim, mmap) thresholds the environment fixed, or None when it fixed none (glibc then
-    adjusts them itself: nothing to do)."""
-    trim, mmap = os.environ.get("MALLOC_TRIM_THRESHOLD_"), os.environ.get("MALLOC_MMAP_THRESHOLD_")
-    if trim is None and mmap is None:
-        return None
-    try:
-        return (int(trim) if trim is not None else _GLIBC_TRIM, int(mmap) if mmap is not None else _GLIBC_MMAP)
-    except ValueError:
-        return None
-
-
-def _glibc():
-    global _libc
-    if _libc is None:
-        _libc = False
-        if sys.platform.startswith("linux"):
-            try:
-                import ctypes
-
-                lib = ctypes.CDLL(None)
-                if hasattr(lib, "gnu_get_libc_version") and hasattr(lib, "mallopt") and hasattr(lib, "malloc_trim"):
-                    lib.mallopt.argtypes = (ctypes.c_int, ctypes.c_int)
-                    lib.malloc_trim.argtypes = (ctypes.c_size_t,)
-                    _libc = lib
-            except (OSError, AttributeError):  # pragma: no cover
-                pass
-    return _libc or None
-
-
-@contextmanager
-def _heap_kept():
-    """While the block runs (in any thread of the process), big blocks come from the heap and the
-    heap is not trimmed, when the environment had turned glibc's dynamic thresholds off."""
-    global _malloc_running
-    env = _malloc_env()
-    lib = _glibc() if env is not None else None
-    if lib is None:
-        yield
-        return
-    with _malloc_lock:
-        _malloc_running += 1
-        if _malloc_running == 1:
-            lib.mallopt(_M_MMAP_THRESHOLD, _TASK_MMAP)
-            lib.mallopt(_M_TRIM_THRESHOLD, _TASK_TRIM)
-    try:
-        yield
-    finally:
-        with _malloc_lock:
-            _malloc_running -= 1
-            if _malloc_running == 0:
-                lib.mallopt(_M_TRIM_THRESHOLD, env[0])
-                lib.mallopt(_M_MMAP_THRESHOLD, env[1])
-                lib.malloc_trim(0)
-
-
 def convert_one(job: Job) -> dict:
     """Convert one file (the task of both runners); never raises for bad input.
 
     Returns a dict: file, input, output, status ("ok", "skipped" or "failed"), frames, seconds,
     error ("file:line: message" or None), line, summary (run_retarget's report summary), warnings.
     """
+    from ._heap import heap_kept
+
     c0, th0 = time.process_time(), time.thread_time()
-    with _heap_kept():
+    with heap_kept():  # big arrays reused from file to file (see ._heap)
         res = _convert_one(job)
     if "cpu_seconds" in res:  # the malloc_trim at the end included
         # process CPU (in a Dask worker: the worker's own threads too) and this thread's CPU

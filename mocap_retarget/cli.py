@@ -151,6 +151,7 @@ def _check_output(path: str, inputs: list[str], what: str) -> Path:
 
 
 def cmd_retarget(args: argparse.Namespace) -> int:
+    from ._heap import heap_kept
     from .pipeline import run_retarget
 
     inputs = [args.source] + ([args.target] if args.target else [])
@@ -158,12 +159,13 @@ def cmd_retarget(args: argparse.Namespace) -> int:
     for extra, what in ((args.report, "report"), (args.plot, "plot")):
         if extra:
             _check_output(extra, inputs + [args.output], what)
-    summary = run_retarget(
-        args.source, args.output, scales=dict(args.scale), bone_scales=dict(args.scale_bone),
-        target_path=args.target, mode=args.mode, method=args.method, solver=args.solver, tol=args.tol,
-        max_iter=args.max_iter, start=args.start, n_jobs=args.jobs, up=args.up, report_path=args.report,
-        plot_path=args.plot, quiet=args.quiet, command=["mocap-retarget"] + sys.argv[1:],
-        extra_options=_quality_options(args))
+    with heap_kept():  # freed arrays reused within the conversion (see ._heap)
+        summary = run_retarget(
+            args.source, args.output, scales=dict(args.scale), bone_scales=dict(args.scale_bone),
+            target_path=args.target, mode=args.mode, method=args.method, solver=args.solver, tol=args.tol,
+            max_iter=args.max_iter, start=args.start, n_jobs=args.jobs, up=args.up, report_path=args.report,
+            plot_path=args.plot, quiet=args.quiet, command=["mocap-retarget"] + sys.argv[1:],
+            extra_options=_quality_options(args))
     if not args.quiet:
         s = summary["summary"]
         sys.stderr.write(

@@ -1,0 +1,103 @@
+"""Keeping freed memory for the next arrays (glibc's malloc), while conversions run.
+
+A conversion allocates and frees arrays of many megabytes (an (F, J, 3) array of a 100k-frame,
+31-joint clip is 74 MB). glibc's malloc serves blocks above its mmap threshold (dynamic, at most
+32 MiB) with a fresh ``mmap`` and gives them back with ``munmap`` when freed, so every such array
+costs one page fault per 4 KiB page, again and again (on this project's virtual machines that
+is ~3x the cost of writing the memory, and it made a 100k-frame clip cost ~20% more per frame
+than a 27,520-frame one, whose arrays stay under 32 MiB and are reused). Dask's nanny makes it
+worse: it sets ``MALLOC_TRIM_THRESHOLD_`` (64 KiB) for every worker, which turns the dynamic
+threshold off, so every array of 128 KiB or more is a fresh mmap.
+
+:func:`heap_kept` raises both thresholds while its block runs (in any thread of the process):
+blocks under 1 GiB come from the heap, and freed memory stays there for the next arrays. The
+process then keeps the memory of its largest conversion (its peak RSS does not grow). When the
+environment fixed the thresholds (``MALLOC_TRIM_THRESHOLD_``, ``MALLOC_MMAP_THRESHOLD_``, as
+Dask does), its values are put back when the last running block ends and the free memory is
+returned to the OS (``malloc_trim``), which is what the environment asked for. Elsewhere the
+raised thresholds stay (glibc's dynamic sizing ends with the first ``mallopt`` anyway).
+
+Used by the command line (``retarget``, and every file of ``batch``, in both runners); library
+code that converts many clips in one process can do the same::
+
+    from mocap_retarget import heap_kept
+    with heap_kept():
+        for path in paths:
+            ...
+
+Not glibc (macOS, musl, Windows): nothing is done.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+import threading
+from contextlib import contextmanager
+
+__all__ = ["heap_kept"]
+
+_M_TRIM_THRESHOLD, _M_MMAP_THRESHOLD = -1, -3  # mallopt parameters (malloc.h)
+_GLIBC_TRIM, _GLIBC_MMAP = 128 * 1024, 128 * 1024  # glibc's initial values
+#: while converting: blocks under 1 GiB from the heap, which is not trimmed below 2 GiB free
+KEPT_MMAP, KEPT_TRIM = 1 << 30, (1 << 31) - 1
+_lock = threading.Lock()
+_running = 0
+_libc = None  # the C library with mallopt and malloc_trim, False when not glibc
+
+
+def _environment() -> tuple[int, int] | None:
+    """The (trim, mmap) thresholds the environment fixed, or None when it fixed none."""
+    trim, mmap = os.environ.get("MALLOC_TRIM_THRESHOLD_"), os.environ.get("MALLOC_MMAP_THRESHOLD_")
+    if trim is None and mmap is None:
+        return None
+    try:
+        return (int(trim) if trim is not None else _GLIBC_TRIM, int(mmap) if mmap is not None else _GLIBC_MMAP)
+    except ValueError:
+        return None
+
+
+def _glibc():
+    global _libc
+    if _libc is None:
+        _libc = False
+        if sys.platform.startswith("linux"):
+            try:
+                import ctypes
+
+                lib = ctypes.CDLL(None)
+                if hasattr(lib, "gnu_get_libc_version") and hasattr(lib, "mallopt") and hasattr(lib, "malloc_trim"):
+                    lib.mallopt.argtypes = (ctypes.c_int, ctypes.c_int)
+                    lib.malloc_trim.argtypes = (ctypes.c_size_t,)
+                    _libc = lib
+            except (OSError, AttributeError):  # pragma: no cover
+                pass
+    return _libc or None
+
+
+@contextmanager
+def heap_kept():
+    """While the block runs, big arrays come from the heap and freed memory is kept for reuse.
+
+    Re-entrant and thread-safe (a count of running blocks). See the module docstring.
+    """
+    global _running
+    lib = _glibc()
+    if lib is None:  # pragma: no cover - not glibc
+        yield
+        return
+    with _lock:
+        _running += 1
+        if _running == 1:
+            lib.mallopt(_M_MMAP_THRESHOLD, KEPT_MMAP)
+            lib.mallopt(_M_TRIM_THRESHOLD, KEPT_TRIM)
+    try:
+        yield
+    finally:
+        with _lock:
+            _running -= 1
+            env = _environment()
+            if _running == 0 and env is not None:
+                lib.mallopt(_M_TRIM_THRESHOLD, env[0])
+                lib.mallopt(_M_MMAP_THRESHOLD, env[1])
+                lib.malloc_trim(0)
