@@ -16,7 +16,7 @@ _EXPORTS = {
     "Motion": "motion", "Skeleton": "skeleton",
     "BVHError": "errors", "MocapError": "errors", "TargetError": "errors",
     "retarget": "retarget", "RetargetOptions": "retarget", "make_target": "retarget",
-    "rotation_copy": "retarget", "heap_kept": "_heap",
+    "rotation_copy": "retarget", "heap_kept": "_heap", "release_heap": "_heap",
 }
 
 __all__ = sorted(_EXPORTS) + ["__version__"]

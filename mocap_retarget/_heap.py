@@ -17,13 +17,10 @@ Dask does), its values are put back when the last running block ends and the fre
 returned to the OS (``malloc_trim``), which is what the environment asked for. Elsewhere the
 raised thresholds stay (glibc's dynamic sizing ends with the first ``mallopt`` anyway).
 
-Used by the command line (``retarget``, and every file of ``batch``, in both runners); library
-code that converts many clips in one process can do the same::
-
-    from mocap_retarget import heap_kept
-    with heap_kept():
-        for path in paths:
-            ...
+:func:`mocap_retarget.retarget` runs inside it, and so do the command line's conversions
+(``retarget``, and every file of ``batch``, in both runners, reading and writing included); a
+program can wrap more of its work the same way (``with heap_kept(): ...``), and give the kept
+memory back to the OS with :func:`release_heap`.
 
 Not glibc (macOS, musl, Windows): nothing is done.
 """
@@ -35,7 +32,7 @@ import sys
 import threading
 from contextlib import contextmanager
 
-__all__ = ["heap_kept"]
+__all__ = ["heap_kept", "release_heap"]
 
 _M_TRIM_THRESHOLD, _M_MMAP_THRESHOLD = -1, -3  # mallopt parameters (malloc.h)
 _GLIBC_TRIM, _GLIBC_MMAP = 128 * 1024, 128 * 1024  # glibc's initial values
@@ -101,3 +98,14 @@ def heap_kept():
                 lib.mallopt(_M_TRIM_THRESHOLD, env[0])
                 lib.mallopt(_M_MMAP_THRESHOLD, env[1])
                 lib.malloc_trim(0)
+
+
+def release_heap() -> bool:
+    """Give the free memory of the heap back to the OS (glibc ``malloc_trim(0)``); False if
+    not glibc. The next large arrays then fault their pages in again."""
+    lib = _glibc()
+    if lib is None:  # pragma: no cover - not glibc
+        return False
+    with _lock:
+        lib.malloc_trim(0)
+    return True

@@ -438,7 +438,25 @@ def retarget(motion: Motion, target: Skeleton, mode: str | None = None,
     -------
     RetargetResult
         ``.motion`` is the retargeted clip; iterations, stress and convergence per frame.
+
+    Notes
+    -----
+    The conversion runs inside :func:`mocap_retarget.heap_kept`: glibc's malloc thresholds are
+    raised so that the large arrays it frees are reused (within the conversion and by the next
+    ones) instead of being handed back and faulted in again. The process keeps that memory; see
+    :mod:`mocap_retarget._heap`.
     """
+    from ._heap import heap_kept
+
+    with heap_kept():  # freed arrays reused within the conversion and by the next ones (see ._heap)
+        return _retarget(motion, target, mode, options, progress, analysis)
+
+
+def _retarget(motion: Motion, target: Skeleton, mode: str | None = None,
+              options: RetargetOptions | None = None,
+              progress: Callable[[int], None] | None = None,
+              analysis: SourceAnalysis | None = None) -> RetargetResult:
+    """The body of :func:`retarget`."""
     from . import distances, solver
 
     opts = options or RetargetOptions()

@@ -123,12 +123,8 @@ def peak_rss_mb() -> float:
 
 
 # ------------------------------------------------------------------------------------ children
-def child_retarget(path: str, solver: str, reps: int, out: str, kept: bool = False) -> dict:
-    """Retarget ``path`` (legs=1.3, default options) ``reps`` times; times, iterations, quality, RSS.
-
-    ``kept``: the repetitions run inside ``mocap_retarget.heap_kept()`` (as the command line's
-    conversions do): freed arrays are reused instead of fresh pages."""
-    import contextlib
+def child_retarget(path: str, solver: str, reps: int, out: str) -> dict:
+    """Retarget ``path`` (legs=1.3, default options) ``reps`` times; times, iterations, quality, RSS."""
 
     import numpy as np
 
@@ -148,11 +144,6 @@ def child_retarget(path: str, solver: str, reps: int, out: str, kept: bool = Fal
     rows = []
     res = motion = info = target = None
     rss_first = None
-    heap = contextlib.ExitStack()
-    if kept:
-        from mocap_retarget import heap_kept
-
-        heap.enter_context(heap_kept())
     for _ in range(reps):
         res = motion = info = target = None  # nothing of the previous repetition stays alive
         t0 = time.perf_counter()
@@ -169,7 +160,6 @@ def child_retarget(path: str, solver: str, reps: int, out: str, kept: bool = Fal
                      **{f"stage_{k}": v for k, v in res.seconds.items()}})
         if rss_first is None:  # the peak of one run (read, retarget, write) in a fresh process
             rss_first = peak_rss_mb()
-    heap.close()
     rss = rss_first if rss_first is not None else peak_rss_mb()
     rss_all = peak_rss_mb()  # all the timed runs (the quality figures below come after)
     F = motion.n_frames
@@ -249,8 +239,8 @@ pybvh.write_bvh_file(src.retarget(tgt), sys.argv[2])
 
 def run_child_mode(argv: list[str]) -> int:
     kind = argv[0]
-    if kind in ("retarget", "retarget_kept"):
-        r = child_retarget(argv[1], argv[2], int(argv[3]), argv[4], kept=kind == "retarget_kept")
+    if kind == "retarget":
+        r = child_retarget(argv[1], argv[2], int(argv[3]), argv[4])
     elif kind == "pybvh":
         r = child_pybvh(argv[1], int(argv[2]), argv[3])
     elif kind == "read_numpy":
@@ -392,12 +382,7 @@ def build_rows(R: dict, quick: bool) -> tuple[list[list[str]], list[str]]:
         fb, fs = big["total"]["first"] / big["frames"], small["total"]["first"] / small["frames"]
         add(f"time/frame at {big['frames']} vs {small['frames']} frames, first run of each process",
             f"{fb * 1e6:.0f} us vs {fs * 1e6:.0f} us", "-", f"{fb / fs:.2f}x", "(fresh memory)", None)
-    if "kept_big" in sc and "kept_small" in sc:
-        kb, ks = sc["kept_big"], sc["kept_small"]
-        pk_b, pk_s = med(kb["total"]) / kb["frames"], med(ks["total"]) / ks["frames"]
-        add(f"time/frame at {kb['frames']} vs {ks['frames']} frames, heap kept (`heap_kept()`, as the CLI runs)",
-            f"{pk_b * 1e6:.0f} us vs {pk_s * 1e6:.0f} us, {kb['rss_mb']:.0f} MB", "-", f"{pk_b / pk_s:.2f}x",
-            "(info only)", None)
+
     for J, r in sorted(sc["joints"].items(), key=lambda kv: int(kv[0])):
         J = int(J)
         base = sc["joints"]["31"] if "31" in sc["joints"] else sc["joints"][31]
@@ -480,8 +465,6 @@ def main(argv: list[str] | None = None) -> int:
         sc["rss_clip"] = child(["retarget", str(SHARED / CLIP), "spectral", "1", str(work / "o.bvh")])
         big = tile_bvh(SHARED / CLIP, work / "tiled_big.bvh", n_big)
         sc["frames_big"] = child(["retarget", str(big), "spectral", str(big_reps), str(work / "o.bvh")])
-        sc["kept_small"] = child(["retarget_kept", str(small), "spectral", str(big_reps), str(work / "o.bvh")])
-        sc["kept_big"] = child(["retarget_kept", str(big), "spectral", str(big_reps), str(work / "o.bvh")])
         big.unlink()
         sc["joints"] = {}
         for J, name in JOINT_FILES.items():

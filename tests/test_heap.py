@@ -86,3 +86,21 @@ def test_real_glibc_conversion_inside(tmp_path):
     with _heap.heap_kept():
         kept = format_bvh(retarget(m, t).motion)
     assert kept == plain
+
+
+def test_release_heap(libc):
+    assert _heap.release_heap()
+    assert libc.calls == [("malloc_trim", 0)]
+
+
+def test_retarget_runs_inside(libc, monkeypatch):
+    """The library's conversion raises the thresholds by itself (and keeps them, no environment)."""
+    from conftest import shared
+    from mocap_retarget.bvh import read_bvh
+    from mocap_retarget.retarget import make_target, retarget
+
+    monkeypatch.delenv("MALLOC_TRIM_THRESHOLD_", raising=False)
+    monkeypatch.delenv("MALLOC_MMAP_THRESHOLD_", raising=False)
+    m = read_bvh(shared("cmu_02_01_walk.bvh"))
+    retarget(m, make_target(m, {"legs": 1.3}))
+    assert libc.calls == RAISE and _heap._running == 0
