@@ -43,32 +43,44 @@ _running = 0
 _libc = None  # the C library with mallopt and malloc_trim, False when not glibc
 
 
+_INT_MAX = (1 << 31) - 1  # mallopt takes a C int
+
+
 def _environment() -> tuple[int, int] | None:
-    """The (trim, mmap) thresholds the environment fixed, or None when it fixed none."""
+    """The (trim, mmap) thresholds the environment fixed, or None when it fixed none. A value
+    that cannot be read counts as glibc's initial one (the variable still turned the dynamic
+    thresholds off); values are clipped to what ``mallopt`` takes."""
     trim, mmap = os.environ.get("MALLOC_TRIM_THRESHOLD_"), os.environ.get("MALLOC_MMAP_THRESHOLD_")
     if trim is None and mmap is None:
         return None
-    try:
-        return (int(trim) if trim is not None else _GLIBC_TRIM, int(mmap) if mmap is not None else _GLIBC_MMAP)
-    except ValueError:
-        return None
+
+    def value(text: str | None, default: int) -> int:
+        try:
+            return min(max(int(text), 0), _INT_MAX) if text is not None else default
+        except ValueError:
+            return default
+
+    return value(trim, _GLIBC_TRIM), value(mmap, _GLIBC_MMAP)
 
 
 def _glibc():
+    """The C library's ``mallopt`` and ``malloc_trim`` (glibc), or None; loaded once, under the
+    lock (a thread arriving meanwhile waits for the answer). Never raises."""
     global _libc
     if _libc is None:
-        _libc = False
+        lib = False
         if sys.platform.startswith("linux"):
             try:
                 import ctypes
 
-                lib = ctypes.CDLL(None)
-                if hasattr(lib, "gnu_get_libc_version") and hasattr(lib, "mallopt") and hasattr(lib, "malloc_trim"):
-                    lib.mallopt.argtypes = (ctypes.c_int, ctypes.c_int)
-                    lib.malloc_trim.argtypes = (ctypes.c_size_t,)
-                    _libc = lib
-            except (OSError, AttributeError):  # pragma: no cover
-                pass
+                c = ctypes.CDLL(None)
+                if hasattr(c, "gnu_get_libc_version") and hasattr(c, "mallopt") and hasattr(c, "malloc_trim"):
+                    c.mallopt.argtypes = (ctypes.c_int, ctypes.c_int)
+                    c.malloc_trim.argtypes = (ctypes.c_size_t,)
+                    lib = c
+            except Exception:  # no ctypes, no C library: leave malloc alone
+                lib = False
+        _libc = lib
     return _libc or None
 
 
@@ -79,15 +91,16 @@ def heap_kept():
     Re-entrant and thread-safe (a count of running blocks). See the module docstring.
     """
     global _running
-    lib = _glibc()
-    if lib is None:  # pragma: no cover - not glibc
-        yield
-        return
     with _lock:
-        _running += 1
-        if _running == 1:
+        lib = _glibc()
+        if lib is not None:
+            _running += 1
+        if lib is not None and _running == 1:
             lib.mallopt(_M_MMAP_THRESHOLD, KEPT_MMAP)
             lib.mallopt(_M_TRIM_THRESHOLD, KEPT_TRIM)
+    if lib is None:  # not glibc: nothing to do
+        yield
+        return
     try:
         yield
     finally:
@@ -103,9 +116,9 @@ def heap_kept():
 def release_heap() -> bool:
     """Give the free memory of the heap back to the OS (glibc ``malloc_trim(0)``); False if
     not glibc. The next large arrays then fault their pages in again."""
-    lib = _glibc()
-    if lib is None:  # pragma: no cover - not glibc
-        return False
     with _lock:
+        lib = _glibc()
+        if lib is None:
+            return False
         lib.malloc_trim(0)
     return True

@@ -179,10 +179,15 @@ def forward_kinematics(parents: np.ndarray, local_rotations: np.ndarray,
     return world_r, pos
 
 
-def fk_positions(parents: np.ndarray, local_rotations: np.ndarray, local_translations: np.ndarray) -> np.ndarray:
+def fk_positions(parents: np.ndarray, local_rotations: np.ndarray, local_translations: np.ndarray,
+                 size: int | None = None) -> np.ndarray:
     """World positions of every joint, shape (F, J, 3): :func:`forward_kinematics` without the
-    (F, J, 3, 3) world rotations (the compiled path never holds them)."""
-    fast = _compiled(local_rotations.shape[0] * local_rotations.shape[1]) if local_rotations.ndim == 4 else None
+    (F, J, 3, 3) world rotations (the compiled path never holds them).
+
+    The compiled kernel runs from 256 frames x joints (numpy below, which agrees to rounding);
+    ``size`` counts those items instead (a part of a skeleton computed as the whole would be)."""
+    n = local_rotations.shape[0] * local_rotations.shape[1] if size is None else size
+    fast = _compiled(n) if local_rotations.ndim == 4 else None
     if fast is not None:
         return fast.fk_positions(parents, local_rotations, local_translations)
     return forward_kinematics(parents, local_rotations, local_translations)[1]

@@ -714,7 +714,8 @@ def _lock_feet(motion: Motion, info: SourceAnalysis, target: Skeleton, src_pos: 
     foot, mask, lowest, floor_src = planted if planted is not None else _planted_feet(motion, info, src_pos)
     foot_k = [[int(sub[j]) for j in f] for f in foot]
     lowest_k = sub[lowest]
-    pos = fk_positions(parents_k, local_k, trans_k)  # of the kept joints only
+    # of the kept joints only, on the path (compiled or numpy) the whole skeleton would take
+    pos = fk_positions(parents_k, local_k, trans_k, size=motion.n_frames * sk.n_joints)
     # 1. move the whole body so the planted feet stand still (no distance changes)
     shift = strength * ft.root_shift(pos, mask, lowest_k, up, blend / motion.frame_time)
     if root_smooth > 0:

@@ -104,3 +104,33 @@ def test_retarget_runs_inside(libc, monkeypatch):
     m = read_bvh(shared("cmu_02_01_walk.bvh"))
     retarget(m, make_target(m, {"legs": 1.3}))
     assert libc.calls == RAISE and _heap._running == 0
+
+
+def test_no_ctypes_means_nothing_done(monkeypatch):
+    """A Python without ctypes (or without a C library to load): conversions run, malloc is left alone."""
+    import builtins
+
+    real = builtins.__import__
+
+    def no_ctypes(name, *args, **kwargs):
+        if name == "ctypes":
+            raise ImportError("No module named '_ctypes'")
+        return real(name, *args, **kwargs)
+
+    monkeypatch.setattr(_heap, "_libc", None)
+    monkeypatch.setattr(_heap, "_running", 0)
+    monkeypatch.setattr(builtins, "__import__", no_ctypes)
+    with _heap.heap_kept():
+        pass
+    assert _heap._libc is False and _heap._running == 0
+    assert _heap.release_heap() is False
+
+
+@pytest.mark.parametrize("trim, expected", [("4294967296", (1 << 31) - 1), ("64k", _heap._GLIBC_TRIM), ("-5", 0)])
+def test_environment_values_are_clipped_or_defaulted(libc, monkeypatch, trim, expected):
+    monkeypatch.setenv("MALLOC_TRIM_THRESHOLD_", trim)
+    monkeypatch.delenv("MALLOC_MMAP_THRESHOLD_", raising=False)
+    with _heap.heap_kept():
+        pass
+    assert libc.calls[2:] == [("mallopt", _heap._M_TRIM_THRESHOLD, expected),
+                              ("mallopt", _heap._M_MMAP_THRESHOLD, _heap._GLIBC_MMAP), ("malloc_trim", 0)]
