@@ -91,10 +91,10 @@ class Motion:
         return 1.0 / self.frame_time
 
     # -- channel access ----------------------------------------------------------------
-    def rotation_angles(self, j: int) -> np.ndarray:
-        """Rotation channel values of joint ``j`` in CHANNELS order, shape (F, k) degrees."""
-        cols = self.skeleton.channel_columns(j)
-        return self.values[:, [c for n, c in cols.items() if n.endswith("rotation")]]
+    def rotation_angles(self, j: int, start: int = 0, stop: int | None = None) -> np.ndarray:
+        """Rotation channel values of joint ``j`` in CHANNELS order for frames ``start:stop``
+        (default all), shape (F, k) degrees."""
+        return self.values[start:stop, self.skeleton.rotation_columns(j)]
 
     def local_translations(self, offsets: np.ndarray | None = None) -> np.ndarray:
         """Local translation of every joint: OFFSET with position channels replacing it.
@@ -121,7 +121,7 @@ class Motion:
             by_order.setdefault(sk.rotation_order(j), []).append(j)
         if len(by_order) == 1:
             (order, joints), = by_order.items()
-            cols = [[c for n, c in sk.channel_columns(j).items() if n.endswith("rotation")] for j in joints]
+            cols = [sk.rotation_columns(j) for j in joints]
             if order and all(len(c) == len(order) for c in cols):  # one order for all: no copy
                 return euler_to_matrix(values[:, np.array(cols)], order)
         out = np.empty((values.shape[0], sk.n_joints, 3, 3))
@@ -129,10 +129,18 @@ class Motion:
             if not order:
                 out[:, joints] = np.eye(3)
                 continue
-            cols = [[c for n, c in sk.channel_columns(j).items() if n.endswith("rotation")] for j in joints]
+            cols = [sk.rotation_columns(j) for j in joints]
             angles = values[:, np.array(cols)]  # (F, len(joints), k)
             out[:, joints] = euler_to_matrix(angles, order)
         return out
+
+    def local_rotation(self, joint: int, start: int = 0, stop: int | None = None) -> np.ndarray:
+        """Local rotation of one joint over frames ``start:stop``, shape (F, 3, 3) (identity
+        without rotation channels)."""
+        order = self.skeleton.rotation_order(joint)
+        if not order:
+            return np.broadcast_to(np.eye(3), (self.values[start:stop].shape[0], 3, 3)).copy()
+        return euler_to_matrix(self.rotation_angles(joint, start, stop), order)
 
     def world_rotation(self, joint: int, start: int = 0, stop: int | None = None) -> np.ndarray:
         """World rotation of one joint over frames ``start:stop``, shape (F, 3, 3).
@@ -141,18 +149,13 @@ class Motion:
         product of the local rotations along that path), not those of the whole skeleton.
         """
         sk = self.skeleton
-        values = self.values[start:stop]
         out = None
         for j in sk.path_to_root(int(joint))[::-1]:
-            order = sk.rotation_order(j)
-            if not order:
+            if not sk.rotation_order(j):  # identity: skipped
                 continue
-            cols = [c for n, c in sk.channel_columns(j).items() if n.endswith("rotation")]
-            r = euler_to_matrix(values[:, cols], order)
+            r = self.local_rotation(j, start, stop)
             out = r if out is None else _matmul(out, r)
-        if out is None:
-            return np.broadcast_to(np.eye(3), (values.shape[0], 3, 3)).copy()
-        return out
+        return self.local_rotation(joint, start, stop) if out is None else out
 
     def world(self) -> tuple[np.ndarray, np.ndarray]:
         """World rotations (F, J, 3, 3) and positions (F, J, 3) of every joint."""

@@ -27,7 +27,7 @@ from typing import Callable
 import numpy as np
 
 from .errors import SkeletonMismatchError, TargetError
-from .kinematics import (euler_to_matrix, fit_children, fit_rotations, fk_positions, forward_kinematics,
+from .kinematics import (fit_children, fit_rotations, fk_positions, forward_kinematics,
                          matrix_to_euler, world_rotation)
 from .motion import Motion, frame_blocks, run_blocks
 from .skeleton import GROUP_NAMES, POSITION_CHANNELS, BodyParts, Skeleton, find_body_parts, leg_length
@@ -312,8 +312,7 @@ def _put_angles(values: np.ndarray, out_sk: Skeleton, motion: Motion, joints, ro
         order = src.rotation_order(j)
         if not order:
             continue
-        near = motion.values[a:b, [c for n, c in src.channel_columns(j).items() if n.endswith("rotation")]]
-        ang = _angles(rotations[:, i], order, near)
+        ang = _angles(rotations[:, i], order, motion.rotation_angles(j, a, b))
         cols = out_sk.channel_columns(j)
         for k, axis in enumerate(order):
             values[a:b, cols[axis + "rotation"]] = ang[:, k]
@@ -328,17 +327,11 @@ def _put_translations(values: np.ndarray, out_sk: Skeleton, trans: np.ndarray) -
                 values[:, cols[name]] = trans[:, j, axis]
 
 
-def _written_rotations(values: np.ndarray, out_sk: Skeleton) -> np.ndarray:
-    """Local rotations (F, J, 3, 3) as the written angles give them."""
-    F = values.shape[0]
-    out = np.empty((F, out_sk.n_joints, 3, 3))
-    for j in range(out_sk.n_joints):
-        order = out_sk.rotation_order(j)
-        if order:
-            cols = out_sk.channel_columns(j)
-            out[:, j] = euler_to_matrix(values[:, [cols[a + "rotation"] for a in order]], order)
-        else:
-            out[:, j] = np.eye(3)
+def _written_rotations(written: Motion) -> np.ndarray:
+    """Local rotations (F, J, 3, 3) as the written angles give them, joint by joint."""
+    out = np.empty((written.n_frames, written.skeleton.n_joints, 3, 3))
+    for j in range(written.skeleton.n_joints):
+        out[:, j] = written.local_rotation(j)
     return out
 
 
@@ -607,8 +600,9 @@ def _retarget(motion: Motion, target: Skeleton, mode: str | None = None,
     run_blocks(lambda a, b: _put_angles(values, out_sk, motion, keep, local_k[a:b], a, b), blocks, jobs)
     del local_k
     _put_translations(values, out_sk, trans)
+    written = Motion(out_sk, values, motion.frame_time)  # (a view of the values as written so far)
     if opts.mode == "positions":
-        w_r, _ = forward_kinematics(sk.parents, _written_rotations(values, out_sk), trans)
+        w_r, _ = forward_kinematics(sk.parents, _written_rotations(written), trans)
         for j in range(J):
             p = sk.parents[j]
             t = solved[:, j] if p < 0 else np.einsum("fba,fb->fa", w_r[:, p], solved[:, j] - solved[:, p])
@@ -618,7 +612,6 @@ def _retarget(motion: Motion, target: Skeleton, mode: str | None = None,
     elif moving_links:
         # moving links were fitted with the rotations as computed; refresh with those written
         # (the parent's world rotation from the written angles, along its path only)
-        written = Motion(out_sk, values, motion.frame_time)
         for j in moving_links:
             p = sk.parents[j]
             if p >= 0:

@@ -109,6 +109,10 @@ class Skeleton:
         """Rotation axes of joint ``j`` in CHANNELS order, e.g. ``"ZXY"`` ('' if none)."""
         return "".join(c[0] for c in self.channels[j] if c.endswith("rotation"))
 
+    def rotation_columns(self, j: int) -> list[int]:
+        """Columns of joint ``j``'s rotation channels in the motion values, in CHANNELS order."""
+        return [c for n, c in self.channel_columns(j).items() if n.endswith("rotation")]
+
     def has_position_channels(self, j: int) -> bool:
         return any(c.endswith("position") for c in self.channels[j])
 
