@@ -353,6 +353,14 @@ def _kept_joints(sk: Skeleton, info: SourceAnalysis, moving_links: list[int], lo
     return np.array(sorted(keep), dtype=np.int64)
 
 
+def _sub_tree(parents: np.ndarray, keep: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Index of each joint among ``keep`` (J,) (-1 if not kept), and the parents (k,) of the kept
+    joints in those indices (``keep`` holds every kept joint's ancestors, sorted)."""
+    sub = np.full(len(parents), -1, dtype=np.int64)
+    sub[keep] = np.arange(keep.size)
+    return sub, np.array([sub[parents[j]] if parents[j] >= 0 else -1 for j in keep], dtype=np.int64)
+
+
 # ------------------------------------------------------------------------------ pipeline
 @dataclass
 class RetargetResult:
@@ -505,8 +513,8 @@ def _retarget(motion: Motion, target: Skeleton, mode: str | None = None,
     kw = {}
     if opts.anchor > 0:
         anchor_pts, mu = copy_pts, opts.anchor
-        if foot_strength > 0 and opts.foot_weight > 0 and info.parts.leg_chains and F > 1:
-            anchor_pts, mu = _planted_anchors(motion, info, src_pos, copy_pos, pm, opts, foot_strength, planted)
+        if lock and opts.foot_weight > 0:
+            anchor_pts, mu = _planted_anchors(motion, info, copy_pos, pm, opts, foot_strength, planted)
         kw.update(start=anchor_pts, anchor_weight=mu, mode="warm_start" if opts.start == "warm" else "start")
     else:
         kw.update(mode="warm" if opts.start == "warm" else "start")
@@ -563,13 +571,11 @@ def _retarget(motion: Motion, target: Skeleton, mode: str | None = None,
     # of the whole clip. The joints nothing needs afterwards go straight to Euler angles; the
     # rotations of the others (legs, feet and their ancestors for the foot lock) are kept, so no
     # (F, J, 3, 3) array is held in rotations mode.
-    moved = _moving_translations(motion, solved, trans, info)
-    children = fit_children(sk.parents, target.offsets, moved, varying=info.moving)
     moving_links = [j for j in np.flatnonzero(info.moving) if sk.parents[j] >= 0]
+    moved = _moving_translations(motion, solved, trans, moving_links)
+    children = fit_children(sk.parents, target.offsets, moved, varying=info.moving)
     keep = _kept_joints(sk, info, moving_links, lock, opts.mode)
-    sub = np.full(J, -1, dtype=np.int64)
-    sub[keep] = np.arange(keep.size)
-    parents_k = np.array([sub[sk.parents[j]] if sk.parents[j] >= 0 else -1 for j in keep], dtype=np.int64)
+    sub, parents_k = _sub_tree(sk.parents, keep)
     others = [j for j in range(J) if sub[j] < 0]
     out_sk = _output_skeleton(motion, target, opts.mode)
     values = np.zeros((F, out_sk.n_channels))
@@ -591,7 +597,7 @@ def _retarget(motion: Motion, target: Skeleton, mode: str | None = None,
         p = sk.parents[j]
         trans[:, j] = np.einsum("fba,fb->fa", world_rotation(parents_k, local_k, sub[p]), solved[:, j] - solved[:, p])
     if lock:
-        local_k, shift = _lock_feet(motion, info, target, src_pos, local_k, keep, trans, ratio, opts.foot_blend,
+        local_k, shift = _lock_feet(motion, info, target, local_k, keep, trans, ratio, opts.foot_blend,
                                     foot_strength, opts.root_smooth, planted)
         if opts.mode == "positions" or moving_links:  # the solution is read again below
             body = _body_joint(info)
@@ -658,17 +664,17 @@ def _planted_feet(motion: Motion, info: SourceAnalysis, src_pos: np.ndarray):
     return foot, mask, lowest, floor_src
 
 
-def _planted_anchors(motion: Motion, info: SourceAnalysis, src_pos: np.ndarray, copy_pos: np.ndarray, pm,
-                     opts: RetargetOptions, strength: float, planted=None) -> tuple[np.ndarray, np.ndarray]:
+def _planted_anchors(motion: Motion, info: SourceAnalysis, copy_pos: np.ndarray, pm,
+                     opts: RetargetOptions, strength: float, planted) -> tuple[np.ndarray, np.ndarray]:
     """Anchor postures and weights (F, n) for the solve: rotation copy, with planted feet held.
 
     While a source foot is planted, the points of that foot are anchored (weight
     ``opts.foot_weight``, faded in and out) at the rotation copy's foot shifted to stand still.
-    ``planted`` is :func:`_planted_feet` of the source, if computed already.
+    ``planted`` is :func:`_planted_feet` of the source.
     """
     from . import feet as ft
 
-    foot, mask, lowest, _ = planted if planted is not None else _planted_feet(motion, info, src_pos)
+    foot, mask, lowest, _ = planted
     corr, weight = ft.lock_corrections(copy_pos, mask, lowest, info.parts.up,
                                        opts.foot_blend / motion.frame_time, with_weights=True)
     anchors = copy_pos.copy()
@@ -685,26 +691,24 @@ def _body_joint(info: SourceAnalysis) -> int:
     return int(np.flatnonzero(info.moving)[-1]) if info.moving.any() else 0
 
 
-def _lock_feet(motion: Motion, info: SourceAnalysis, target: Skeleton, src_pos: np.ndarray,
-               local_k: np.ndarray, keep: np.ndarray, trans: np.ndarray, ratio: float, blend: float,
-               strength: float = 1.0, root_smooth: float = 0.0, planted=None) -> tuple[np.ndarray, np.ndarray]:
+def _lock_feet(motion: Motion, info: SourceAnalysis, target: Skeleton, local_k: np.ndarray, keep: np.ndarray,
+               trans: np.ndarray, ratio: float, blend: float, strength: float, root_smooth: float,
+               planted) -> tuple[np.ndarray, np.ndarray]:
     """Hold the feet where the source's are planted, and above the floor (see :mod:`.feet`).
 
     ``local_k`` (F, k, 3, 3) are the local rotations of the joints ``keep`` (k,) only: the legs,
     the feet and all their ancestors (sorted, so each joint's parent is kept before it).
     Returns the new rotations of those joints (F, k, 3, 3) and the world shift of the body
     (F, 3), which is also added to the body's translation in ``trans`` (F, J, 3) (in place).
-    ``planted`` is :func:`_planted_feet` of the source, if computed already.
+    ``planted`` is :func:`_planted_feet` of the source.
     """
     from . import feet as ft
 
     sk = motion.skeleton
     up = info.parts.up
-    sub = np.full(sk.n_joints, -1, dtype=np.int64)
-    sub[keep] = np.arange(keep.size)
-    parents_k = np.array([sub[sk.parents[j]] if sk.parents[j] >= 0 else -1 for j in keep], dtype=np.int64)
+    sub, parents_k = _sub_tree(sk.parents, keep)
     trans_k = np.ascontiguousarray(trans[:, keep])
-    foot, mask, lowest, floor_src = planted if planted is not None else _planted_feet(motion, info, src_pos)
+    foot, mask, lowest, floor_src = planted
     foot_k = [[int(sub[j]) for j in f] for f in foot]
     lowest_k = sub[lowest]
     # of the kept joints only, on the path (compiled or numpy) the whole skeleton would take
@@ -727,12 +731,11 @@ def _lock_feet(motion: Motion, info: SourceAnalysis, target: Skeleton, src_pos: 
                         lift=strength, positions=pos), shift
 
 
-def _moving_translations(motion: Motion, solved: np.ndarray, trans: np.ndarray,
-                         info: SourceAnalysis) -> np.ndarray:
-    """Local translations used while fitting: ``trans`` (target offsets), with moving links as
-    solved, in their parent's frame of the source's rotations (block by block)."""
+def _moving_translations(motion: Motion, solved: np.ndarray, trans: np.ndarray, links: list[int]) -> np.ndarray:
+    """Local translations used while fitting: ``trans`` (target offsets), with the moving links
+    ``links`` (non-root joints) as solved, in their parent's frame of the source's rotations
+    (block by block)."""
     sk = motion.skeleton
-    links = [j for j in np.flatnonzero(info.moving) if sk.parents[j] >= 0]
     if not links:
         return trans
     out = trans.copy()
