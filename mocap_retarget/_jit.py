@@ -74,6 +74,17 @@ def aot_module():
     return _AOT or None
 
 
+def default_jobs(n_frames: int, min_frames: int = 2000) -> int:
+    """Threads for a clip's kernels when the caller gives none: every core this process may run
+    on from ``min_frames`` frames, else 1."""
+    if n_frames < min_frames:
+        return 1
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # pragma: no cover - not Linux
+        return os.cpu_count() or 1
+
+
 def ready() -> bool:
     """True when compiled kernels cost nothing more to use: the AOT module is there, or numba
     is imported already (by the solver's JIT kernels)."""

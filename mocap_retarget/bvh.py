@@ -536,14 +536,9 @@ def _emit_joint(skeleton: Skeleton, children: list[list[int]], j: int, depth: in
 
 def _jobs(n_jobs: int | None, n_frames: int) -> int:
     """Threads of the formatter: ``n_jobs``, else the cores on 2000 frames or more."""
-    if n_jobs is not None:
-        return max(1, int(n_jobs))
-    if n_frames < 2000:
-        return 1
-    try:
-        return max(1, len(os.sched_getaffinity(0)))
-    except AttributeError:  # pragma: no cover
-        return os.cpu_count() or 1
+    from . import _jit
+
+    return max(1, int(n_jobs)) if n_jobs is not None else _jit.default_jobs(n_frames)
 
 
 def _value_chunks(values: np.ndarray, precision: int, n_jobs: int | None) -> list[bytes]:

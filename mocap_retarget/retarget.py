@@ -458,7 +458,7 @@ def _retarget(motion: Motion, target: Skeleton, mode: str | None = None,
               progress: Callable[[int], None] | None = None,
               analysis: SourceAnalysis | None = None) -> RetargetResult:
     """The body of :func:`retarget`."""
-    from . import distances, solver
+    from . import _jit, distances, solver
 
     opts = options or RetargetOptions()
     if mode is not None and mode != opts.mode:
@@ -474,7 +474,7 @@ def _retarget(motion: Motion, target: Skeleton, mode: str | None = None,
     sk = motion.skeleton
     F, J = motion.n_frames, sk.n_joints
     ratio = _leg_ratio(motion, info, target)
-    jobs = int(opts.n_jobs) if opts.n_jobs is not None else solver._default_jobs(F, 2000)
+    jobs = int(opts.n_jobs) if opts.n_jobs is not None else _jit.default_jobs(F)
     # rotation copy on the target skeleton (the reference for placement and orientation) and the
     # source, by forward kinematics block by block (blocks in ``jobs`` threads): no (F, J, 3, 3)
     # array of rotations is kept

@@ -33,7 +33,6 @@ is continued with the other method (``fallback=True``) for up to
 """
 from __future__ import annotations
 
-import os
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
@@ -708,16 +707,6 @@ def _run(src, pu, pv, w, rp, dlf, use_dlf, start, has_start, mode, blend, method
     return X, iters, fval, conv, fell, grel
 
 
-def _default_jobs(F: int, parallel_min_frames: int) -> int:
-    if F < parallel_min_frames:
-        return 1
-    try:
-        ncpu = len(os.sched_getaffinity(0))
-    except AttributeError:  # pragma: no cover
-        ncpu = os.cpu_count() or 1
-    return max(1, ncpu)
-
-
 def solve_sequence(
     src: np.ndarray,
     ratio: np.ndarray,
@@ -826,7 +815,7 @@ def solve_sequence(
     else:
         start = np.zeros((1, n, 3))
     if n_jobs is None:
-        n_jobs = _default_jobs(F, parallel_min_frames)
+        n_jobs = _jit.default_jobs(F, parallel_min_frames)
     fb_max = int(max_iter if fallback_max_iter is None else fallback_max_iter)
     P = pu.size
     wc = np.zeros(P)
