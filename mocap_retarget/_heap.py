@@ -36,14 +36,12 @@ __all__ = ["heap_kept", "release_heap"]
 
 _M_TRIM_THRESHOLD, _M_MMAP_THRESHOLD = -1, -3  # mallopt parameters (malloc.h)
 _GLIBC_TRIM, _GLIBC_MMAP = 128 * 1024, 128 * 1024  # glibc's initial values
+_INT_MAX = (1 << 31) - 1  # mallopt takes a C int
 #: while converting: blocks under 1 GiB from the heap, which is not trimmed below 2 GiB free
-KEPT_MMAP, KEPT_TRIM = 1 << 30, (1 << 31) - 1
+KEPT_MMAP, KEPT_TRIM = 1 << 30, _INT_MAX
 _lock = threading.Lock()
 _running = 0
 _libc = None  # the C library with mallopt and malloc_trim, False when not glibc
-
-
-_INT_MAX = (1 << 31) - 1  # mallopt takes a C int
 
 
 def _environment() -> tuple[int, int] | None:

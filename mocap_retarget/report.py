@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import json
 import platform
 import sys
@@ -102,15 +103,10 @@ def motion_quality(source: Motion, src_pos: np.ndarray, out_pos: np.ndarray, res
 def _versions() -> dict[str, str]:
     """The versions of the packages a report names (read once per process: a batch worker
     writes thousands of reports, and each metadata lookup parses a METADATA file)."""
-    global _VERSIONS
-    if _VERSIONS is None:
-        _VERSIONS = _read_versions()
-    return dict(_VERSIONS)
+    return dict(_read_versions())
 
 
-_VERSIONS: dict[str, str] | None = None
-
-
+@functools.cache
 def _read_versions() -> dict[str, str]:
     from importlib import metadata
 
