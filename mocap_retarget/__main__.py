@@ -1,5 +1,5 @@
 """``python -m mocap_retarget``: the command line."""
 
-from .cli import run
+from .cli.commands import run
 
 run()

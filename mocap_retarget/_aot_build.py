@@ -12,7 +12,6 @@ JIT kernels' ``nogil=True``), and it is compiled for this machine's CPU, as numb
 
 from __future__ import annotations
 
-import hashlib
 import importlib
 import os
 import sys
@@ -21,16 +20,6 @@ from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
 NAME = "_aot_kernels"
-
-
-def source_hash() -> int:
-    """Hash of the kernel modules' text: the extension is used only with the sources it was built from."""
-    from ._jit import EXPORTS
-
-    h = hashlib.sha1()
-    for m in sorted({v[0] for v in EXPORTS.values()} | {"_jit"}):
-        h.update((HERE / f"{m}.py").read_bytes())
-    return int.from_bytes(h.digest()[:7], "little")
 
 
 def _numba_type(code: str):
@@ -46,12 +35,12 @@ def make_cc(output_dir: str | os.PathLike | None = None):
     """The configured ``numba.pycc.CC`` (deprecation warning silenced)."""
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
+        import llvmlite.binding as ll
+        import numba.pycc.compiler as pycc_compiler
         from numba.core import types
         from numba.pycc import CC
-        import numba.pycc.compiler as pycc_compiler
-        import llvmlite.binding as ll
 
-    from ._jit import EXPORTS, _DEFERRED, materialize
+    from ._jit import _DEFERRED, EXPORTS, materialize, source_hash
 
     base_flags = pycc_compiler.Flags
     if not getattr(base_flags, "_mocap_nogil", False):

@@ -1,6 +1,7 @@
 """Compiled kernels: ahead-of-time (AOT) extension when built, numba JIT otherwise.
 
-The kernels of :mod:`.solver`, :mod:`._fastkin` and :mod:`._fastio` are written once, as plain
+The kernels of :mod:`.method.solver`, :mod:`.core._fastkin` and :mod:`.bvh._fastio` (each beside
+the code it speeds up) are written once, as plain
 python functions decorated with :func:`njit` below, which defers ``numba.njit``: importing those
 modules does not import numba. Then, per module, :func:`bind` replaces every exported kernel
 (the entries of :data:`EXPORTS`) by one of
@@ -21,33 +22,37 @@ the build machine's CPU for the AOT module), so they agree to rounding.
 
 from __future__ import annotations
 
+import hashlib
 import os
 import sys
+from pathlib import Path
 
 import numpy as np
 
-# exported kernel -> (module, function, return, argument codes). A code is "f8", "i8", "b1"
+# exported kernel -> (module, function, return, argument codes); the module is named relative to
+# the package. A code is "f8", "i8", "b1"
 # (scalars) or "<dtype><ndim>" for a C-contiguous array ("f83": float64, 3-d); a trailing
 # "o" marks an output (must already be C-contiguous of that dtype: it is written in place).
 EXPORTS: dict[str, tuple[str, str, str, tuple[str, ...]]] = {
-    "solve_range": ("solver", "_solve_range", "void", (
+    "solve_range": ("method.solver", "_solve_range", "void", (
         "f83", "i81", "i81", "f81", "f81", "f82", "b1", "f83", "b1", "i8", "f8",
         "f81", "f81", "f8", "f8", "f82",
         "i8", "i8", "i8", "b1", "f8", "i8", "i8", "i8", "f8", "i8",
         "f83o", "i81o", "f81o", "b11o", "b11o", "f81o")),
-    "parse": ("_fastio", "_parse", "i8", ("u11", "i8", "i8", "f81", "f81o", "i82o")),
-    "format": ("_fastio", "_format", "i8", ("f82", "i8", "f8", "i8", "u11o")),
-    "matmul": ("_fastkin", "_matmul", "void", ("f83", "f83", "b1", "f83o")),
-    "matvec": ("_fastkin", "_matvec", "void", ("f83", "f82", "b1", "f82o")),
-    "fk": ("_fastkin", "_fk", "void", ("i81", "f84", "f83", "f84o", "f83o")),
-    "fk_pos": ("_fastkin", "_fk_pos", "void", ("i81", "f84", "f83", "f83o")),
-    "compose": ("_fastkin", "_compose", "void", ("f82", "f82", "i81", "f83o")),
-    "fit": ("_fastkin", "_fit", "void", ("i81", "f83", "f83", "f84", "b11", "i81", "i81", "f81",
+    "parse": ("bvh._fastio", "_parse", "i8", ("u11", "i8", "i8", "f81", "f81o", "i82o")),
+    "format": ("bvh._fastio", "_format", "i8", ("f82", "i8", "f8", "i8", "u11o")),
+    "matmul": ("core._fastkin", "_matmul", "void", ("f83", "f83", "b1", "f83o")),
+    "matvec": ("core._fastkin", "_matvec", "void", ("f83", "f82", "b1", "f82o")),
+    "fk": ("core._fastkin", "_fk", "void", ("i81", "f84", "f83", "f84o", "f83o")),
+    "fk_pos": ("core._fastkin", "_fk_pos", "void", ("i81", "f84", "f83", "f83o")),
+    "compose": ("core._fastkin", "_compose", "void", ("f82", "f82", "i81", "f83o")),
+    "fit": ("core._fastkin", "_fit", "void", ("i81", "f83", "f83", "f84", "b11", "i81", "i81", "f81",
                                          "f8", "f8", "i8", "i8", "f84o")),
-    "convolve": ("_fastkin", "_convolve", "void", ("f82", "f81", "i8", "i8", "f82o")),
-    "to_euler": ("_fastkin", "_to_euler", "void", ("f83", "i8", "i8", "i8", "f8", "f82", "b1", "f82o")),
+    "convolve": ("core._fastkin", "_convolve", "void", ("f82", "f81", "i8", "i8", "f82o")),
+    "to_euler": ("core._fastkin", "_to_euler", "void", ("f83", "i8", "i8", "i8", "f8", "f82", "b1", "f82o")),
 }
 
+PACKAGE = Path(__file__).resolve().parent
 _DTYPES = {"f8": np.float64, "i8": np.int64, "b1": np.bool_, "u1": np.uint8}
 _DEFERRED: dict[str, dict[str, "_Deferred"]] = {}  # module name -> kernel name -> deferred kernel
 _AOT = None  # the extension module, False when absent or disabled
@@ -61,7 +66,6 @@ def aot_module():
         if os.environ.get("MOCAP_RETARGET_JIT", "") not in ("1", "true", "yes"):
             try:
                 from . import _aot_kernels  # type: ignore[attr-defined]
-                from ._aot_build import source_hash
 
                 try:
                     current = source_hash()
@@ -72,6 +76,14 @@ def aot_module():
             except ImportError:
                 pass
     return _AOT or None
+
+
+def source_hash() -> int:
+    """Hash of the kernel modules' text: the extension is used only with the sources it was built from."""
+    h = hashlib.sha1()
+    for m in sorted({v[0] for v in EXPORTS.values()} | {"_jit"}):
+        h.update((PACKAGE / (m.replace(".", "/") + ".py")).read_bytes())
+    return int.from_bytes(h.digest()[:7], "little")
 
 
 def default_jobs(n_frames: int, min_frames: int = 2000) -> int:
@@ -170,7 +182,7 @@ def bind(g: dict) -> None:
         import numba  # noqa: F401
 
         return
-    module = g["__name__"].rsplit(".", 1)[-1]
+    module = g["__name__"].split(".", 1)[-1]  # relative to the package, as in EXPORTS
     for export, (m, name, _ret, codes) in EXPORTS.items():
         if m == module and hasattr(mod, export):
             g[name] = _adapter(getattr(mod, export), codes)

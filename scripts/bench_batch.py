@@ -123,7 +123,7 @@ def rows(quick: bool = False, n_clips: int | None = None, frames: int | None = N
                             LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None,
                                          silence_logs=40) as lc, Client(lc) as client:
                         client.wait_for_workers(2)
-                        from mocap_retarget.batch import _warm_quietly
+                        from mocap_retarget.cli.batch import _warm_quietly
 
                         client.run(_warm_quietly)  # a long-lived cluster has its kernels loaded
                         row = _timed(case, 2, d, ["--scheduler", lc.scheduler_address, "--force"], total)

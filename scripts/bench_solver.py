@@ -65,8 +65,8 @@ def main() -> None:
     args = ap.parse_args()
 
     t0 = time.perf_counter()
-    from mocap_retarget import distances as dd
-    from mocap_retarget import solver
+    from mocap_retarget.method import distances as dd
+    from mocap_retarget.method import solver
     t_import = time.perf_counter() - t0
 
     t0 = time.perf_counter()

@@ -64,9 +64,9 @@ if str(ROOT) not in sys.path:  # run from a checkout without installing the pack
     sys.path.insert(0, str(ROOT))
 
 from mocap_retarget.bvh import read_bvh, write_bvh  # noqa: E402
-from mocap_retarget.kinematics import axis_matrices, matrix_to_euler  # noqa: E402
-from mocap_retarget.motion import Motion  # noqa: E402
-from mocap_retarget.skeleton import Skeleton  # noqa: E402
+from mocap_retarget.core.kinematics import axis_matrices, matrix_to_euler  # noqa: E402
+from mocap_retarget.core.motion import Motion  # noqa: E402
+from mocap_retarget.core.skeleton import Skeleton  # noqa: E402
 
 WALK_FILE = "table1_walk.bvh"
 TARGET_FILE = "table1_tall_target.bvh"

@@ -46,8 +46,11 @@ METRICS = ("bone", "distance", "skating", "jitter", "penetration", "contact")
 def measure(clip: str, kind: str, value) -> dict:
     """Metrics of the method and of rotation copy for one clip and scenario."""
     from mocap_retarget.bvh import format_bvh, parse_bvh, read_bvh
-    from mocap_retarget.report import evaluate
-    from mocap_retarget.retarget import RetargetOptions, analyse, make_target, retarget
+    from mocap_retarget.measures.report import evaluate
+    from mocap_retarget.method.analysis import analyse
+    from mocap_retarget.method.options import RetargetOptions
+    from mocap_retarget.method.pipeline import retarget
+    from mocap_retarget.method.target import make_target
 
     motion = read_bvh(SHARED / clip)
     info = analyse(motion)

@@ -39,8 +39,11 @@ def main(argv=None) -> int:
     import matplotlib.pyplot as plt
 
     from mocap_retarget.bvh import format_bvh, parse_bvh, read_bvh
-    from mocap_retarget.report import evaluate
-    from mocap_retarget.retarget import RetargetOptions, analyse, make_target, retarget
+    from mocap_retarget.measures.report import evaluate
+    from mocap_retarget.method.analysis import analyse
+    from mocap_retarget.method.options import RetargetOptions
+    from mocap_retarget.method.pipeline import retarget
+    from mocap_retarget.method.target import make_target
 
     motion = read_bvh(args.clip)
     info = analyse(motion)

@@ -16,7 +16,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
 from conftest import ROOT, shared
 
 _RUN = textwrap.dedent("""
@@ -26,8 +25,9 @@ _RUN = textwrap.dedent("""
         import numba  # noqa: F401  (loaded from the start: the same kernels run from the first call)
     from mocap_retarget import _jit
     from mocap_retarget.bvh import format_bvh, read_bvh
-    from mocap_retarget.retarget import make_target, retarget
-    from mocap_retarget import kinematics
+    from mocap_retarget.method.target import make_target
+    from mocap_retarget.method.pipeline import retarget
+    from mocap_retarget.core import kinematics
     src, out = sys.argv[1], sys.argv[2]
     m = read_bvh(src)
     res = retarget(m, make_target(m, {"legs": 1.3}))
@@ -111,7 +111,8 @@ def test_aot_matches_jit_on_a_real_clip(name, aot_root, tmp_path):
 def test_aot_adapter_converts_inputs_and_refuses_bad_outputs(aot_root):
     code = textwrap.dedent("""
         import numpy as np
-        from mocap_retarget import _fastkin, _jit
+        from mocap_retarget import _jit
+        from mocap_retarget.core import _fastkin
         assert _jit.path() == "aot"
         rng = np.random.default_rng(0)
         A = rng.normal(size=(300, 3, 3, 2))[..., 0]          # not contiguous

@@ -17,10 +17,10 @@ import time
 from pathlib import Path
 
 import pytest
-
 from conftest import SHARED_FILES, shared
-from mocap_retarget import cli
-from mocap_retarget.batch import LOG_NAME, find_inputs
+
+from mocap_retarget.cli import commands as cli
+from mocap_retarget.cli.batch import LOG_NAME, find_inputs
 
 CUT = 120
 SCALE = ["--scale", "legs=1.3"]
@@ -390,7 +390,7 @@ def test_resent_task_waits_for_the_first_one(tmp_path):
     from concurrent.futures import ProcessPoolExecutor
     from dataclasses import replace
 
-    from mocap_retarget.batch import Job, convert_one
+    from mocap_retarget.cli.batch import Job, convert_one
 
     src = tmp_path / "in" / "long.bvh"
     src.parent.mkdir()

@@ -18,7 +18,13 @@ import pytest
 
 if str(Path(__file__).resolve().parent) not in sys.path:  # e.g. --import-mode=importlib
     sys.path.insert(0, str(Path(__file__).resolve().parent))
-from blender_support import BlenderError, blender, blender_dump, blender_positions, requires_blender  # noqa: E402
+from blender_support import (  # noqa: E402
+    BlenderError,
+    blender,
+    blender_dump,
+    blender_positions,
+    requires_blender,
+)
 from conftest import bvhio_positions  # noqa: E402
 
 bvhio = pytest.importorskip("bvhio")

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-
 from conftest import bvhio_positions, shared
+
 from mocap_retarget.bvh import format_bvh, parse_bvh, read_bvh, write_bvh
 from mocap_retarget.errors import BVHError
 

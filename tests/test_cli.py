@@ -8,8 +8,8 @@ import sys
 
 import numpy as np
 import pytest
-
 from conftest import shared
+
 from mocap_retarget.bvh import read_bvh
 
 

@@ -23,11 +23,11 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
 from blender_support import blender, blender_positions, requires_blender
 from conftest import SHARED_BVH, TESTS, bvhio_positions
+
 from mocap_retarget.bvh import read_bvh
-from mocap_retarget.pipeline import run_retarget
+from mocap_retarget.cli.jobs import run_retarget
 
 N_FRAMES = 60
 BLENDER_REL_TOL = 1e-4  # of the skeleton height, on every frame and joint

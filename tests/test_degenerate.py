@@ -16,8 +16,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
 from conftest import ROOT, TESTS, shared
+
 from mocap_retarget import make_target, parse_bvh, read_bvh, retarget
 from mocap_retarget.bvh import format_bvh
 

@@ -3,7 +3,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from mocap_retarget import distances as dd
+from mocap_retarget.method import distances as dd
 
 # 3-joint chain 0 - 1 - 2
 CHAIN = np.array([-1, 0, 1])

@@ -4,10 +4,11 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-
 from conftest import SHARED_BVH
-from mocap_retarget import _fastio, _fastkin, bvh, kinematics
-from mocap_retarget.bvh import format_values, parse_bvh, read_bvh
+
+from mocap_retarget.bvh import _fastio, format_values, parse_bvh, read_bvh
+from mocap_retarget.bvh import reader as bvh
+from mocap_retarget.core import _fastkin, kinematics
 from mocap_retarget.errors import BVHError
 
 
@@ -220,7 +221,7 @@ def test_lean_reader_takes_frames_straight_from_the_bytes(variant, monkeypatch):
 @pytest.mark.parametrize("frames, sigma", [(300, 3.0), (9000, 12.0), (5000, 0.7)])
 def test_smoothing_kernel_equals_numpy_loop(frames, sigma, monkeypatch):
     from mocap_retarget import _jit
-    from mocap_retarget.retarget import gaussian_smooth
+    from mocap_retarget.core.filters import gaussian_smooth
 
     x = np.random.default_rng(3).normal(size=(frames, 7, 3))
     fast = gaussian_smooth(x, sigma)

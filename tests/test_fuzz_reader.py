@@ -18,8 +18,8 @@ from contextlib import contextmanager
 
 import numpy as np
 import pytest
-
 from conftest import SHARED_BVH, TESTS
+
 from mocap_retarget.bvh import parse_bvh
 from mocap_retarget.errors import BVHError
 
@@ -200,7 +200,8 @@ def test_enough_cases():
 
 
 hypothesis = pytest.importorskip("hypothesis")
-from hypothesis import HealthCheck, given, settings, strategies as st  # noqa: E402
+from hypothesis import HealthCheck, given, settings  # noqa: E402
+from hypothesis import strategies as st
 
 _SMALL = (TESTS / "fixtures" / "single_joint.bvh").read_bytes()
 _PIECES = st.sampled_from([t.decode("latin-1") for t in TOKENS] + ["0", "1.0", " ", "\n", "Root", "3", "6"])

@@ -7,7 +7,7 @@ import threading
 
 import pytest
 
-from mocap_retarget import _heap
+from mocap_retarget.cli import heap as _heap
 
 
 class FakeLibc:
@@ -77,8 +77,10 @@ def test_an_exception_still_puts_back(libc, monkeypatch):
 def test_real_glibc_conversion_inside(tmp_path):
     """On the real C library: a conversion inside the block gives the same file as outside."""
     from conftest import shared
+
     from mocap_retarget.bvh import format_bvh, read_bvh
-    from mocap_retarget.retarget import make_target, retarget
+    from mocap_retarget.method.pipeline import retarget
+    from mocap_retarget.method.target import make_target
 
     m = read_bvh(shared("cmu_02_01_walk.bvh"))
     t = make_target(m, {"legs": 1.3})
@@ -93,17 +95,37 @@ def test_release_heap(libc):
     assert libc.calls == [("malloc_trim", 0)]
 
 
-def test_retarget_runs_inside(libc, monkeypatch):
-    """The library's conversion raises the thresholds by itself (and keeps them, no environment)."""
+def test_library_retarget_leaves_malloc_alone(libc, monkeypatch):
+    """A library call leaves the caller's process as it found it: retarget() tunes nothing."""
     from conftest import shared
-    from mocap_retarget.bvh import read_bvh
-    from mocap_retarget.retarget import make_target, retarget
+
+    from mocap_retarget import make_target, read_bvh, retarget
 
     monkeypatch.delenv("MALLOC_TRIM_THRESHOLD_", raising=False)
     monkeypatch.delenv("MALLOC_MMAP_THRESHOLD_", raising=False)
     m = read_bvh(shared("cmu_02_01_walk.bvh"))
     retarget(m, make_target(m, {"legs": 1.3}))
+    assert libc.calls == [] and _heap._running == 0
+
+
+def test_command_line_and_batch_workers_run_inside(libc, monkeypatch, tmp_path):
+    """The processes the project owns opt in: ``mocap-retarget retarget`` and each batch file."""
+    from conftest import ROOT
+
+    from mocap_retarget.cli import batch
+    from mocap_retarget.cli.commands import main
+
+    monkeypatch.delenv("MALLOC_TRIM_THRESHOLD_", raising=False)
+    monkeypatch.delenv("MALLOC_MMAP_THRESHOLD_", raising=False)
+    src = ROOT / "data" / "table1_walk.bvh"
+    assert main(["retarget", str(src), "-o", str(tmp_path / "a.bvh"), "--scale", "legs=1.3", "--quiet"]) == 0
     assert libc.calls == RAISE and _heap._running == 0
+    libc.calls.clear()
+    monkeypatch.setattr(_heap, "_running", 0)
+    seen = []
+    monkeypatch.setattr(batch, "_convert_one", lambda job: seen.append(list(libc.calls)) or {})
+    batch.convert_one(None)
+    assert seen == [RAISE]  # the batch task converts with the thresholds raised
 
 
 def test_no_ctypes_means_nothing_done(monkeypatch):

@@ -13,10 +13,10 @@ import sys
 
 import numpy as np
 import pytest
-
 from conftest import ROOT, TESTS
+
 from mocap_retarget.bvh import format_bvh, parse_bvh, read_bvh
-from mocap_retarget.pipeline import run_retarget
+from mocap_retarget.cli.jobs import run_retarget
 
 FIXTURES = TESTS / "fixtures"
 sys.path.insert(0, str(FIXTURES))
@@ -112,7 +112,7 @@ def test_z_up_rest_pose():
     zup, yup = read_bvh(FIXTURES / "z_up.bvh"), read_bvh(FIXTURES / "colon_names.bvh")
     p = yup.positions()
     np.testing.assert_allclose(zup.positions(), np.stack([p[..., 0], -p[..., 2], p[..., 1]], axis=-1), atol=2e-4)
-    from mocap_retarget.retarget import analyse
+    from mocap_retarget.method.analysis import analyse
 
     parts = analyse(zup).parts
     np.testing.assert_array_equal(parts.up, [0, 0, 1])
@@ -124,7 +124,7 @@ def test_z_up_rest_pose():
 def test_many_joints():
     m = read_bvh(FIXTURES / "many_joints.bvh")
     assert m.skeleton.n_joints >= 100
-    from mocap_retarget.retarget import analyse
+    from mocap_retarget.method.analysis import analyse
 
     parts = analyse(m).parts
     assert len(parts.groups["arms"]) > 20 and len(parts.groups["legs"]) > 20

@@ -8,8 +8,14 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from mocap_retarget.kinematics import (euler_to_matrix, fit_rotations, forward_kinematics, matrix_to_euler,
-                                       minimal_rotation, wahba_rotation)
+from mocap_retarget.core.kinematics import (
+    euler_to_matrix,
+    fit_rotations,
+    forward_kinematics,
+    matrix_to_euler,
+    minimal_rotation,
+    wahba_rotation,
+)
 
 ORDERS = ["".join(p) for p in itertools.permutations("XYZ")]
 rng = np.random.default_rng(0)
@@ -80,7 +86,7 @@ def test_fit_rotations_reproduces_positions():
 @pytest.mark.parametrize("n_frames", [5, 300, 2000])  # the numpy path, and the compiled kernels
 def test_fit_rotations_in_place_and_in_blocks(n_frames):
     """``out=reference`` (in place) and frame blocks give the whole-clip result bit for bit."""
-    from mocap_retarget.motion import frame_blocks
+    from mocap_retarget.core.motion import frame_blocks
 
     parents, offsets, local, trans = _random_tree_motion(n_frames)
     _, pos = forward_kinematics(parents, local, trans)
@@ -104,10 +110,12 @@ def test_blockwise_positions_and_retarget_match_whole_clip(monkeypatch):
     """Forward kinematics and the retarget run block by block (``motion.frame_blocks``): tiny
     blocks give the same positions and the same retargeted clip as one block."""
     from conftest import shared
-    from mocap_retarget import motion as motion_mod
+
     from mocap_retarget.bvh import read_bvh
-    from mocap_retarget.kinematics import fk_positions
-    from mocap_retarget.retarget import make_target, retarget
+    from mocap_retarget.core import motion as motion_mod
+    from mocap_retarget.core.kinematics import fk_positions
+    from mocap_retarget.method.pipeline import retarget
+    from mocap_retarget.method.target import make_target
 
     path = shared("bandai_bow_old_001.bvh")  # moving links (position channels on every joint)
     m = read_bvh(path)
@@ -122,7 +130,7 @@ def test_blockwise_positions_and_retarget_match_whole_clip(monkeypatch):
 
 
 def test_frame_blocks_never_leave_a_short_block():
-    from mocap_retarget.motion import MIN_BLOCK, frame_blocks
+    from mocap_retarget.core.motion import MIN_BLOCK, frame_blocks
 
     for F in (0, 1, MIN_BLOCK - 1, MIN_BLOCK, 2 * MIN_BLOCK + 1, 7772, 27520, 100_000):
         for J in (5, 31, 60):
@@ -140,10 +148,13 @@ def test_blockwise_retarget_with_a_moving_link_among_siblings(monkeypatch, mode)
     bone weighs in the parent's fit by its first-frame length), and a last block of one frame
     before merging: block-by-block gives the whole-clip result bit for bit."""
     from conftest import shared
-    from mocap_retarget import motion as motion_mod
+
     from mocap_retarget.bvh import read_bvh
-    from mocap_retarget.retarget import analyse, make_target, retarget
-    from mocap_retarget.skeleton import Skeleton
+    from mocap_retarget.core import motion as motion_mod
+    from mocap_retarget.core.skeleton import Skeleton
+    from mocap_retarget.method.analysis import analyse
+    from mocap_retarget.method.pipeline import retarget
+    from mocap_retarget.method.target import make_target
 
     m = read_bvh(shared("pymo_av_8walk_xyz.bvh"))
     sk = m.skeleton
@@ -171,6 +182,7 @@ def test_blockwise_retarget_with_a_moving_link_among_siblings(monkeypatch, mode)
 def test_world_rotation_of_one_joint_equals_forward_kinematics(name):
     """``Motion.world_rotation`` converts only the path's angles; it gives FK's world rotation."""
     from conftest import shared
+
     from mocap_retarget.bvh import read_bvh
 
     m = read_bvh(shared(name))
@@ -184,10 +196,13 @@ def test_threaded_stages_match_one_thread(monkeypatch):
     """FK, fit, Euler conversion, smoothing and formatting give the same file in 1 or 2 threads
     (only the solve's chunks may differ, so the solve is kept on one thread here)."""
     from conftest import shared
-    from mocap_retarget import motion as motion_mod
-    from mocap_retarget import solver
+
     from mocap_retarget.bvh import format_bvh, read_bvh
-    from mocap_retarget.retarget import RetargetOptions, make_target, retarget
+    from mocap_retarget.core import motion as motion_mod
+    from mocap_retarget.method import solver
+    from mocap_retarget.method.options import RetargetOptions
+    from mocap_retarget.method.pipeline import retarget
+    from mocap_retarget.method.target import make_target
 
     m = read_bvh(shared("cmu_01_01_jumps_long.bvh"))  # 2752 frames: threaded by default
     target = make_target(m, scales={"legs": 1.3})

@@ -6,14 +6,16 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
 from conftest import shared
+
 from mocap_retarget.bvh import format_bvh, parse_bvh, read_bvh
-from mocap_retarget.feet import two_bone_ik
-from mocap_retarget.kinematics import fit_rotations, matrix_to_euler
-from mocap_retarget.motion import Motion
-from mocap_retarget.report import evaluate
-from mocap_retarget.retarget import RetargetOptions, make_target, retarget
+from mocap_retarget.core.kinematics import fit_rotations, matrix_to_euler
+from mocap_retarget.core.motion import Motion
+from mocap_retarget.measures.report import evaluate
+from mocap_retarget.method.feet import two_bone_ik
+from mocap_retarget.method.options import RetargetOptions
+from mocap_retarget.method.pipeline import retarget
+from mocap_retarget.method.target import make_target
 
 DATA = Path(__file__).resolve().parents[1] / "data"
 ALL_ON = RetargetOptions(anchor=0.2, bone_weight=5.0, contact_weight=5.0, smooth=0.1, foot_lock=True)
@@ -50,8 +52,9 @@ def test_planted_foot_stays_planted():
     assert e_out["clip_foot_skating"] < 0.01
     assert e_out["clip_foot_skating"] <= e_copy["clip_foot_skating"]
     # and over a whole stance, a planted toe drifts less than 1% of the leg
-    from mocap_retarget.metrics import foot_joints, planted
-    from mocap_retarget.feet import _runs
+    from mocap_retarget.core.body import foot_joints
+    from mocap_retarget.method.contacts import planted
+    from mocap_retarget.method.feet import _runs
     info = res.analysis
     feet = foot_joints(m.skeleton, info.parts)
     mask, lowest = planted(m.positions(), feet, info.parts.up, 1.0, m.frame_time)

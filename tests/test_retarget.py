@@ -4,12 +4,14 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-
 from conftest import shared
+
 from mocap_retarget.bvh import format_bvh, parse_bvh, read_bvh
-from mocap_retarget.metrics import bone_error
-from mocap_retarget.report import evaluate, make_report
-from mocap_retarget.retarget import RetargetOptions, make_target, retarget
+from mocap_retarget.measures.metrics import bone_error
+from mocap_retarget.measures.report import evaluate, make_report
+from mocap_retarget.method.options import RetargetOptions
+from mocap_retarget.method.pipeline import retarget
+from mocap_retarget.method.target import make_target
 
 TABLE2 = [("spine", f) for f in (0.8, 0.9, 1.1, 1.2, 1.3, 1.4, 1.6)] + \
          [("legs", f) for f in (0.8, 0.85, 0.9, 1.1, 1.15, 1.2, 1.3)] + \
@@ -140,7 +142,7 @@ def test_result_does_not_depend_on_where_a_static_root_is():
     body and is left out of the solve: moving the clip away from it changes no joint angle. It
     used to stay in, and its distance from the body loosened the relative stopping test (up to
     1.8 degrees of difference for a 300-unit move)."""
-    from mocap_retarget.motion import Motion
+    from mocap_retarget.core.motion import Motion
 
     m = read_bvh(shared("bandai_bow_old_001.bvh"))
     sk = m.skeleton

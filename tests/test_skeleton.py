@@ -4,11 +4,12 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-
 from conftest import shared
+
 from mocap_retarget.bvh import read_bvh
 from mocap_retarget.errors import SkeletonMismatchError, TargetError
-from mocap_retarget.retarget import analyse, make_target
+from mocap_retarget.method.analysis import analyse
+from mocap_retarget.method.target import make_target
 
 EXPECTED = {
     "cmu_02_01_walk.bvh": {

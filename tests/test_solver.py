@@ -3,8 +3,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from mocap_retarget import distances as dd
-from mocap_retarget import solver
+from mocap_retarget.method import distances as dd
+from mocap_retarget.method import solver
 
 PARENTS = np.array([-1, 0, 1, 2, 0, 4, 5, 0, 7, 8, 8, 10, 8, 12])
 

@@ -45,7 +45,7 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Callable, Iterable, Iterator
 
-from .errors import BVHError, MocapError, UsageError
+from ..errors import BVHError, MocapError, UsageError
 
 SIDECAR_SUFFIX = ".json"
 SIDECAR_FORMAT = "mocap-retarget-batch/1"
@@ -150,7 +150,7 @@ def count_frames(path: str | os.PathLike, limit: int = 1 << 22) -> int:
 def fingerprint(options: dict) -> dict:
     """The options that change the output (every run_retarget option but the solver's thread
     count), the target file's identity and the package version."""
-    from . import __version__
+    from .. import __version__
 
     fp = {k: v for k, v in sorted(options.items()) if k != "n_jobs" and k not in _NOT_OPTIONS}
     for key in ("scales", "bone_scales", "extra_options"):
@@ -228,10 +228,10 @@ def convert_one(job: Job) -> dict:
     Returns a dict: file, input, output, status ("ok", "skipped" or "failed"), frames, seconds,
     error ("file:line: message" or None), line, summary (run_retarget's report summary), warnings.
     """
-    from ._heap import heap_kept
+    from .heap import heap_kept
 
     c0, th0 = time.process_time(), time.thread_time()
-    with heap_kept():  # big arrays reused from file to file (see ._heap)
+    with heap_kept():  # big arrays reused from file to file (see .heap)
         res = _convert_one(job)
     if "cpu_seconds" in res:  # the malloc_trim at the end included
         # process CPU (in a Dask worker: the worker's own threads too) and this thread's CPU
@@ -295,8 +295,8 @@ def _convert_one(job: Job) -> dict:
 
 
 def _convert_locked(job: Job) -> dict:
-    from .bvh import atomic_write_text
-    from .pipeline import run_retarget
+    from ..files import atomic_write_text
+    from .jobs import run_retarget
 
     t0, c0 = time.perf_counter(), time.process_time()
     side = load_complete(job) if not job.force or job.retry else None
@@ -324,7 +324,7 @@ def _convert_locked(job: Job) -> dict:
                            "sha256": h.hexdigest()},
                 "fingerprint": job.fingerprint, "run": job.run_id,
                 "seconds": time.perf_counter() - t0, "report": report}
-        from .report import dumps
+        from ..measures.report import dumps
 
         atomic_write_text(sidecar_path(out), dumps(side))
         os.replace(tmp, out)  # the commit point
@@ -421,7 +421,7 @@ def warm_up() -> float:
     Run once in the parent before the workers start, so that a cold cache is compiled once and
     written to disk instead of by every worker at the same time.
     """
-    from .pipeline import run_retarget
+    from .jobs import run_retarget
 
     t0 = time.perf_counter()
     with tempfile.TemporaryDirectory(prefix="mocap-warm-") as d:
@@ -477,7 +477,7 @@ class LocalRunner:
                 from multiprocessing import forkserver
 
                 ctx = mp.get_context("forkserver")
-                ctx.set_forkserver_preload(["mocap_retarget._batch_warm"])
+                ctx.set_forkserver_preload(["mocap_retarget.cli._batch_warm"])
                 forkserver.ensure_running()  # compiles/loads the kernels once, in the server
             else:  # pragma: no cover - Windows
                 ctx = mp.get_context("spawn")
@@ -708,7 +708,7 @@ def run_batch(in_dir: str | os.PathLike, out_dir: str | os.PathLike, *, n_jobs: 
     """
     import inspect
 
-    from .pipeline import run_retarget
+    from .jobs import run_retarget
 
     params = inspect.signature(run_retarget).parameters
     unknown = set(retarget_options) - set(params) | (set(retarget_options) & set(_NOT_OPTIONS))
@@ -807,14 +807,14 @@ def run_batch(in_dir: str | os.PathLike, out_dir: str | os.PathLike, *, n_jobs: 
         "warm_up_seconds": getattr(runner, "warm_seconds", 0.0),
         "partial_files_removed": removed,
     }
-    from . import __version__
+    from .. import __version__
 
     report = {"tool": "mocap_retarget", "version": __version__, "command": command,
               "in_dir": str(Path(in_dir).resolve()), "out_dir": str(out_root),
               "runner": runner.description, "options": {**options, "force": force}, "run": run_id,
               "totals": totals, "files": ordered}
     if report_path:
-        from .bvh import atomic_write_text
+        from ..files import atomic_write_text
 
         atomic_write_text(report_path, json.dumps(report, indent=1, allow_nan=False) + "\n")
     return BatchResult(ordered, report)

@@ -35,13 +35,17 @@ def run_retarget(source_path: str, output_path: str, *, scales: dict[str, str] |
                  extra_options: dict[str, Any] | None = None) -> dict[str, Any]:
     """Retarget one file; returns the report (also written to ``report_path`` if given).
 
-    ``extra_options`` are further :class:`~mocap_retarget.retarget.RetargetOptions` fields
+    ``extra_options`` are further :class:`~mocap_retarget.method.options.RetargetOptions` fields
     (anchor, bone_weight, contact_weight, smooth, foot_lock, foot_strength...).
     """
-    from .bvh import atomic_write_bytes, atomic_write_text, format_bvh_bytes, parse_bvh, read_bvh
-    from .errors import SkeletonMismatchError, TargetError
-    from .report import dumps, evaluate, make_report
-    from .retarget import RetargetOptions, analyse, make_target, retarget
+    from ..bvh import format_bvh_bytes, parse_bvh, read_bvh
+    from ..errors import SkeletonMismatchError, TargetError
+    from ..files import atomic_write_bytes, atomic_write_text
+    from ..measures.report import dumps, evaluate, make_report
+    from ..method.analysis import analyse
+    from ..method.options import RetargetOptions
+    from ..method.pipeline import retarget
+    from ..method.target import make_target
 
     t0 = time.perf_counter()
     motion = read_bvh(source_path)
@@ -78,7 +82,7 @@ def run_retarget(source_path: str, output_path: str, *, scales: dict[str, str] |
     if report_path:
         atomic_write_text(report_path, dumps(report))
     if plot_path:
-        from .plot import plot_report
+        from ..measures.plot import plot_report
 
         plot_report(report, plot_path)
     return report
@@ -103,8 +107,8 @@ def check_target(motion, target, info) -> list[str]:
 
 def describe(path: str, up: str | None = None) -> dict[str, Any]:
     """The structure of a BVH file as a JSON-ready dict (what ``info`` prints)."""
-    from .bvh import read_bvh
-    from .retarget import analyse
+    from ..bvh import read_bvh
+    from ..method.analysis import analyse
 
     motion = read_bvh(path)
     sk = motion.skeleton

@@ -17,10 +17,11 @@ Dask does), its values are put back when the last running block ends and the fre
 returned to the OS (``malloc_trim``), which is what the environment asked for. Elsewhere the
 raised thresholds stay (glibc's dynamic sizing ends with the first ``mallopt`` anyway).
 
-:func:`mocap_retarget.retarget` runs inside it, and so do the command line's conversions
-(``retarget``, and every file of ``batch``, in both runners, reading and writing included); a
-program can wrap more of its work the same way (``with heap_kept(): ...``), and give the kept
-memory back to the OS with :func:`release_heap`.
+The command line's conversions run inside it (``retarget``, and every file of ``batch``, in both
+runners, reading and writing included): processes the project owns. The library's
+:func:`mocap_retarget.retarget` does not: a library call leaves the caller's process (a notebook, a
+service, Blender) as it found it. A program may opt in by wrapping its own work the same way
+(``with heap_kept(): ...``), and give the kept memory back to the OS with :func:`release_heap`.
 
 Not glibc (macOS, musl, Windows): nothing is done.
 """

@@ -66,6 +66,17 @@ class Motion:
         Channel values of every frame, columns in the skeleton's CHANNELS order.
     frame_time : float
         Seconds per frame.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from mocap_retarget import Motion, Skeleton
+    >>> arm = Skeleton(["shoulder", "elbow"], [-1, 0], [[0, 0, 0], [1, 0, 0]],
+    ...                [("Zrotation",), ("Zrotation",)], {1: np.array([1.0, 0, 0])})
+    >>> clip = Motion(arm, [[0.0, 0.0], [90.0, 0.0]], frame_time=1 / 30)
+    >>> clip.positions()[1].round(6)  # world positions (F, J, 3): the arm turned up
+    array([[0., 0., 0.],
+           [0., 1., 0.]])
     """
 
     skeleton: Skeleton

@@ -25,7 +25,7 @@ def _compiled(n_items: int):
     not loaded)."""
     if n_items < _COMPILED_MIN_ITEMS:
         return None
-    from . import _jit
+    from .. import _jit
 
     if not _jit.ready():
         return None

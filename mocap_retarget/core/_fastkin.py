@@ -10,8 +10,8 @@ arrays are large, so ``info`` and the error paths never pay for importing numba.
 from __future__ import annotations
 
 import numpy as np
-from . import _jit
-from ._jit import njit  # deferred numba.njit: numba is imported only where no AOT kernel is built
+from .. import _jit
+from .._jit import njit  # deferred numba.njit: numba is imported only where no AOT kernel is built
 
 __all__ = ["matmul33", "matvec33", "forward_kinematics", "fk_positions", "compose_axes"]
 

@@ -32,7 +32,7 @@ def _key_value(text: str) -> tuple[str, str]:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from . import __version__
+    from .. import __version__
 
     p = _Parser(prog="mocap-retarget",
                 description="Retarget BVH motion capture onto skeletons with other proportions "
@@ -136,7 +136,7 @@ def _same_file(a: Path, b: Path) -> bool:
 
 
 def _check_output(path: str, inputs: list[str], what: str) -> Path:
-    from .errors import MocapError
+    from ..errors import MocapError
 
     out = Path(path)
     for src in inputs:
@@ -151,15 +151,15 @@ def _check_output(path: str, inputs: list[str], what: str) -> Path:
 
 
 def cmd_retarget(args: argparse.Namespace) -> int:
-    from ._heap import heap_kept
-    from .pipeline import run_retarget
+    from .heap import heap_kept
+    from .jobs import run_retarget
 
     inputs = [args.source] + ([args.target] if args.target else [])
     _check_output(args.output, inputs, "output")
     for extra, what in ((args.report, "report"), (args.plot, "plot")):
         if extra:
             _check_output(extra, inputs + [args.output], what)
-    with heap_kept():  # freed arrays reused within the conversion (see ._heap)
+    with heap_kept():  # freed arrays reused within the conversion (see .heap)
         summary = run_retarget(
             args.source, args.output, scales=dict(args.scale), bone_scales=dict(args.scale_bone),
             target_path=args.target, mode=args.mode, method=args.method, solver=args.solver, tol=args.tol,
@@ -177,7 +177,7 @@ def cmd_retarget(args: argparse.Namespace) -> int:
 
 
 def cmd_info(args: argparse.Namespace) -> int:
-    from .pipeline import describe
+    from .jobs import describe
 
     info = describe(args.file, up=args.up)
     if args.json:
@@ -199,8 +199,8 @@ def cmd_info(args: argparse.Namespace) -> int:
 
 
 def cmd_plot(args: argparse.Namespace) -> int:
-    from .errors import MocapError
-    from .plot import plot_report
+    from ..errors import MocapError
+    from ..measures.plot import plot_report
 
     try:
         report = json.loads(Path(args.report).read_text(encoding="utf-8"))
@@ -217,8 +217,8 @@ def cmd_plot(args: argparse.Namespace) -> int:
 
 
 def cmd_batch(args: argparse.Namespace) -> int:
+    from ..errors import UsageError
     from .batch import run_batch, summary_line
-    from .errors import UsageError
 
     if args.workers is not None and args.workers < 1:
         raise UsageError(f"--workers must be >= 1, got {args.workers}")
@@ -258,7 +258,7 @@ def main(argv: list[str] | None = None) -> int:
     if not args.command:
         parser.print_help(sys.stderr)
         return EXIT_USAGE
-    from .errors import MocapError
+    from ..errors import MocapError
 
     try:
         return COMMANDS[args.command](args)

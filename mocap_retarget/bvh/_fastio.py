@@ -22,8 +22,8 @@ from __future__ import annotations
 import threading
 
 import numpy as np
-from . import _jit
-from ._jit import njit  # deferred numba.njit: numba is imported only where no AOT kernel is built
+from .. import _jit
+from .._jit import njit  # deferred numba.njit: numba is imported only where no AOT kernel is built
 
 __all__ = ["parse_rows", "parse_buffer", "format_rows", "format_chunks"]
 

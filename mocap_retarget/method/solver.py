@@ -37,8 +37,8 @@ from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 import numpy as np
-from . import _jit
-from ._jit import njit  # deferred numba.njit: numba is imported only where no AOT kernel is built
+from .. import _jit
+from .._jit import njit  # deferred numba.njit: numba is imported only where no AOT kernel is built
 
 __all__ = [
     "SolveResult",

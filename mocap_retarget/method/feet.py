@@ -1,10 +1,13 @@
-"""Planted feet: lock the feet where the source's feet are planted, keep them above the floor.
+"""Stage 7, feet: hold the feet where the source's are planted, keep them above the floor.
 
-A post-process on local rotations (bone lengths stay exact): for each leg, a two-bone inverse
+The source's planted feet (:func:`planted_feet`, see :mod:`.contacts`) are anchored still in the
+solve (:func:`planted_anchors`), and after the fit :func:`hold_feet` moves the whole body so they
+stand still (rigidly: no distance changes), then corrects what is left on each leg. That last step
+is a post-process on local rotations (bone lengths stay exact): for each leg, a two-bone inverse
 kinematics (hip and knee rotations, the knee kept in its bend plane) moves the ankle by a
 correction, and the ankle keeps its world orientation, so the whole foot moves rigidly.
 
-* While the source foot is planted (:func:`mocap_retarget.metrics.planted`), the joint that is
+* While the source foot is planted (:func:`mocap_retarget.method.contacts.planted`), the joint that is
   the source's lowest is held at one horizontal position: the mean of its positions over the
   run of frames where it is the lowest.
 * Around each planted run the correction fades in and out over ``blend`` seconds (smoothstep).
@@ -13,9 +16,195 @@ correction, and the ankle keeps its world orientation, so the whole foot moves r
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
-from .kinematics import _matmul, _matvec, fk_positions, minimal_rotation
+from ..core.body import foot_joints, leg_length
+from ..core.filters import gaussian_smooth
+from ..core.kinematics import (
+    _matmul,
+    _matvec,
+    fk_positions,
+    minimal_rotation,
+    world_rotation,
+)
+from ..core.motion import Motion
+from ..core.skeleton import Skeleton
+from . import contacts
+from .analysis import SourceAnalysis, bone_lengths
+from .fit import Fitted, body_joint
+
+__all__ = ["CLEANUP_CHANGE", "Planted", "lock_strength", "cleanup_strength", "planted_feet", "planted_anchors",
+           "hold_feet", "lock_corrections", "root_shift", "two_bone_ik", "lock_feet"]
+
+#: proportion change (max relative bone-length change) from which the feet are fully cleaned up
+CLEANUP_CHANGE = 0.01
+
+
+@dataclass
+class Planted:
+    """The source's planted feet, and how strongly the output holds them.
+
+    Attributes
+    ----------
+    feet : list of list of int
+        Per leg, the foot joints (ankle and below).
+    mask : ndarray, shape (F, K), bool
+        Frames where foot k is planted in the source.
+    lowest : ndarray, shape (F, K), int
+        Foot k's lowest joint in frame f.
+    floor : float
+        The source's floor height along ``up``.
+    up : ndarray, shape (3,)
+        The source's up axis.
+    strength : float
+        Fraction of the sliding removed (0 to 1).
+    """
+
+    feet: list[list[int]]
+    mask: np.ndarray
+    lowest: np.ndarray
+    floor: float
+    up: np.ndarray
+    strength: float
+
+
+def cleanup_strength(src_lengths: np.ndarray, tgt_lengths: np.ndarray) -> float:
+    """How much foot clean-up a target asks for: 0 for the source's proportions, 1 from 1% change.
+
+    Retargeting a clip to its own skeleton, or to a uniformly scaled copy of it, must give back
+    the clip (scaled), so the clean-up of planted feet (which also removes the source's own foot
+    sliding) ramps in smoothly as the largest change of proportions (bone-length ratio relative
+    to the median ratio) grows from 0 to CLEANUP_CHANGE.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from mocap_retarget.method.feet import cleanup_strength
+    >>> cleanup_strength(np.array([1.0, 2.0]), np.array([1.1, 2.2]))  # uniform scale
+    0.0
+    >>> cleanup_strength(np.array([1.0, 2.0]), np.array([1.3, 2.0]))
+    1.0
+    """
+    ok = (src_lengths > 0) & (tgt_lengths > 0)
+    if not ok.any():
+        return 0.0
+    ratios = tgt_lengths[ok] / src_lengths[ok]
+    change = float(np.max(np.abs(ratios / np.median(ratios) - 1.0)))
+    u = min(change / CLEANUP_CHANGE, 1.0)
+    return u * u * (3.0 - 2.0 * u)
+
+
+def lock_strength(info: SourceAnalysis, target: Skeleton, n_frames: int, *, foot_lock: bool,
+                  foot_strength: float) -> float:
+    """How strongly the feet are held: ``foot_strength`` times :func:`cleanup_strength`; 0 when
+    the lock is off, the skeleton has no legs or the clip has fewer than 2 frames."""
+    if not foot_lock or not info.parts.leg_chains or n_frames < 2:
+        return 0.0
+    return foot_strength * cleanup_strength(bone_lengths(info, info.offsets), bone_lengths(info, target.offsets))
+
+
+def planted_feet(motion: Motion, info: SourceAnalysis, source_positions: np.ndarray, strength: float) -> Planted:
+    """The source's planted feet (:func:`~mocap_retarget.method.contacts.planted`).
+
+    Parameters
+    ----------
+    motion : Motion
+    info : SourceAnalysis
+    source_positions : ndarray, shape (F, J, 3)
+    strength : float
+        From :func:`lock_strength`.
+
+    Returns
+    -------
+    Planted
+    """
+    sk = motion.skeleton
+    foot = foot_joints(sk, info.parts)
+    leg_src = leg_length(sk, info.parts, info.offsets)
+    floor_src = contacts.floor_level(source_positions, foot, info.parts.up)
+    mask, lowest = contacts.planted(source_positions, foot, info.parts.up, leg_src, motion.frame_time, floor_src)
+    return Planted(foot, mask, lowest, floor_src, info.parts.up, strength)
+
+
+def planted_anchors(copy_positions: np.ndarray, plant: Planted, points, anchor: float, foot_weight: float,
+                    blend_frames: float) -> tuple[np.ndarray, np.ndarray]:
+    """Anchor postures and weights for the solve: rotation copy, with planted feet held still.
+
+    While a source foot is planted, the points of that foot are anchored (weight ``foot_weight``,
+    faded in and out over ``blend_frames``) at the rotation copy's foot shifted to stand still.
+
+    Parameters
+    ----------
+    copy_positions : ndarray, shape (F, J, 3)
+        Rotation copy's postures.
+    plant : Planted
+    points : PointModel
+        The distance problem's points.
+    anchor : float
+        Anchor weight of every other point.
+
+    Returns
+    -------
+    anchors : ndarray, shape (F, n, 3)
+    weights : ndarray, shape (F, n)
+    """
+    corr, weight = lock_corrections(copy_positions, plant.mask, plant.lowest, plant.up, blend_frames,
+                                    with_weights=True)
+    anchors = copy_positions.copy()
+    mu = np.full((copy_positions.shape[0], points.n_points), anchor)
+    for k, joints in enumerate(plant.feet):
+        anchors[:, joints] += plant.strength * corr[:, k, None, :]
+        pts = np.unique(points.joint_point[joints])
+        mu[:, pts] = np.maximum(mu[:, pts], plant.strength * foot_weight * weight[:, k, None])
+    return np.ascontiguousarray(points.to_points(anchors)), mu
+
+
+def hold_feet(fitted: Fitted, motion: Motion, info: SourceAnalysis, target: Skeleton, plant: Planted, ratio: float,
+              *, blend: float, root_smooth: float) -> np.ndarray:
+    """Hold the feet where the source's are planted, and above the floor.
+
+    Moves the whole body horizontally so the planted feet stand still (rigid, so no distance
+    changes), low-passed over ``root_smooth`` seconds, then turns each leg by two-bone IK for
+    what is left (double support) and to keep every foot above the floor (the source's scaled by
+    ``ratio``), fading in and out over ``blend`` seconds.
+
+    ``fitted.local`` (the kept joints: legs, feet and their ancestors) and the body's translation
+    in ``fitted.translations`` are changed in place.
+
+    Returns
+    -------
+    ndarray, shape (F, 3)
+        The world shift given to the body.
+    """
+    sk = motion.skeleton
+    up = plant.up
+    local_k, keep, trans = fitted.local, fitted.kept, fitted.translations
+    sub, parents_k = fitted.index, fitted.kept_parents
+    trans_k = np.ascontiguousarray(trans[:, keep])
+    foot_k = [[int(sub[j]) for j in f] for f in plant.feet]
+    lowest_k = sub[plant.lowest]
+    strength = plant.strength
+    # of the kept joints only, on the path (compiled or numpy) the whole skeleton would take
+    pos = fk_positions(parents_k, local_k, trans_k, size=motion.n_frames * sk.n_joints)
+    # 1. move the whole body so the planted feet stand still (no distance changes)
+    shift = strength * root_shift(pos, plant.mask, lowest_k, up, blend / motion.frame_time)
+    if root_smooth > 0:
+        shift = gaussian_smooth(shift, root_smooth / motion.frame_time)
+    body = body_joint(info)
+    p = parents_k[sub[body]]
+    delta = shift if p < 0 else np.einsum("fba,fb->fa", world_rotation(parents_k, local_k, p), shift)
+    trans[:, body] += delta
+    trans_k[:, sub[body]] += delta
+    pos += shift[:, None, :]
+    # 2. what is left (double support, legs that disagree): two-bone IK on each leg
+    corr = strength * lock_corrections(pos, plant.mask, lowest_k, up, blend / motion.frame_time)
+    lengths = bone_lengths(info, target.offsets)[keep]
+    legs_k = [[int(sub[j]) for j in chain] for chain in info.parts.leg_chains]
+    fitted.local = lock_feet(parents_k, local_k, trans_k, legs_k, lengths, corr, ratio * plant.floor, up, foot_k,
+                             lift=strength, positions=pos)
+    return shift
 
 
 def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
@@ -111,8 +300,6 @@ def root_shift(positions: np.ndarray, planted: np.ndarray, lowest: np.ndarray, u
     f = np.arange(F - 1)
     both = (planted[:-1] & planted[1:]).astype(np.float64)
     if blend_frames >= 2:
-        from .retarget import gaussian_smooth
-
         both = np.minimum(both, gaussian_smooth(both, blend_frames / 3.0) * 1.5)
     vel = np.zeros((F - 1, K, 3))
     for k in range(K):

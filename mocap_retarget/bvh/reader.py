@@ -1,4 +1,4 @@
-"""BVH text <-> :class:`~mocap_retarget.motion.Motion`.
+"""Reading BVH text into a :class:`~mocap_retarget.core.motion.Motion`.
 
 Reading
     The HIERARCHY section is checked line by line here (names, duplicate joints, channel names,
@@ -30,10 +30,6 @@ Refused, with one line naming the file and the line (and the frame, in the motio
     frames on one line, is refused with the line and a hint, because a reader cannot tell a
     split frame from a truncated one. Tests: tests/test_bad_input.py (the command line),
     tests/test_fuzz_reader.py (mutations: every case reads or raises :class:`BVHError`).
-
-Writing
-    :func:`write_bvh` writes the whole file to a temporary file beside the target and renames
-    it into place, so a failure never leaves a partial file.
 """
 
 from __future__ import annotations
@@ -45,11 +41,11 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import BVHError
-from .motion import Motion
-from .skeleton import Skeleton, canonical_channel
+from ..core.motion import Motion
+from ..core.skeleton import Skeleton, canonical_channel
+from ..errors import BVHError
 
-__all__ = ["read_bvh", "parse_bvh", "write_bvh", "format_bvh"]
+__all__ = ["read_bvh", "parse_bvh"]
 
 
 # --------------------------------------------------------------------------- decoding
@@ -82,13 +78,13 @@ _PLAIN_BYTES = bytes(b for b in range(256) if not (b < 32 and chr(b) not in "\t\
 
 #: data size (bytes) from which the compiled parser/formatter pays for importing numba (about
 #: 0.3 s + 0.3 s to load the first compiled kernel); below it they are used only once numba is loaded
-#: or when the AOT-compiled kernels are built (:mod:`._jit`: they cost nothing to load)
+#: or when the AOT-compiled kernels are built (:mod:`mocap_retarget._jit`: they cost nothing to load)
 _COMPILED_MIN_BYTES = 16_000_000
 
 
 def _compiled(n_bytes: int):
     """The compiled motion parser/formatter module (:mod:`._fastio`), or None where numpy is cheaper."""
-    from . import _jit
+    from .. import _jit
 
     if not _jit.ready() and n_bytes < _COMPILED_MIN_BYTES:
         return None
@@ -486,6 +482,17 @@ def read_bvh(path: str | os.PathLike, check_with_bvhio: bool = True) -> Motion:
     ------
     BVHError
         One line naming the file and line at fault.
+
+    Examples
+    --------
+    >>> from mocap_retarget import read_bvh
+    >>> walk = read_bvh("data/table1_walk.bvh")
+    >>> walk.n_frames, walk.skeleton.n_joints, round(walk.frame_rate)
+    (360, 22, 60)
+    >>> read_bvh("README.md")
+    Traceback (most recent call last):
+    ...
+    mocap_retarget.errors.BVHError: README.md:1: not a BVH file: expected 'HIERARCHY', found '# mocap_retarget'
     """
     try:
         raw = Path(path).read_bytes()
@@ -494,155 +501,3 @@ def read_bvh(path: str | os.PathLike, check_with_bvhio: bool = True) -> Motion:
     except OSError as exc:
         raise BVHError(f"cannot read: {exc.strerror or exc}", path) from None
     return parse_bvh(raw, path, check_with_bvhio=check_with_bvhio)
-
-
-def _fmt(x: float) -> str:
-    s = np.format_float_positional(float(x), unique=True, trim="-")
-    return "0" if s in ("-0", "0") else s
-
-
-def _format_hierarchy(skeleton: Skeleton) -> list[str]:
-    out = ["HIERARCHY"]
-    children: list[list[int]] = [[] for _ in range(skeleton.n_joints)]
-    for j, p in enumerate(skeleton.parents):
-        if p >= 0:
-            children[p].append(j)
-
-    roots = [j for j in range(skeleton.n_joints) if skeleton.parents[j] < 0]
-    if len(roots) != 1:
-        raise ValueError("a BVH file holds exactly one root joint")
-    _emit_joint(skeleton, children, roots[0], 0, out)
-    return out
-
-
-def _emit_joint(skeleton: Skeleton, children: list[list[int]], j: int, depth: int, out: list[str]) -> None:
-    """Joint ``j`` and its subtree as hierarchy lines (a module function: a recursive closure
-    would be a reference cycle, left to the garbage collector)."""
-    ind = "\t" * depth
-    out.append(f"{ind}{'ROOT' if skeleton.parents[j] < 0 else 'JOINT'} {skeleton.names[j]}")
-    out.append(f"{ind}{{")
-    out.append(f"{ind}\tOFFSET " + " ".join(_fmt(v) for v in skeleton.offsets[j]))
-    ch = skeleton.channels[j]
-    out.append(f"{ind}\tCHANNELS {len(ch)}" + "".join(" " + c for c in ch))
-    for c in children[j]:
-        _emit_joint(skeleton, children, c, depth + 1, out)
-    if j in skeleton.end_sites:
-        out.append(f"{ind}\tEnd Site")
-        out.append(f"{ind}\t{{")
-        out.append(f"{ind}\t\tOFFSET " + " ".join(_fmt(v) for v in skeleton.end_sites[j]))
-        out.append(f"{ind}\t}}")
-    out.append(f"{ind}}}")
-
-
-def _jobs(n_jobs: int | None, n_frames: int) -> int:
-    """Threads of the formatter: ``n_jobs``, else the cores on 2000 frames or more."""
-    from . import _jit
-
-    return max(1, int(n_jobs)) if n_jobs is not None else _jit.default_jobs(n_frames)
-
-
-def _value_chunks(values: np.ndarray, precision: int, n_jobs: int | None) -> list[bytes]:
-    """Frame lines of values (F, C) as ASCII chunks (see :func:`format_values`)."""
-    values = np.asarray(values, dtype=np.float64)
-    n_frames, n_channels = values.shape
-    if n_frames == 0:
-        return []
-    if n_channels == 0:
-        return [b"\n" * n_frames]
-    # values that print as zero are written as '0.000...' (never '-0.000000'), so a file that
-    # is read and written again is byte-identical; the half-way value itself prints as zero
-    # where its double lies below the decimal half (precision 0, 6, 7) or is it (ties to even)
-    half = 0.5 * 10.0 ** -precision
-    zero = np.abs(values) <= half if float(f"{half:.{precision}f}") == 0.0 else np.abs(values) < half
-    values = np.where(zero, 0.0, values)
-    fast = _compiled(values.size * 10)
-    if fast is not None:  # the same text as the %-format below, byte for byte
-        chunks = fast.format_chunks(values, precision, _jobs(n_jobs, n_frames))
-        if chunks is not None:
-            return chunks
-    row = " ".join([f"%.{precision}f"] * n_channels) + "\n"
-    parts = []
-    step = max(1, 200_000 // n_channels)
-    for a in range(0, n_frames, step):
-        block = values[a:a + step]
-        parts.append(((row * len(block)) % tuple(block.ravel().tolist())).encode("ascii"))
-    return parts
-
-
-def format_values(values: np.ndarray, precision: int = 6, n_jobs: int | None = None) -> str:
-    """Frame lines for values (F, C): one line per frame, ``precision`` decimals.
-
-    ``n_jobs`` threads format blocks of frames (default: the cores on 2000 frames or more);
-    the text does not depend on it."""
-    return b"".join(_value_chunks(values, precision, n_jobs)).decode("ascii")
-
-
-def _bvh_chunks(motion: Motion, precision: int, n_jobs: int | None) -> list[bytes]:
-    if motion.values.shape[1] != motion.skeleton.n_channels:
-        raise ValueError("motion values do not match the skeleton's channels")
-    if not np.isfinite(motion.values).all():
-        raise ValueError("motion values contain NaN or inf")
-    head = _format_hierarchy(motion.skeleton)
-    head += ["MOTION", f"Frames: {motion.n_frames}", f"Frame Time: {_fmt(motion.frame_time)}"]
-    return [("\n".join(head) + "\n").encode("utf-8")] + _value_chunks(motion.values, precision, n_jobs)
-
-
-def format_bvh(motion: Motion, precision: int = 6, n_jobs: int | None = None) -> str:
-    """The whole BVH file as text (LF line ends); ``n_jobs`` as in :func:`format_values`."""
-    return format_bvh_bytes(motion, precision, n_jobs).decode("utf-8")
-
-
-def format_bvh_bytes(motion: Motion, precision: int = 6, n_jobs: int | None = None) -> bytes:
-    """:func:`format_bvh` encoded as UTF-8: the bytes :func:`write_bvh` writes."""
-    return b"".join(_bvh_chunks(motion, precision, n_jobs))
-
-
-def _umask_mode() -> int:
-    """Permissions a plain ``open(path, 'w')`` would give (0o666 less the umask)."""
-    mask = os.umask(0)
-    os.umask(mask)
-    return 0o666 & ~mask
-
-
-def atomic_write_text(path: str | os.PathLike, text: str) -> None:
-    """Write ``text`` (UTF-8) to ``path`` through a temporary file and a rename (see
-    :func:`atomic_write_bytes`)."""
-    atomic_write_bytes(path, [text.encode("utf-8")])
-
-
-def atomic_write_bytes(path: str | os.PathLike, chunks) -> None:
-    """Write the byte strings ``chunks`` one after another to ``path``, atomically.
-
-    They go to a temporary file (``.NAME.*.part`` beside the target, with the permissions a
-    plain ``open`` would give) which is then renamed onto ``path``; it never stays behind on
-    failure.
-    """
-    path = Path(path)
-    fd, tmp = tempfile.mkstemp(dir=path.parent if str(path.parent) else ".", prefix=f".{path.name}.",
-                               suffix=".part")
-    try:
-        os.fchmod(fd, _umask_mode())
-        with os.fdopen(fd, "wb") as fh:
-            fh.writelines(chunks)
-        os.replace(tmp, path)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except OSError:
-            pass
-        raise
-
-
-def write_bvh(motion: Motion, path: str | os.PathLike, precision: int = 6, n_jobs: int | None = None) -> None:
-    """Write a Motion as a BVH file, atomically.
-
-    Parameters
-    ----------
-    motion : Motion
-    path : str or PathLike
-    precision : int
-        Decimals of the motion values (offsets are written exactly).
-    n_jobs : int, optional
-        Threads formatting the frames (default: the cores on 2000 frames or more).
-    """
-    atomic_write_bytes(path, _bvh_chunks(motion, precision, n_jobs))

@@ -10,9 +10,14 @@ from typing import Any
 
 import numpy as np
 
-from . import __version__
+from .. import __version__
+from ..core.body import foot_joints, leg_length
+from ..core.motion import Motion
+from ..method import contacts
+from ..method.analysis import bone_lengths
+from ..method.problem import distance_problem
+from . import metrics as mt
 from .metrics import bone_error, pair_metrics, summarize
-from .motion import Motion
 
 PER_FRAME_KEYS = ("stress", "bone_error", "distance_error", "iterations", "foot_skating",
                   "contact_error", "jitter", "floor_penetration")
@@ -29,27 +34,20 @@ def evaluate(source: Motion, output: Motion, result) -> dict[str, np.ndarray]:
     output : Motion
         The retargeted clip, ideally re-read from the file written.
     result : RetargetResult
-        What :func:`~mocap_retarget.retarget.retarget` returned (target, analysis, problem).
+        What :func:`~mocap_retarget.method.pipeline.retarget` returned (target, analysis, problem).
 
     Returns
     -------
     dict of str to ndarray, shape (F,)
         ``bone_error``, ``distance_error``, ``stress``, ``iterations``, ``converged``.
     """
-    from . import distances
-
     info = result.analysis
     target = result.target
-    problem = result.problem
-    if problem is None:
-        parents_d = np.where(info.bones, source.skeleton.parents, -1)
-        len1 = np.where(info.bones, np.linalg.norm(info.offsets, axis=1), 0.0)
-        len2 = np.where(info.bones, np.linalg.norm(target.offsets, axis=1), 0.0)
-        problem = distances.build_problem(parents_d, len1, len2)
+    problem = result.problem if result.problem is not None else distance_problem(info, target)
     pm = problem.points
     out_pos = output.positions()
     src_pos = source.positions()
-    tgt_len = np.where(info.bones, np.linalg.norm(target.offsets, axis=1), 0.0)
+    tgt_len = bone_lengths(info, target.offsets)
     pairs = pair_metrics(pm.to_points(out_pos), pm.to_points(src_pos), problem.ratio, problem.pi,
                          problem.tau1, problem.tau2, problem.counts)
     metrics = {
@@ -72,17 +70,14 @@ def motion_quality(source: Motion, src_pos: np.ndarray, out_pos: np.ndarray, res
 
     Per-frame arrays under their names, clip values under ``clip_<name>``.
     """
-    from . import metrics as mt
-    from .skeleton import leg_length
-
     info = result.analysis
     sk = source.skeleton
     up = info.parts.up
-    feet = mt.foot_joints(sk, info.parts)
+    feet = foot_joints(sk, info.parts)
     leg_src = leg_length(sk, info.parts, info.offsets)
     leg_tgt = leg_length(sk, info.parts, result.target.offsets)
-    floor_src = mt.floor_level(src_pos, feet, up)
-    plant, lowest = mt.planted(src_pos, feet, up, leg_src, source.frame_time, floor_src)
+    floor_src = contacts.floor_level(src_pos, feet, up)
+    plant, lowest = contacts.planted(src_pos, feet, up, leg_src, source.frame_time, floor_src)
     out: dict = {}
     out["foot_skating"], out["clip_foot_skating"] = mt.foot_skating(out_pos, plant, lowest, up, leg_tgt,
                                                                     source.frame_time)

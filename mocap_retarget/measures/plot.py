@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
+import io
 import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
+
+from ..files import atomic_write_bytes
 
 # (key in per_frame, axis label, log scale)
 CURVES = [
@@ -25,21 +27,21 @@ def plot_report(report: dict, path: str | os.PathLike, title: str | None = None)
     Parameters
     ----------
     report : dict
-        A report from :func:`mocap_retarget.report.make_report` (or read from its JSON).
+        A report from :func:`mocap_retarget.measures.report.make_report` (or read from its JSON).
     path : str or PathLike
         PNG to write.
     title : str, optional
     """
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from matplotlib.figure import (
+        Figure,  # no pyplot: the caller's backend and figures stay as they are
+    )
 
     per_frame = report.get("per_frame", {})
     curves = [c for c in CURVES if c[0] in per_frame] + [
         (k, label, log) for k, label, log in report.get("extra_curves", []) if k in per_frame]
     frame_time = float(report.get("frame_time") or 1.0)
-    fig, axes = plt.subplots(len(curves), 1, figsize=(9, 1.9 * len(curves) + 0.8), sharex=True, squeeze=False)
+    fig = Figure(figsize=(9, 1.9 * len(curves) + 0.8))
+    axes = fig.subplots(len(curves), 1, sharex=True, squeeze=False)
     for ax, (key, label, log) in zip(axes[:, 0], curves):
         y = np.asarray(per_frame[key], dtype=np.float64)
         t = np.arange(y.size) * frame_time
@@ -57,19 +59,6 @@ def plot_report(report: dict, path: str | os.PathLike, title: str | None = None)
     name = title or f"{Path(str(report.get('input') or '')).name} -> {Path(str(report.get('output') or '')).name}"
     fig.suptitle(name, fontsize=10)
     fig.tight_layout()
-    path = Path(path)
-    fd, tmp = tempfile.mkstemp(dir=path.parent if str(path.parent) else ".", prefix=f".{path.name}.",
-                               suffix=".png")
-    from .bvh import _umask_mode
-
-    os.fchmod(fd, _umask_mode())
-    os.close(fd)
-    try:
-        fig.savefig(tmp, dpi=110, format="png")
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-    finally:
-        plt.close(fig)
+    buf = io.BytesIO()
+    fig.savefig(buf, dpi=110, format="png")
+    atomic_write_bytes(path, [buf.getvalue()])

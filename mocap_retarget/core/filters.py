@@ -1,0 +1,56 @@
+"""Filters along the frame axis."""
+
+from __future__ import annotations
+
+import os
+
+import numpy as np
+
+__all__ = ["gaussian_smooth"]
+
+
+def gaussian_smooth(x: np.ndarray, sigma: float, n_jobs: int | None = None) -> np.ndarray:
+    """Gaussian low-pass along axis 0 (frames), ``sigma`` in frames, edges reflected.
+
+    Parameters
+    ----------
+    x : ndarray, shape (F, ...)
+    sigma : float
+        Standard deviation of the kernel, in frames; 0 or less returns a copy.
+    n_jobs : int, optional
+        Threads of the compiled convolution (default: up to 2 cores on long clips).
+
+    Returns
+    -------
+    ndarray, shape (F, ...)
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from mocap_retarget.core.filters import gaussian_smooth
+    >>> step = np.r_[np.zeros(5), np.ones(5)]
+    >>> smooth = gaussian_smooth(step, 1.0)
+    >>> print(np.round(smooth, 3))
+    [0.    0.    0.004 0.058 0.3   0.7   0.942 0.996 1.    1.   ]
+    >>> bool(np.allclose(smooth + smooth[::-1], 1.0))  # a symmetric kernel
+    True
+    """
+    F = x.shape[0]
+    if sigma <= 0 or F < 2:
+        return x.copy()
+    radius = int(min(max(1, round(3.0 * sigma)), F - 1))
+    k = np.exp(-0.5 * (np.arange(-radius, radius + 1) / sigma) ** 2)
+    k /= k.sum()
+    padded = np.concatenate([x[radius:0:-1], x, x[-2:-radius - 2:-1]], axis=0)
+    from .. import _jit
+
+    if _jit.ready() and F >= 256:  # compiled (both cores on long clips): one pass, not k.size
+        from ._fastkin import convolve_frames
+
+        flat = padded.reshape(padded.shape[0], -1)
+        jobs = min(2, os.cpu_count() or 1) if n_jobs is None else n_jobs
+        return convolve_frames(flat, k, F, n_jobs=jobs).reshape(x.shape)
+    out = np.zeros_like(x)
+    for i, w in enumerate(k):
+        out += w * padded[i:i + F]
+    return out

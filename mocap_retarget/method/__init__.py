@@ -1,0 +1,7 @@
+"""The retargeting method (Mucherino et al. 2017, and what this project adds), stage by stage.
+
+:mod:`.pipeline` runs the stages in order; each stage is a module of its own (analysis,
+reference, problem, feet, placement, fit, channels) built on :mod:`.distances` (the paper's
+normalized distance matrices and priorities) and :mod:`.solver` (the per-frame compiled solver).
+:mod:`.target` builds the target skeleton, :mod:`.options` holds the options.
+"""

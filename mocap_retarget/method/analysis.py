@@ -1,0 +1,77 @@
+"""Stage 1, analyse the source: what a clip's motion says about its skeleton.
+
+The OFFSETs a file writes are not always the bones its motion realises (position channels
+replace them), a joint whose position channels move over time is no bone (Bandai's ``Hips``
+under a static ``joint_Root``), and body parts are found from the tree and a pose of the clip.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..core.body import BodyParts, find_body_parts, leg_length
+from ..core.motion import Motion
+from ..core.skeleton import Skeleton
+
+__all__ = ["SourceAnalysis", "analyse", "bone_lengths", "leg_ratio"]
+
+
+@dataclass
+class SourceAnalysis:
+    """What a clip's motion says about its skeleton.
+
+    Attributes
+    ----------
+    offsets : ndarray, shape (J, 3)
+        Offsets as the motion realises them (constant position channels replace OFFSET).
+    bones : ndarray, shape (J,), bool
+        Joints that end a real bone: not a root, not a link whose translation moves.
+    moving : ndarray, shape (J,), bool
+        Roots and joints whose position channels change over time.
+    parts : BodyParts
+    """
+
+    offsets: np.ndarray
+    bones: np.ndarray
+    moving: np.ndarray
+    parts: BodyParts
+
+
+def analyse(motion: Motion, up: str | None = None) -> SourceAnalysis:
+    """Realised offsets, real bones and body parts of a clip.
+
+    Parameters
+    ----------
+    motion : Motion
+    up : str, optional
+        Up axis (``'y'``, ``'-z'``...); found from the middle frame's pose when omitted.
+
+    Returns
+    -------
+    SourceAnalysis
+    """
+    sk = motion.skeleton
+    offsets = motion.realised_offsets()
+    moving = motion.moving_links()
+    bones = ~moving
+    pose = None
+    if motion.n_frames:
+        f = 0 if motion.n_frames < 3 else motion.n_frames // 2  # FK of that frame alone
+        pose = Motion(motion.skeleton, motion.values[f:f + 1], motion.frame_time).positions()[0]
+    parts = find_body_parts(sk, offsets, up=up, bones=bones, pose=pose)
+    return SourceAnalysis(offsets, bones, moving, parts)
+
+
+def bone_lengths(info: SourceAnalysis, offsets: np.ndarray) -> np.ndarray:
+    """Length of the bone ending at each joint, shape (J,); 0 where the joint ends no real bone
+    (roots, moving links). ``offsets`` (J, 3) are the source's (``info.offsets``) or a target's."""
+    return np.where(info.bones, np.linalg.norm(offsets, axis=1), 0.0)
+
+
+def leg_ratio(motion: Motion, info: SourceAnalysis, target: Skeleton) -> float:
+    """Target leg length over the source's: the scale of the root trajectory (1 if no legs)."""
+    src = leg_length(motion.skeleton, info.parts, info.offsets)
+    tgt = leg_length(motion.skeleton, info.parts, target.offsets)
+    return tgt / src if src > 0 else 1.0

@@ -1,0 +1,165 @@
+"""Stage 6, fit rotations: local rotations on the target skeleton that follow the solved positions.
+
+Each joint keeps the source's twist and is turned by the smallest rotation pointing its bone at
+the solved child position (several children: a weighted Wahba fit), so bone lengths are exact by
+construction. The fit runs block by block from the source's rotations; the joints nothing needs
+afterwards go straight to Euler angles, and only the rotations the later stages read are kept
+(the legs, feet and their ancestors for the foot stage, the moving links' parents; every joint in
+``positions`` mode), so a long clip never holds an (F, J, 3, 3) array in ``rotations`` mode.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..core.kinematics import fit_children, fit_rotations, world_rotation
+from ..core.motion import Motion, frame_blocks, run_blocks
+from ..core.skeleton import POSITION_CHANNELS, Skeleton
+from .analysis import SourceAnalysis
+from .channels import put_angles
+
+__all__ = ["Fitted", "fit_target", "sub_tree", "body_joint", "output_skeleton"]
+
+
+@dataclass
+class Fitted:
+    """The fitted clip, before the foot stage and the channel writer.
+
+    Attributes
+    ----------
+    skeleton : Skeleton
+        The output skeleton (the target's, with the channel layout of the mode).
+    values : ndarray, shape (F, C)
+        Channel values; the angles of the joints not in ``kept`` are written already.
+    kept : ndarray, shape (k,), int
+        Joints whose local rotations are kept (sorted: every kept joint's ancestors are kept).
+    index : ndarray, shape (J,), int
+        Position of each joint in ``kept`` (-1 if not kept).
+    kept_parents : ndarray, shape (k,), int
+        Parents of the kept joints, as positions in ``kept``.
+    local : ndarray, shape (F, k, 3, 3)
+        Local rotations of the kept joints.
+    translations : ndarray, shape (F, J, 3)
+        Local translations: the target's offsets on bones, roots and moving links as solved.
+    moving_links : list of int
+        Non-root joints whose translation moves (Bandai's ``Hips``).
+    """
+
+    skeleton: Skeleton
+    values: np.ndarray
+    kept: np.ndarray
+    index: np.ndarray
+    kept_parents: np.ndarray
+    local: np.ndarray
+    translations: np.ndarray
+    moving_links: list[int]
+
+
+def fit_target(motion: Motion, info: SourceAnalysis, target: Skeleton, solved: np.ndarray, *, mode: str,
+               keep_legs: bool, n_jobs: int = 1) -> Fitted:
+    """Fit the target skeleton's rotations to the solved positions.
+
+    Parameters
+    ----------
+    motion : Motion
+        The source clip: its rotations fix each joint's twist, its angles pick the Euler branch.
+    info : SourceAnalysis
+    target : Skeleton
+    solved : ndarray, shape (F, J, 3)
+        Positions to follow (:func:`~mocap_retarget.method.placement.place`).
+    mode : {'rotations', 'positions'}
+        The output's channel layout.
+    keep_legs : bool
+        Keep the legs' rotations for the foot stage.
+    n_jobs : int
+        Threads running the frame blocks (the results do not depend on it).
+
+    Returns
+    -------
+    Fitted
+    """
+    sk = motion.skeleton
+    F, J = motion.n_frames, sk.n_joints
+    trans = np.broadcast_to(target.offsets, (F, J, 3)).copy()
+    moving_links = [j for j in np.flatnonzero(info.moving) if sk.parents[j] >= 0]
+    moved = _moving_translations(motion, solved, trans, moving_links)
+    children = fit_children(sk.parents, target.offsets, moved, varying=info.moving)
+    keep = _kept_joints(sk, info, moving_links, keep_legs, mode)
+    sub, parents_k = sub_tree(sk.parents, keep)
+    others = [j for j in range(J) if sub[j] < 0]
+    out_sk = output_skeleton(motion, target, mode)
+    values = np.zeros((F, out_sk.n_channels))
+    local_k = np.empty((F, keep.size, 3, 3))
+
+    def fit_block(a, b):
+        r = motion.local_rotations(a, b)
+        fit_rotations(sk.parents, target.offsets, solved[a:b], r, translations=moved[a:b], out=r,
+                      children=children, n_jobs=1)
+        local_k[a:b] = r[:, keep]
+        put_angles(values, out_sk, motion, others, r[:, others], a, b)
+
+    run_blocks(fit_block, frame_blocks(F, J, n_jobs=n_jobs), n_jobs)
+    for j in np.flatnonzero(info.moving & (sk.parents < 0)):
+        trans[:, j] = solved[:, j]
+    for j in moving_links:  # translation in the parent's frame, from the parent's world rotation
+        p = sk.parents[j]
+        trans[:, j] = np.einsum("fba,fb->fa", world_rotation(parents_k, local_k, sub[p]), solved[:, j] - solved[:, p])
+    return Fitted(out_sk, values, keep, sub, parents_k, local_k, trans, moving_links)
+
+
+def output_skeleton(motion: Motion, target: Skeleton, mode: str) -> Skeleton:
+    """The target skeleton with the output's channels: the source's layout in ``rotations``
+    mode; position channels (then the rotation ones) on every joint in ``positions`` mode."""
+    if mode != "positions":
+        return target
+    src = motion.skeleton
+    return target.with_channels([POSITION_CHANNELS + tuple(c for c in src.channels[j] if c.endswith("rotation"))
+                                 for j in range(src.n_joints)])
+
+
+def body_joint(info: SourceAnalysis) -> int:
+    """The joint whose translation carries the body: the last root or moving link (Bandai's Hips)."""
+    return int(np.flatnonzero(info.moving)[-1]) if info.moving.any() else 0
+
+
+def sub_tree(parents: np.ndarray, keep: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Index of each joint among ``keep`` (J,) (-1 if not kept), and the parents (k,) of the kept
+    joints in those indices (``keep`` holds every kept joint's ancestors, sorted)."""
+    sub = np.full(len(parents), -1, dtype=np.int64)
+    sub[keep] = np.arange(keep.size)
+    return sub, np.array([sub[parents[j]] if parents[j] >= 0 else -1 for j in keep], dtype=np.int64)
+
+
+def _kept_joints(sk: Skeleton, info: SourceAnalysis, moving_links: list[int], legs: bool, mode: str) -> np.ndarray:
+    """Joints whose fitted rotations are needed after the fit (the others go straight to Euler
+    angles block by block): the legs and feet with their ancestors for the foot stage, the
+    moving links' parents with theirs, every joint in ``positions`` mode. Sorted (parents first)."""
+    if mode == "positions":
+        return np.arange(sk.n_joints)
+    need: set[int] = set()
+    if legs:
+        for chain in info.parts.leg_chains:
+            need.update(int(j) for j in chain)
+        need.add(body_joint(info))
+    need.update(int(sk.parents[j]) for j in moving_links)
+    keep: set[int] = set()
+    for j in need:
+        keep.update(sk.path_to_root(j))
+    return np.array(sorted(keep), dtype=np.int64)
+
+
+def _moving_translations(motion: Motion, solved: np.ndarray, trans: np.ndarray, links: list[int]) -> np.ndarray:
+    """Local translations used while fitting: ``trans`` (target offsets), with the moving links
+    ``links`` (non-root joints) as solved, in their parent's frame of the source's rotations
+    (block by block)."""
+    sk = motion.skeleton
+    if not links:
+        return trans
+    out = trans.copy()
+    for a, b in frame_blocks(motion.n_frames, sk.n_joints):
+        for j in links:
+            p = sk.parents[j]
+            out[a:b, j] = np.einsum("fba,fb->fa", motion.world_rotation(p, a, b), solved[a:b, j] - solved[a:b, p])
+    return out

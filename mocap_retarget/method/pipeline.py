@@ -1,0 +1,184 @@
+"""The per-clip pipeline: :func:`retarget` runs the method's stages in order.
+
+========================  ==============================  ===========================================
+stage                     module                          hands on
+========================  ==============================  ===========================================
+1. analyse the source     :mod:`.analysis`                realised offsets, bones, body parts
+2. distance problem       :mod:`.problem`                 points, tau1/tau2, priorities (n, n)
+3. reference postures     :mod:`.reference`               source and rotation copy (F, J, 3)
+4. planted feet           :mod:`.feet` / :mod:`.contacts` planted mask and lowest joint (F, K)
+5. weighted solve         :mod:`.problem` / :mod:`.solver` solved points of the body (F, m, 3)
+6. placement              :mod:`.placement`               target joint positions (F, J, 3)
+7. fit rotations          :mod:`.fit`                     local rotations on the target (F, k, 3, 3)
+8. feet                   :mod:`.feet`                    legs turned, body shifted (F, 3)
+9. channel values         :mod:`.channels`                the output clip (F, C)
+========================  ==============================  ===========================================
+
+``method="copy"`` stops after rotation copy (:func:`~.reference.copy_motion`): the baseline.
+"""
+
+from __future__ import annotations
+
+import time
+from contextlib import contextmanager
+from dataclasses import dataclass, field
+from typing import Callable
+
+import numpy as np
+
+from .. import _jit
+from ..core.motion import Motion
+from ..core.skeleton import Skeleton
+from .analysis import SourceAnalysis, analyse, leg_ratio
+from .channels import channel_values
+from .distances import DistanceProblem
+from .feet import hold_feet, lock_strength, planted_feet
+from .fit import body_joint, fit_target
+from .options import RetargetOptions
+from .placement import place
+from .problem import distance_problem, solve, solve_input
+from .reference import copy_motion, reference_postures
+
+__all__ = ["RetargetResult", "retarget", "rotation_copy"]
+
+
+@dataclass
+class RetargetResult:
+    """Output of :func:`retarget`: the new clip and what the solve did.
+
+    Attributes
+    ----------
+    motion : Motion
+        The retargeted clip.
+    iterations : ndarray, shape (F,), int
+    stress : ndarray, shape (F,)
+    converged : ndarray, shape (F,), bool
+    seconds : dict of str to float
+        Wall time of each stage.
+    problem : DistanceProblem or None
+        The distance problem (None for rotation copy).
+    leg_ratio : float
+        Target / source leg length.
+    analysis : SourceAnalysis
+    target : Skeleton
+    """
+
+    motion: Motion
+    iterations: np.ndarray
+    stress: np.ndarray
+    converged: np.ndarray
+    seconds: dict[str, float] = field(default_factory=dict)
+    problem: DistanceProblem | None = None
+    leg_ratio: float = 1.0
+    analysis: SourceAnalysis | None = None
+    target: Skeleton | None = None
+
+
+def retarget(motion: Motion, target: Skeleton, mode: str | None = None,
+             options: RetargetOptions | None = None,
+             progress: Callable[[int], None] | None = None,
+             analysis: SourceAnalysis | None = None) -> RetargetResult:
+    """Retarget a clip onto a target skeleton.
+
+    Parameters
+    ----------
+    motion : Motion
+        Source clip.
+    target : Skeleton
+        Target skeleton from :func:`~mocap_retarget.method.target.make_target` (the source's
+        joints and channels, other offsets).
+    mode : {'rotations', 'positions'}, optional
+        Output kind; overrides ``options.mode`` when given (default: ``options.mode``).
+    options : RetargetOptions, optional
+    progress : callable, optional
+        Called with the number of frames finished since the last call.
+    analysis : SourceAnalysis, optional
+        Reuse an earlier :func:`~mocap_retarget.method.analysis.analyse` of ``motion``.
+
+    Returns
+    -------
+    RetargetResult
+        ``.motion`` is the retargeted clip; iterations, stress and convergence per frame.
+
+    Notes
+    -----
+    The call leaves the process as it found it (no malloc tuning: the command line and the batch
+    workers enter :func:`mocap_retarget.cli.heap.heap_kept` for that).
+
+    Examples
+    --------
+    >>> from mocap_retarget import make_target, read_bvh, retarget
+    >>> walk = read_bvh("data/table1_walk.bvh")
+    >>> result = retarget(walk, make_target(walk, {"legs": 1.3}))
+    >>> result.motion.n_frames == walk.n_frames, bool(result.converged.all())
+    (True, True)
+    """
+    opts = (options or RetargetOptions()).with_mode(mode)
+    clock: dict[str, float] = {}
+    t0 = time.perf_counter()
+    F = motion.n_frames
+    # 1. analyse the source: real bones, moving links, body parts
+    info = analysis or analyse(motion, up=opts.up)
+    ratio = leg_ratio(motion, info, target)
+    if opts.method == "copy":
+        if progress:
+            progress(F)
+        return RetargetResult(copy_motion(motion, info, target, ratio), np.zeros(F, dtype=np.int64), np.zeros(F),
+                              np.ones(F, dtype=bool), leg_ratio=ratio, analysis=info, target=target)
+    jobs = int(opts.n_jobs) if opts.n_jobs is not None else _jit.default_jobs(F)
+    # 2. the distance problem of the two skeletons
+    problem = distance_problem(info, target)
+    strength = lock_strength(info, target, F, foot_lock=opts.foot_lock, foot_strength=opts.foot_strength)
+    # 3-5. reference postures, planted feet, the weighted problem solved
+    solution, planted = _solve(motion, info, target, problem, ratio, strength, opts, jobs, clock, t0)
+    if progress:
+        progress(F)
+    with _timed(clock, "place"):  # 6. placed on rotation copy, the correction low-passed
+        solved = place(solution, problem.points, anchored=opts.anchor > 0,
+                       smooth_frames=opts.smooth / motion.frame_time, n_jobs=jobs)
+    with _timed(clock, "fit"):
+        # 7. rotations fitted on the target skeleton
+        fitted = fit_target(motion, info, target, solved, mode=opts.mode, keep_legs=planted is not None,
+                            n_jobs=jobs)
+        # 8. feet: the body shifted and the legs turned so the planted feet stand still
+        shift = None
+        if planted is not None:
+            shift = hold_feet(fitted, motion, info, target, planted, ratio, blend=opts.foot_blend,
+                              root_smooth=opts.root_smooth)
+        # 9. channel values
+        out = channel_values(fitted, motion, solved, mode=opts.mode, body=body_joint(info), shift=shift,
+                             n_jobs=jobs)
+    return RetargetResult(out, solution.iterations, solution.stress, solution.converged, clock, problem, ratio,
+                          info, target)
+
+
+def _solve(motion, info, target, problem, ratio, strength, opts, jobs, clock, t0):
+    """Stages 3-5: reference postures, planted feet, the weighted problem solved.
+
+    Returns the :class:`~.problem.Solution` and the :class:`~.feet.Planted` feet (None when the
+    feet are not held); the (F, J, 3) postures and the solve's input are freed on return.
+    """
+    postures = reference_postures(motion, info, target, ratio, n_jobs=jobs)
+    clock["fk"] = time.perf_counter() - t0
+    planted = planted_feet(motion, info, postures.source, strength) if strength > 0 else None
+    with _timed(clock, "solve"):
+        setup = solve_input(problem, postures, planted, anchor=opts.anchor, bone_weight=opts.bone_weight,
+                            contact_weight=opts.contact_weight, start=opts.start, foot_weight=opts.foot_weight,
+                            foot_blend_frames=opts.foot_blend / motion.frame_time)
+        solution = solve(setup, method=opts.solver, tol=opts.tol, max_iter=opts.max_iter, n_jobs=jobs)
+    return solution, planted
+
+
+@contextmanager
+def _timed(clock: dict[str, float], stage: str):
+    t = time.perf_counter()
+    try:
+        yield
+    finally:
+        clock[stage] = time.perf_counter() - t
+
+
+def rotation_copy(motion: Motion, target: Skeleton, analysis: SourceAnalysis | None = None) -> RetargetResult:
+    """The baseline: source rotations on the target's offsets, translation scaled by the leg ratio
+    (:func:`retarget` with ``method="copy"``)."""
+    return retarget(motion, target, options=RetargetOptions(method="copy"), analysis=analysis)

@@ -1,0 +1,210 @@
+"""Stages 3 and 4: the distance problem of the two skeletons, and its per-frame solve.
+
+:func:`distance_problem` is the paper's set-up for a source/target pair (tree paths, path lengths
+tau, priorities pi, on points: joints joined by zero-length bones merged, links that move over
+time cut from the tree). :func:`solve_input` turns it and the reference postures into the
+weighted problem each frame solves (bone and contact priorities, anchors at rotation copy with the
+planted feet held, only the main body), and :func:`solve` runs the solver over every frame.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..core.skeleton import Skeleton
+from . import distances, solver
+from .analysis import SourceAnalysis, bone_lengths
+from .feet import Planted, planted_anchors
+from .reference import Postures
+
+__all__ = ["distance_problem", "SolveInput", "solve_input", "Solution", "solve"]
+
+
+def distance_problem(info: SourceAnalysis, target: Skeleton) -> distances.DistanceProblem:
+    """The distance problem of the source's and the target's bones.
+
+    Links that move over time (roots, Bandai's ``Hips``) are no bones: they are cut from the tree,
+    which may then be a forest (pairs in different trees are left unconstrained).
+
+    Parameters
+    ----------
+    info : SourceAnalysis
+    target : Skeleton
+        Same joints as the source, the target's offsets.
+
+    Returns
+    -------
+    DistanceProblem
+        On n points (J joints merged).
+    """
+    parents = np.where(info.bones, target.parents, -1)
+    return distances.build_problem(parents, bone_lengths(info, info.offsets), bone_lengths(info, target.offsets))
+
+
+@dataclass
+class SolveInput:
+    """The weighted problem of every frame, on the m points of the main body.
+
+    Attributes
+    ----------
+    source : ndarray, shape (F, m, 3)
+        Source postures (points): each frame's target distances are ``ratio`` times theirs.
+    ratio : ndarray, shape (m, m)
+        tau2 / tau1.
+    weights : ndarray, shape (m, m)
+        Priorities, bones raised by the bone weight.
+    mode : str
+        The solver's start mode (``warm``, ``start``, ``warm_start``).
+    anchors : ndarray, shape (F, m, 3), or None
+        Postures each point is held near (rotation copy, planted feet held still).
+    anchor_weight : float or ndarray, shape (F, m), or None
+        Weight mu of the anchors.
+    contact_weight, inv_tau : ndarray, shape (m, m), or None
+        Extra priority of pairs held in contact, and 1 / tau1 to tell contacts.
+    body : ndarray, shape (n,), bool
+        The points of the main body among all n (the others follow rotation copy).
+    reference : ndarray, shape (F, n, 3)
+        Rotation copy's postures (points): where placement puts the solution.
+    """
+
+    source: np.ndarray
+    ratio: np.ndarray
+    weights: np.ndarray
+    mode: str
+    anchors: np.ndarray | None
+    anchor_weight: float | np.ndarray | None
+    contact_weight: np.ndarray | None
+    inv_tau: np.ndarray | None
+    body: np.ndarray
+    reference: np.ndarray
+
+
+def solve_input(problem: distances.DistanceProblem, postures: Postures, planted: Planted | None, *,
+                anchor: float, bone_weight: float, contact_weight: float, start: str,
+                foot_weight: float, foot_blend_frames: float) -> SolveInput:
+    """The weighted problem of every frame.
+
+    Parameters
+    ----------
+    problem : DistanceProblem
+    postures : Postures
+        Source and rotation copy, (F, J, 3) each.
+    planted : Planted or None
+        The source's planted feet, anchored still in the solve (None: no foot lock).
+    anchor : float
+        Weight holding each point near rotation copy (0: the paper's problem, unanchored).
+    bone_weight : float
+        Factor on the bones' priority.
+    contact_weight : float
+        Extra priority of pairs at least three bones apart while in contact (0: off).
+    start : {'warm', 'source'}
+        Warm start from the previous frame, or each frame from the source (or anchor) posture.
+    foot_weight : float
+        Anchor weight of planted feet (0: planted feet are not anchored).
+    foot_blend_frames : float
+        Fade of the planted feet's anchors, in frames.
+
+    Returns
+    -------
+    SolveInput
+        The main body (the tree with the most points) only: the other trees (a static root
+        above a moving link, as Bandai's ``joint_Root``) share no weighted pair with it.
+    """
+    pm = problem.points
+    src_pts = np.ascontiguousarray(pm.to_points(postures.source))
+    copy_pts = np.ascontiguousarray(pm.to_points(postures.copy))
+    W = problem.pi.copy()
+    if bone_weight != 1.0:
+        W[problem.counts == 2] *= bone_weight
+    anchors, mu = None, None
+    if anchor > 0:
+        anchors, mu = copy_pts, anchor
+        if planted is not None and foot_weight > 0:
+            anchors, mu = planted_anchors(postures.copy, planted, pm, anchor, foot_weight, foot_blend_frames)
+        mode = "warm_start" if start == "warm" else "start"
+    else:
+        mode = "warm" if start == "warm" else "start"
+    cw = inv_tau = None
+    if contact_weight > 0:
+        cw = np.where(problem.counts >= 4, contact_weight, 0.0)
+        inv_tau = np.divide(1.0, problem.tau1, out=np.zeros_like(problem.tau1), where=problem.tau1 > 0)
+    comp = _components(pm.point_parents)
+    body = comp == (np.bincount(comp).argmax() if comp.size else 0)
+    ratio = problem.ratio
+    if not body.all():
+        keep = np.flatnonzero(body)
+        pair = np.ix_(keep, keep)
+        src_pts, W, ratio = np.ascontiguousarray(src_pts[:, keep]), W[pair], ratio[pair]
+        if cw is not None:
+            cw, inv_tau = cw[pair], inv_tau[pair]
+        if anchors is not None:
+            anchors = np.ascontiguousarray(anchors[:, keep])
+        if isinstance(mu, np.ndarray):
+            mu = np.ascontiguousarray(mu[:, keep])
+    return SolveInput(src_pts, ratio, W, mode, anchors, mu, cw, inv_tau, body, copy_pts)
+
+
+@dataclass
+class Solution:
+    """The solved postures, with what placement needs of the problem.
+
+    Attributes
+    ----------
+    points : ndarray, shape (F, m, 3)
+        Solved points of the main body.
+    body : ndarray, shape (n,), bool
+        Which of the n points they are.
+    reference : ndarray, shape (F, n, 3)
+        Rotation copy's points.
+    iterations : ndarray, shape (F,), int
+    stress : ndarray, shape (F,)
+        Weighted stress of each solved frame.
+    converged : ndarray, shape (F,), bool
+    """
+
+    points: np.ndarray
+    body: np.ndarray
+    reference: np.ndarray
+    iterations: np.ndarray
+    stress: np.ndarray
+    converged: np.ndarray
+
+
+def solve(setup: SolveInput, *, method: str = "spectral", tol: float = 1e-5, max_iter: int = 2000,
+          n_jobs: int = 1) -> Solution:
+    """Solve every frame (see :func:`~mocap_retarget.method.solver.solve_sequence`).
+
+    Parameters
+    ----------
+    setup : SolveInput
+    method : {'spectral', 'lbfgs'}
+    tol : float
+        Relative gradient tolerance.
+    max_iter : int
+        Iteration cap per frame (then the other method finishes it).
+    n_jobs : int
+        Threads, each solving a contiguous chunk of frames warm-started inside.
+
+    Returns
+    -------
+    Solution
+    """
+    sol = solver.solve_sequence(setup.source, setup.ratio, setup.weights, tol=tol, max_iter=max_iter, method=method,
+                                n_jobs=n_jobs, start=setup.anchors, anchor_weight=setup.anchor_weight,
+                                mode=setup.mode, contact_weight=setup.contact_weight, inv_tau=setup.inv_tau)
+    return Solution(sol.X, setup.body, setup.reference, sol.iterations, sol.stress, sol.converged)
+
+
+def _components(parents: np.ndarray) -> np.ndarray:
+    """Component (tree) index of each node of a forest, shape (n,)."""
+    comp = np.empty(parents.size, dtype=np.int64)
+    k = 0
+    for i, p in enumerate(parents):
+        if p < 0:
+            comp[i] = k
+            k += 1
+        else:
+            comp[i] = comp[p]
+    return comp
