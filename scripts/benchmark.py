@@ -123,14 +123,22 @@ def peak_rss_mb() -> float:
 
 
 # ------------------------------------------------------------------------------------ children
-def child_retarget(path: str, solver: str, reps: int, out: str) -> dict:
-    """Retarget ``path`` (legs=1.3, default options) ``reps`` times; times, iterations, quality, RSS."""
+def child_retarget(path: str, solver: str, reps: int, out: str, heap: bool = True) -> dict:
+    """Retarget ``path`` (legs=1.3, default options) ``reps`` times; times, iterations, quality, RSS.
+
+    ``heap``: each run (read, retarget, write) inside ``heap_kept()``, as the command line and the
+    batch workers convert; else the plain library call, which leaves malloc as it is."""
+    import contextlib
 
     import numpy as np
 
-    from mocap_retarget import solver as _solver  # noqa: F401 - numba loaded as in any retarget run
     from mocap_retarget.bvh import parse_bvh, read_bvh, write_bvh
-    from mocap_retarget.retarget import RetargetOptions, analyse, make_target, retarget
+    from mocap_retarget.cli.heap import heap_kept
+    from mocap_retarget.method import solver as _solver  # noqa: F401 - numba loaded as in any retarget run
+    from mocap_retarget.method.analysis import analyse
+    from mocap_retarget.method.options import RetargetOptions
+    from mocap_retarget.method.pipeline import retarget
+    from mocap_retarget.method.target import make_target
 
     # warm-up: the numba kernels are loaded (or compiled) on a 300-frame clip of the same file
     head, ftime, frames = split_bvh(Path(path))
@@ -146,16 +154,17 @@ def child_retarget(path: str, solver: str, reps: int, out: str) -> dict:
     rss_first = None
     for _ in range(reps):
         res = motion = info = target = None  # nothing of the previous repetition stays alive
-        t0 = time.perf_counter()
-        motion = read_bvh(path)
-        t1 = time.perf_counter()
-        info = analyse(motion)
-        target = make_target(motion, scales=LEGS, analysis=info)
-        t2 = time.perf_counter()
-        res = retarget(motion, target, options=opts, analysis=info)
-        t3 = time.perf_counter()
-        write_bvh(res.motion, out)
-        t4 = time.perf_counter()
+        with heap_kept() if heap else contextlib.nullcontext():
+            t0 = time.perf_counter()
+            motion = read_bvh(path)
+            t1 = time.perf_counter()
+            info = analyse(motion)
+            target = make_target(motion, scales=LEGS, analysis=info)
+            t2 = time.perf_counter()
+            res = retarget(motion, target, options=opts, analysis=info)
+            t3 = time.perf_counter()
+            write_bvh(res.motion, out)
+            t4 = time.perf_counter()
         rows.append({"total": t4 - t0, "read": t1 - t0, "target": t2 - t1, "retarget": t3 - t2, "write": t4 - t3,
                      **{f"stage_{k}": v for k, v in res.seconds.items()}})
         if rss_first is None:  # the peak of one run (read, retarget, write) in a fresh process
@@ -177,11 +186,11 @@ def quality(source, written, result) -> dict:
     """Median distance error and clip foot skating of the output as written (and of rotation copy)."""
     import numpy as np
 
-    from mocap_retarget.retarget import rotation_copy
+    from mocap_retarget.method.pipeline import rotation_copy
 
     out = {}
     try:
-        from mocap_retarget.report import evaluate
+        from mocap_retarget.measures.report import evaluate
     except ImportError:  # pragma: no cover
         return out
     for name, res, motion in (("method", result, written),
@@ -240,7 +249,7 @@ pybvh.write_bvh_file(src.retarget(tgt), sys.argv[2])
 def run_child_mode(argv: list[str]) -> int:
     kind = argv[0]
     if kind == "retarget":
-        r = child_retarget(argv[1], argv[2], int(argv[3]), argv[4])
+        r = child_retarget(argv[1], argv[2], int(argv[3]), argv[4], heap=len(argv) < 6 or argv[5] != "lib")
     elif kind == "pybvh":
         r = child_pybvh(argv[1], int(argv[2]), argv[3])
     elif kind == "read_numpy":
@@ -256,8 +265,8 @@ def measure_io(reps: int) -> dict:
     import bvhio
     import pybvh
 
-    from mocap_retarget import solver as _solver  # noqa: F401 - as in a retarget run: numba loaded
     from mocap_retarget.bvh import read_bvh, write_bvh
+    from mocap_retarget.method import solver as _solver  # noqa: F401 - as in a retarget run: numba loaded
 
     path = str(SHARED / CLIP)
     out = {}
@@ -361,7 +370,7 @@ def build_rows(R: dict, quick: bool) -> tuple[list[list[str]], list[str]]:
         if "method_foot_skating" in q:
             parts.append(f"foot skating {q['method_foot_skating']:.5f} (rotation copy {q['copy_foot_skating']:.5f})")
         else:
-            parts.append("foot skating: no metric in mocap_retarget.metrics")
+            parts.append("foot skating: no metric in mocap_retarget.measures.metrics")
         notes.append(f"quality of the timed {F}-frame run, as written: " + "; ".join(parts))
 
     pr = R["process"]
@@ -382,6 +391,15 @@ def build_rows(R: dict, quick: bool) -> tuple[list[list[str]], list[str]]:
         fb, fs = big["total"]["first"] / big["frames"], small["total"]["first"] / small["frames"]
         add(f"time/frame at {big['frames']} vs {small['frames']} frames, first run of each process",
             f"{fb * 1e6:.0f} us vs {fs * 1e6:.0f} us", "-", f"{fb / fs:.2f}x", "(fresh memory)", None)
+    if "lib_big" in sc:  # retarget() called from a program, which leaves malloc's thresholds as they are
+        lb, ls = sc["lib_big"], sc["lib_small"]
+        pb, ps = med(lb["total"]) / lb["frames"], med(ls["total"]) / ls["frames"]
+        add(f"library call (no heap_kept), time/frame at {lb['frames']} vs {ls['frames']} frames",
+            f"{pb * 1e6:.0f} us vs {ps * 1e6:.0f} us", f"with heap_kept {per_b * 1e6:.0f} us vs {per_s * 1e6:.0f} us",
+            f"{pb / ps:.2f}x", "(the library path)", None)
+        notes.append(f"the library path (`retarget()` from a program, no `heap_kept()`) costs {pb / per_b:.2f}x "
+                     f"per frame at {lb['frames']} frames and {ps / per_s:.2f}x at {ls['frames']} frames what the "
+                     f"command line's conversions cost; peak RSS {lb['rss_mb']:.0f} MB vs {big['rss_mb']:.0f} MB")
 
     for J, r in sorted(sc["joints"].items(), key=lambda kv: int(kv[0])):
         J = int(J)
@@ -465,6 +483,9 @@ def main(argv: list[str] | None = None) -> int:
         sc["rss_clip"] = child(["retarget", str(SHARED / CLIP), "spectral", "1", str(work / "o.bvh")])
         big = tile_bvh(SHARED / CLIP, work / "tiled_big.bvh", n_big)
         sc["frames_big"] = child(["retarget", str(big), "spectral", str(big_reps), str(work / "o.bvh")])
+        log("library path (no heap_kept)")
+        sc["lib_small"] = child(["retarget", str(small), "spectral", str(big_reps), str(work / "o.bvh"), "lib"])
+        sc["lib_big"] = child(["retarget", str(big), "spectral", str(big_reps), str(work / "o.bvh"), "lib"])
         big.unlink()
         sc["joints"] = {}
         for J, name in JOINT_FILES.items():
