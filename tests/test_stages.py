@@ -156,14 +156,19 @@ def test_place_turns_an_unanchored_solution_back_and_moves_it_onto_the_copy(walk
 
 
 # ------------------------------------------------------------------------------ 7-9. fit, feet, channels
+def _copy(m, info, target):
+    return copy_motion(m, info, target, leg_ratio(m, info, target))
+
+
 def test_fit_reproduces_the_copy_and_keeps_bones_exact(walk):
     m, info, target = walk
+    copy = _copy(m, info, target)
     post = reference_postures(m, info, target, leg_ratio(m, info, target))
-    fitted = fit_target(m, info, target, post.copy, mode="rotations", keep_legs=True)
-    out = channel_values(fitted, m, post.copy, mode="rotations", body=body_joint(info))
+    fitted = fit_target(copy, info, post.copy, mode="rotations", keep_legs=True)
+    out = channel_values(fitted, copy, post.copy, mode="rotations", body=body_joint(info))
     assert np.abs(out.positions() - post.copy).max() < 1e-6 * _height(m)  # the copy's own rotations back
     noisy = post.copy + np.random.default_rng(0).normal(scale=0.01 * _height(m), size=post.copy.shape)
-    out = channel_values(fit_target(m, info, target, noisy, mode="rotations", keep_legs=False), m, noisy,
+    out = channel_values(fit_target(copy, info, noisy, mode="rotations", keep_legs=False), copy, noisy,
                          mode="rotations", body=body_joint(info))
     p = out.positions()
     lengths = np.linalg.norm(p - p[:, np.maximum(m.skeleton.parents, 0)], axis=-1)[:, 1:]
@@ -172,10 +177,11 @@ def test_fit_reproduces_the_copy_and_keeps_bones_exact(walk):
 
 def test_positions_mode_channels_give_the_solved_positions(walk):
     m, info, target = walk
+    copy = _copy(m, info, target)
     post = reference_postures(m, info, target, leg_ratio(m, info, target))
     solved = post.copy + 0.01 * np.sin(np.arange(m.n_frames))[:, None, None]
-    fitted = fit_target(m, info, target, solved, mode="positions", keep_legs=False)
-    out = channel_values(fitted, m, solved, mode="positions", body=body_joint(info))
+    fitted = fit_target(copy, info, solved, mode="positions", keep_legs=False)
+    out = channel_values(fitted, copy, solved, mode="positions", body=body_joint(info))
     assert all(c[:3] == ("Xposition", "Yposition", "Zposition") for c in out.skeleton.channels)
     assert np.abs(out.positions() - solved).max() < 1e-9 * _height(m)
 
@@ -183,13 +189,15 @@ def test_positions_mode_channels_give_the_solved_positions(walk):
 def test_hold_feet_stills_the_planted_feet(walk):
     m, info, target = walk
     ratio = leg_ratio(m, info, target)
+    copy = _copy(m, info, target)
     post = reference_postures(m, info, target, ratio)
     plant = planted_feet(m, info, post.source, 1.0)
-    fitted = fit_target(m, info, target, post.copy, mode="rotations", keep_legs=True)
-    before = channel_values(fit_target(m, info, target, post.copy, mode="rotations", keep_legs=True), m, post.copy,
-                            mode="rotations", body=body_joint(info)).positions()
-    shift = hold_feet(fitted, m, info, target, plant, ratio, blend=0.1, root_smooth=0.0)
-    after = channel_values(fitted, m, post.copy, mode="rotations", body=body_joint(info), shift=shift).positions()
+    body = body_joint(info)
+    before = channel_values(fit_target(copy, info, post.copy, mode="rotations", keep_legs=True), copy, post.copy,
+                            mode="rotations", body=body).positions()
+    fitted = fit_target(copy, info, post.copy, mode="rotations", keep_legs=True)
+    shift = hold_feet(fitted, copy, info, plant, ratio, blend=0.1, root_smooth=0.0)
+    after = channel_values(fitted, copy, post.copy, mode="rotations", body=body, shift=shift).positions()
     up = info.parts.up
 
     def slide(p):
@@ -213,6 +221,7 @@ def test_pipeline_is_the_list_of_stages(walk):
     opts = RetargetOptions()
     res = retarget(m, target, options=opts, analysis=info)
     ratio = leg_ratio(m, info, target)
+    copy = copy_motion(m, info, target, ratio)
     problem = distance_problem(info, target)
     post = reference_postures(m, info, target, ratio)
     plant = planted_feet(m, info, post.source, lock_strength(info, target, m.n_frames, foot_lock=True,
@@ -222,8 +231,10 @@ def test_pipeline_is_the_list_of_stages(walk):
                         foot_blend_frames=opts.foot_blend / m.frame_time)
     sol = solve(setup, tol=opts.tol, max_iter=opts.max_iter)
     solved = place(sol, problem.points, anchored=True, smooth_frames=opts.smooth / m.frame_time)
-    fitted = fit_target(m, info, target, solved, mode="rotations", keep_legs=True)
-    shift = hold_feet(fitted, m, info, target, plant, ratio, blend=opts.foot_blend, root_smooth=opts.root_smooth)
-    out = channel_values(fitted, m, solved, mode="rotations", body=body_joint(info), shift=shift)
+    fitted = fit_target(copy, info, solved, mode="rotations", keep_legs=True)
+    shift = hold_feet(fitted, copy, info, plant, ratio, blend=opts.foot_blend, root_smooth=opts.root_smooth)
+    out = channel_values(fitted, copy, solved, mode="rotations", body=body_joint(info), shift=shift)
     assert np.array_equal(out.values, res.motion.values)
     assert isinstance(out, Motion) and np.array_equal(sol.iterations, res.iterations)
+    baseline = retarget(m, target, options=RetargetOptions(method="copy"), analysis=info)
+    assert np.array_equal(baseline.motion.values, copy.values)  # --method copy is stage 3's clip

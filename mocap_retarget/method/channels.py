@@ -17,7 +17,7 @@ from ..core.skeleton import POSITION_CHANNELS, Skeleton
 __all__ = ["channel_values", "put_angles", "put_translations"]
 
 
-def channel_values(fitted, motion: Motion, solved: np.ndarray, *, mode: str, body: int,
+def channel_values(fitted, reference: Motion, solved: np.ndarray, *, mode: str, body: int,
                    shift: np.ndarray | None = None, n_jobs: int = 1) -> Motion:
     """The output clip.
 
@@ -25,8 +25,8 @@ def channel_values(fitted, motion: Motion, solved: np.ndarray, *, mode: str, bod
     ----------
     fitted : Fitted
         From :func:`~mocap_retarget.method.fit.fit_target` (and the foot stage).
-    motion : Motion
-        The source clip (Euler branches, frame time).
+    reference : Motion
+        Rotation copy on the target skeleton (Euler branches, frame time).
     solved : ndarray, shape (F, J, 3)
         The solved positions (read again in ``positions`` mode and for moving links).
     mode : {'rotations', 'positions'}
@@ -42,16 +42,16 @@ def channel_values(fitted, motion: Motion, solved: np.ndarray, *, mode: str, bod
     Motion
         On the output skeleton, the source's frames and frame time.
     """
-    sk = motion.skeleton
-    F, J = motion.n_frames, sk.n_joints
+    sk = reference.skeleton
+    F, J = reference.n_frames, sk.n_joints
     values, out_sk, keep, local_k = fitted.values, fitted.skeleton, fitted.kept, fitted.local
     if shift is not None and (mode == "positions" or fitted.moving_links):  # the solution is read again
         solved = solved.copy()
         solved[:, sk.subtree(body)] += shift[:, None, :]
     blocks = frame_blocks(F, J, n_jobs=n_jobs)
-    run_blocks(lambda a, b: put_angles(values, out_sk, motion, keep, local_k[a:b], a, b), blocks, n_jobs)
+    run_blocks(lambda a, b: put_angles(values, out_sk, reference, keep, local_k[a:b], a, b), blocks, n_jobs)
     put_translations(values, out_sk, fitted.translations)
-    written = Motion(out_sk, values, motion.frame_time)  # (a view of the values as written so far)
+    written = Motion(out_sk, values, reference.frame_time)  # (a view of the values as written so far)
     if mode == "positions":
         for a, b in blocks:  # the parents' world rotations as the written angles give them
             w_r, _ = forward_kinematics(sk.parents, _written_rotations(written, a, b), fitted.translations[a:b])
@@ -71,7 +71,7 @@ def channel_values(fitted, motion: Motion, solved: np.ndarray, *, mode: str, bod
             for axis, name in enumerate(POSITION_CHANNELS):
                 if name in cols:
                     values[:, cols[name]] = t[:, axis]
-    return Motion(out_sk, values, motion.frame_time)
+    return Motion(out_sk, values, reference.frame_time)
 
 
 def _angles(matrices: np.ndarray, order: str, near: np.ndarray) -> np.ndarray:
@@ -88,18 +88,18 @@ def _angles(matrices: np.ndarray, order: str, near: np.ndarray) -> np.ndarray:
     return np.stack([ang[..., full.index(a)] for a in order], axis=-1)
 
 
-def put_angles(values: np.ndarray, out_sk: Skeleton, motion: Motion, joints, rotations: np.ndarray,
+def put_angles(values: np.ndarray, out_sk: Skeleton, reference: Motion, joints, rotations: np.ndarray,
                a: int, b: int) -> None:
     """Write the Euler angles of ``joints`` for frames ``a:b`` into ``values`` (F, C).
 
     ``rotations`` (b - a, len(joints), 3, 3) are their local rotations; the angles are those
-    nearest to the source's values (continuous curves)."""
-    src = motion.skeleton
+    nearest to the reference clip's values (continuous curves)."""
+    ref = reference.skeleton
     for i, j in enumerate(joints):
-        order = src.rotation_order(j)
+        order = ref.rotation_order(j)
         if not order:
             continue
-        ang = _angles(rotations[:, i], order, motion.rotation_angles(j, a, b))
+        ang = _angles(rotations[:, i], order, reference.rotation_angles(j, a, b))
         cols = out_sk.channel_columns(j)
         for k, axis in enumerate(order):
             values[a:b, cols[axis + "rotation"]] = ang[:, k]

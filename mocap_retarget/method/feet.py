@@ -161,8 +161,8 @@ def planted_anchors(copy_positions: np.ndarray, plant: Planted, points, anchor: 
     return np.ascontiguousarray(points.to_points(anchors)), mu
 
 
-def hold_feet(fitted: Fitted, motion: Motion, info: SourceAnalysis, target: Skeleton, plant: Planted, ratio: float,
-              *, blend: float, root_smooth: float) -> np.ndarray:
+def hold_feet(fitted: Fitted, reference: Motion, info: SourceAnalysis, plant: Planted, ratio: float, *,
+              blend: float, root_smooth: float) -> np.ndarray:
     """Hold the feet where the source's are planted, and above the floor.
 
     Moves the whole body horizontally so the planted feet stand still (rigid, so no distance
@@ -171,14 +171,16 @@ def hold_feet(fitted: Fitted, motion: Motion, info: SourceAnalysis, target: Skel
     ``ratio``), fading in and out over ``blend`` seconds.
 
     ``fitted.local`` (the kept joints: legs, feet and their ancestors) and the body's translation
-    in ``fitted.translations`` are changed in place.
+    in ``fitted.translations`` are changed in place. ``reference`` is rotation copy on the target
+    skeleton, ``info`` the target skeleton's bones and body parts.
 
     Returns
     -------
     ndarray, shape (F, 3)
         The world shift given to the body.
     """
-    sk = motion.skeleton
+    sk = reference.skeleton
+    frame_time = reference.frame_time
     up = plant.up
     local_k, keep, trans = fitted.local, fitted.kept, fitted.translations
     sub, parents_k = fitted.index, fitted.kept_parents
@@ -187,11 +189,11 @@ def hold_feet(fitted: Fitted, motion: Motion, info: SourceAnalysis, target: Skel
     lowest_k = sub[plant.lowest]
     strength = plant.strength
     # of the kept joints only, on the path (compiled or numpy) the whole skeleton would take
-    pos = fk_positions(parents_k, local_k, trans_k, size=motion.n_frames * sk.n_joints)
+    pos = fk_positions(parents_k, local_k, trans_k, size=reference.n_frames * sk.n_joints)
     # 1. move the whole body so the planted feet stand still (no distance changes)
-    shift = strength * root_shift(pos, plant.mask, lowest_k, up, blend / motion.frame_time)
+    shift = strength * root_shift(pos, plant.mask, lowest_k, up, blend / frame_time)
     if root_smooth > 0:
-        shift = gaussian_smooth(shift, root_smooth / motion.frame_time)
+        shift = gaussian_smooth(shift, root_smooth / frame_time)
     body = body_joint(info)
     p = parents_k[sub[body]]
     delta = shift if p < 0 else np.einsum("fba,fb->fa", world_rotation(parents_k, local_k, p), shift)
@@ -199,8 +201,8 @@ def hold_feet(fitted: Fitted, motion: Motion, info: SourceAnalysis, target: Skel
     trans_k[:, sub[body]] += delta
     pos += shift[:, None, :]
     # 2. what is left (double support, legs that disagree): two-bone IK on each leg
-    corr = strength * lock_corrections(pos, plant.mask, lowest_k, up, blend / motion.frame_time)
-    lengths = bone_lengths(info, target.offsets)[keep]
+    corr = strength * lock_corrections(pos, plant.mask, lowest_k, up, blend / frame_time)
+    lengths = bone_lengths(info, sk.offsets)[keep]
     legs_k = [[int(sub[j]) for j in chain] for chain in info.parts.leg_chains]
     fitted.local = lock_feet(parents_k, local_k, trans_k, legs_k, lengths, corr, ratio * plant.floor, up, foot_k,
                              lift=strength, positions=pos)

@@ -57,16 +57,18 @@ class Fitted:
     moving_links: list[int]
 
 
-def fit_target(motion: Motion, info: SourceAnalysis, target: Skeleton, solved: np.ndarray, *, mode: str,
-               keep_legs: bool, n_jobs: int = 1) -> Fitted:
+def fit_target(reference: Motion, info: SourceAnalysis, solved: np.ndarray, *, mode: str, keep_legs: bool,
+               n_jobs: int = 1) -> Fitted:
     """Fit the target skeleton's rotations to the solved positions.
 
     Parameters
     ----------
-    motion : Motion
-        The source clip: its rotations fix each joint's twist, its angles pick the Euler branch.
+    reference : Motion
+        Rotation copy on the target skeleton (:func:`~mocap_retarget.method.reference.copy_motion`):
+        its rotations fix each joint's twist, its angles pick the Euler branch, its skeleton is
+        the target.
     info : SourceAnalysis
-    target : Skeleton
+        The target skeleton's bones, moving links and body parts.
     solved : ndarray, shape (F, J, 3)
         Positions to follow (:func:`~mocap_retarget.method.placement.place`).
     mode : {'rotations', 'positions'}
@@ -80,25 +82,25 @@ def fit_target(motion: Motion, info: SourceAnalysis, target: Skeleton, solved: n
     -------
     Fitted
     """
-    sk = motion.skeleton
-    F, J = motion.n_frames, sk.n_joints
-    trans = np.broadcast_to(target.offsets, (F, J, 3)).copy()
+    sk = reference.skeleton
+    F, J = reference.n_frames, sk.n_joints
+    trans = np.broadcast_to(sk.offsets, (F, J, 3)).copy()
     moving_links = [j for j in np.flatnonzero(info.moving) if sk.parents[j] >= 0]
-    moved = _moving_translations(motion, solved, trans, moving_links)
-    children = fit_children(sk.parents, target.offsets, moved, varying=info.moving)
+    moved = _moving_translations(reference, solved, trans, moving_links)
+    children = fit_children(sk.parents, sk.offsets, moved, varying=info.moving)
     keep = _kept_joints(sk, info, moving_links, keep_legs, mode)
     sub, parents_k = sub_tree(sk.parents, keep)
     others = [j for j in range(J) if sub[j] < 0]
-    out_sk = output_skeleton(motion, target, mode)
+    out_sk = output_skeleton(sk, mode)
     values = np.zeros((F, out_sk.n_channels))
     local_k = np.empty((F, keep.size, 3, 3))
 
     def fit_block(a, b):
-        r = motion.local_rotations(a, b)
-        fit_rotations(sk.parents, target.offsets, solved[a:b], r, translations=moved[a:b], out=r,
+        r = reference.local_rotations(a, b)
+        fit_rotations(sk.parents, sk.offsets, solved[a:b], r, translations=moved[a:b], out=r,
                       children=children, n_jobs=1)
         local_k[a:b] = r[:, keep]
-        put_angles(values, out_sk, motion, others, r[:, others], a, b)
+        put_angles(values, out_sk, reference, others, r[:, others], a, b)
 
     run_blocks(fit_block, frame_blocks(F, J, n_jobs=n_jobs), n_jobs)
     for j in np.flatnonzero(info.moving & (sk.parents < 0)):
@@ -109,14 +111,13 @@ def fit_target(motion: Motion, info: SourceAnalysis, target: Skeleton, solved: n
     return Fitted(out_sk, values, keep, sub, parents_k, local_k, trans, moving_links)
 
 
-def output_skeleton(motion: Motion, target: Skeleton, mode: str) -> Skeleton:
-    """The target skeleton with the output's channels: the source's layout in ``rotations``
-    mode; position channels (then the rotation ones) on every joint in ``positions`` mode."""
+def output_skeleton(target: Skeleton, mode: str) -> Skeleton:
+    """The target skeleton with the output's channels: its own layout in ``rotations`` mode;
+    position channels (then its rotation ones) on every joint in ``positions`` mode."""
     if mode != "positions":
         return target
-    src = motion.skeleton
-    return target.with_channels([POSITION_CHANNELS + tuple(c for c in src.channels[j] if c.endswith("rotation"))
-                                 for j in range(src.n_joints)])
+    return target.with_channels([POSITION_CHANNELS + tuple(c for c in target.channels[j] if c.endswith("rotation"))
+                                 for j in range(target.n_joints)])
 
 
 def body_joint(info: SourceAnalysis) -> int:
@@ -150,16 +151,16 @@ def _kept_joints(sk: Skeleton, info: SourceAnalysis, moving_links: list[int], le
     return np.array(sorted(keep), dtype=np.int64)
 
 
-def _moving_translations(motion: Motion, solved: np.ndarray, trans: np.ndarray, links: list[int]) -> np.ndarray:
+def _moving_translations(reference: Motion, solved: np.ndarray, trans: np.ndarray, links: list[int]) -> np.ndarray:
     """Local translations used while fitting: ``trans`` (target offsets), with the moving links
-    ``links`` (non-root joints) as solved, in their parent's frame of the source's rotations
+    ``links`` (non-root joints) as solved, in their parent's frame of the reference rotations
     (block by block)."""
-    sk = motion.skeleton
+    sk = reference.skeleton
     if not links:
         return trans
     out = trans.copy()
-    for a, b in frame_blocks(motion.n_frames, sk.n_joints):
+    for a, b in frame_blocks(reference.n_frames, sk.n_joints):
         for j in links:
             p = sk.parents[j]
-            out[a:b, j] = np.einsum("fba,fb->fa", motion.world_rotation(p, a, b), solved[a:b, j] - solved[a:b, p])
+            out[a:b, j] = np.einsum("fba,fb->fa", reference.world_rotation(p, a, b), solved[a:b, j] - solved[a:b, p])
     return out

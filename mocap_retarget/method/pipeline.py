@@ -5,7 +5,8 @@ stage                     module                          hands on
 ========================  ==============================  ===========================================
 1. analyse the source     :mod:`.analysis`                realised offsets, bones, body parts
 2. distance problem       :mod:`.problem`                 points, tau1/tau2, priorities (n, n)
-3. reference postures     :mod:`.reference`               source and rotation copy (F, J, 3)
+3. reference postures     :mod:`.reference`               rotation copy's clip on the target (F, C);
+                                                          FK of the source and the copy (F, J, 3)
 4. planted feet           :mod:`.feet` / :mod:`.contacts` planted mask and lowest joint (F, K)
 5. weighted solve         :mod:`.problem` / :mod:`.solver` solved points of the body (F, m, 3)
 6. placement              :mod:`.placement`               target joint positions (F, J, 3)
@@ -13,6 +14,11 @@ stage                     module                          hands on
 8. feet                   :mod:`.feet`                    legs turned, body shifted (F, 3)
 9. channel values         :mod:`.channels`                the output clip (F, C)
 ========================  ==============================  ===========================================
+
+Stages 7-9 read only the target side: rotation copy's clip on the target skeleton (its rotations
+fix each joint's twist and its angles the Euler branch) and the target's analysis, so a target
+with other joints than the source needs another stage 3 (a copy through a joint map), not other
+fit, feet or channel stages.
 
 ``method="copy"`` stops after rotation copy (:func:`~.reference.copy_motion`): the baseline.
 """
@@ -120,16 +126,18 @@ def retarget(motion: Motion, target: Skeleton, mode: str | None = None,
     # 1. analyse the source: real bones, moving links, body parts
     info = analysis or analyse(motion, up=opts.up)
     ratio = leg_ratio(motion, info, target)
+    # 3. rotation copy on the target: the baseline, and the fit's reference rotations
+    copy = copy_motion(motion, info, target, ratio)
     if opts.method == "copy":
         if progress:
             progress(F)
-        return RetargetResult(copy_motion(motion, info, target, ratio), np.zeros(F, dtype=np.int64), np.zeros(F),
-                              np.ones(F, dtype=bool), leg_ratio=ratio, analysis=info, target=target)
+        return RetargetResult(copy, np.zeros(F, dtype=np.int64), np.zeros(F), np.ones(F, dtype=bool),
+                              leg_ratio=ratio, analysis=info, target=target)
     jobs = int(opts.n_jobs) if opts.n_jobs is not None else _jit.default_jobs(F)
     # 2. the distance problem of the two skeletons
     problem = distance_problem(info, target)
     strength = lock_strength(info, target, F, foot_lock=opts.foot_lock, foot_strength=opts.foot_strength)
-    # 3-5. reference postures, planted feet, the weighted problem solved
+    # 3-5. reference postures (FK of source and copy), planted feet, the weighted problem solved
     solution, planted = _solve(motion, info, target, problem, ratio, strength, opts, jobs, clock, t0)
     if progress:
         progress(F)
@@ -138,16 +146,13 @@ def retarget(motion: Motion, target: Skeleton, mode: str | None = None,
                        smooth_frames=opts.smooth / motion.frame_time, n_jobs=jobs)
     with _timed(clock, "fit"):
         # 7. rotations fitted on the target skeleton
-        fitted = fit_target(motion, info, target, solved, mode=opts.mode, keep_legs=planted is not None,
-                            n_jobs=jobs)
+        fitted = fit_target(copy, info, solved, mode=opts.mode, keep_legs=planted is not None, n_jobs=jobs)
         # 8. feet: the body shifted and the legs turned so the planted feet stand still
         shift = None
         if planted is not None:
-            shift = hold_feet(fitted, motion, info, target, planted, ratio, blend=opts.foot_blend,
-                              root_smooth=opts.root_smooth)
+            shift = hold_feet(fitted, copy, info, planted, ratio, blend=opts.foot_blend, root_smooth=opts.root_smooth)
         # 9. channel values
-        out = channel_values(fitted, motion, solved, mode=opts.mode, body=body_joint(info), shift=shift,
-                             n_jobs=jobs)
+        out = channel_values(fitted, copy, solved, mode=opts.mode, body=body_joint(info), shift=shift, n_jobs=jobs)
     return RetargetResult(out, solution.iterations, solution.stress, solution.converged, clock, problem, ratio,
                           info, target)
 
