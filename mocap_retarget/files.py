@@ -6,11 +6,12 @@ never leaves a half-written file and never replaces a good one.
 
 from __future__ import annotations
 
+import contextlib
 import os
 import tempfile
 from pathlib import Path
 
-__all__ = ["atomic_write_bytes", "atomic_write_text", "umask_mode"]
+__all__ = ["atomic_path", "atomic_write_bytes", "atomic_write_text", "umask_mode"]
 
 
 def umask_mode() -> int:
@@ -26,24 +27,31 @@ def atomic_write_text(path: str | os.PathLike, text: str) -> None:
     atomic_write_bytes(path, [text.encode("utf-8")])
 
 
-def atomic_write_bytes(path: str | os.PathLike, chunks) -> None:
-    """Write the byte strings ``chunks`` one after another to ``path``, atomically.
+@contextlib.contextmanager
+def atomic_path(path: str | os.PathLike, suffix: str = ".part"):
+    """A temporary file name beside ``path``, renamed onto ``path`` when the block succeeds.
 
-    They go to a temporary file (``.NAME.*.part`` beside the target, with the permissions a
-    plain ``open`` would give) which is then renamed onto ``path``; it never stays behind on
-    failure.
+    The file (``.NAME.*<suffix>``, with the permissions a plain ``open`` would give) is removed
+    when the block fails, so ``path`` is either the complete new file or what it was before. For
+    writers that take a file name (matplotlib, ffmpeg: give the real suffix, they choose the
+    format by it).
     """
     path = Path(path)
     fd, tmp = tempfile.mkstemp(dir=path.parent if str(path.parent) else ".", prefix=f".{path.name}.",
-                               suffix=".part")
+                               suffix=suffix)
     try:
         os.fchmod(fd, umask_mode())
-        with os.fdopen(fd, "wb") as fh:
-            fh.writelines(chunks)
+        os.close(fd)
+        yield tmp
         os.replace(tmp, path)
     except BaseException:
-        try:
+        with contextlib.suppress(OSError):
             os.unlink(tmp)
-        except OSError:
-            pass
         raise
+
+
+def atomic_write_bytes(path: str | os.PathLike, chunks) -> None:
+    """Write the byte strings ``chunks`` one after another to ``path``, atomically
+    (:func:`atomic_path`: a ``.NAME.*.part`` file beside it, renamed into place)."""
+    with atomic_path(path) as tmp, open(tmp, "wb") as fh:
+        fh.writelines(chunks)

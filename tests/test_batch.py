@@ -367,7 +367,8 @@ def test_batch_takes_every_retarget_option(tmp_path):
     parser = cli.build_parser()
     sub = next(a for a in parser._actions if a.dest == "command").choices
     dests = {name: {a.dest for a in sub[name]._actions} for name in ("retarget", "batch")}
-    missing = dests["retarget"] - dests["batch"] - {"source", "output", "plot"}
+    # not conversion options: the file paths, the plot and the progress file of a single run
+    missing = dests["retarget"] - dests["batch"] - {"source", "output", "plot", "progress_file"}
     assert not missing, f"batch lacks the retarget options {sorted(missing)}"
     # one non-default option: the batch output equals the single-file output with the same option
     db, out = tmp_path / "db", tmp_path / "out"

@@ -8,7 +8,7 @@ import sys
 
 import numpy as np
 import pytest
-from conftest import shared
+from conftest import ROOT, shared
 
 from mocap_retarget.bvh import read_bvh
 
@@ -91,3 +91,23 @@ def test_errors_are_one_line(tmp_path, args, code, fragment):
 def test_help_lists_commands():
     r = run("--help")
     assert r.returncode == 0 and "retarget" in r.stdout and "info" in r.stdout
+
+
+def test_progress_file_lists_the_stages(tmp_path):
+    """``--progress-file``: one line per stage, in order, ending at ``done 1.00`` when the output is
+    written; a failing run stops at its stage (the output is not written)."""
+    walk = ROOT / "data" / "table1_walk.bvh"
+    out, prog = tmp_path / "o.bvh", tmp_path / "progress.txt"
+    r = run("retarget", walk, "-o", out, "--scale", "legs=1.3", "--quiet", "--progress-file", prog)
+    assert r.returncode == 0, r.stderr
+    lines = [ln.split() for ln in prog.read_text().splitlines()]
+    assert [name for name, _ in lines] == ["read", "solve", "fit", "write", "done"]
+    fractions = [float(f) for _, f in lines]
+    assert fractions == sorted(fractions) and fractions[0] == 0.0 and fractions[-1] == 1.0
+    assert out.is_file()
+    out.unlink()
+    r = run("retarget", walk, "-o", out, "--scale", "legs=-1", "--progress-file", prog)
+    assert r.returncode == 1 and "must be a positive number" in r.stderr
+    assert prog.read_text().split() == ["read", "0.00"] and not out.exists()
+    r = run("retarget", walk, "-o", out, "--progress-file", walk)
+    assert r.returncode == 1 and "would overwrite the input" in r.stderr

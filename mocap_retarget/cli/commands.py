@@ -1,4 +1,4 @@
-"""Command line: ``mocap-retarget retarget | info | plot | batch``.
+"""Command line: ``mocap-retarget retarget | info | plot | batch | preview | blender-addon``.
 
 Exit codes: 0 success, 1 bad input data (a bad BVH file, a target that cannot be built),
 2 bad usage (unknown option, missing argument). Errors are one line on stderr.
@@ -8,6 +8,7 @@ Modules are imported when a command needs them, so ``--help`` stays quick.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
 import sys
@@ -49,6 +50,9 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--report", metavar="R.json", help="write per-frame errors and a summary as JSON")
     r.add_argument("--plot", metavar="P.png", help="draw the per-frame error curves")
     r.add_argument("--quiet", action="store_true", help="no progress bar, no summary line")
+    r.add_argument("--progress-file", metavar="FILE",
+                   help="write a line 'STAGE FRACTION' to FILE as each stage starts (read 0, solve 0.1, fit 0.6, "
+                        "write 0.8, done 1), for programs that run the command (the Blender add-on)")
 
     i = sub.add_parser("info", help="print a BVH file's structure",
                        description="Joints, parents, offsets, channels, frames, frame time, body-part "
@@ -78,7 +82,35 @@ def build_parser() -> argparse.ArgumentParser:
     pl = sub.add_parser("plot", help="redraw the curves of a report", description="Draw a report's curves.")
     pl.add_argument("report", metavar="R.json")
     pl.add_argument("-o", "--output", required=True, metavar="P.png")
+
+    v = sub.add_parser("preview", help="animate a source and its retarget side by side (GIF or MP4)",
+                       description="Animate SRC.bvh (grey), rotation copy of it on OUT.bvh's skeleton (the "
+                                   "baseline) and OUT.bvh side by side, each on its own floor grid, the camera "
+                                   "following the body, planted feet and held contacts marked.")
+    v.add_argument("source", metavar="SRC.bvh")
+    v.add_argument("result", metavar="OUT.bvh")
+    v.add_argument("-o", "--output", required=True, metavar="PREVIEW.gif",
+                   help="an animated .gif, or an .mp4 when ffmpeg is on PATH")
+    v.add_argument("--start", type=int, default=0, metavar="FRAME", help="first clip frame shown (default 0)")
+    v.add_argument("--end", type=int, default=None, metavar="FRAME",
+                   help="clip frame the preview stops before (default: the clip's end)")
+    v.add_argument("--fps", type=float, default=None,
+                   help="preview frames per second, played in real time (default: the clip's; a GIF plays at "
+                        "most 50, so a faster clip is shown every 2nd, 3rd... frame)")
+    v.add_argument("--view", choices=PREVIEW_VIEWS, default="persp", help="camera (default persp)")
+    v.add_argument("--width", type=int, default=960, metavar="PIXELS", help="width of the animation (default 960)")
+    v.add_argument("--up", default=None, help="up axis (x, y, z, -y...); detected from the source when omitted")
+    v.add_argument("--quiet", action="store_true", help="no summary line")
+
+    ba = sub.add_parser("blender-addon", help="write the Blender add-on's installable zip",
+                        description="Write the zip of the Blender add-on (File > Import > BVH, retargeted), "
+                                    "to install in Blender 3.4+ with Edit > Preferences > Add-ons > Install.")
+    ba.add_argument("-o", "--output", required=True, metavar="ZIP")
     return p
+
+
+#: the preview's views (mocap_retarget.measures.preview.VIEWS; not imported here, so --help stays quick)
+PREVIEW_VIEWS = ("side", "front", "top", "persp")
 
 
 def _target_options(r: argparse.ArgumentParser) -> None:
@@ -150,22 +182,44 @@ def _check_output(path: str, inputs: list[str], what: str) -> Path:
     return out
 
 
+@contextlib.contextmanager
+def _progress_file(path: str | None):
+    """A ``stage(name, fraction)`` callback writing one flushed line per stage to ``path``
+    (None without a path)."""
+    if not path:
+        yield None
+        return
+    from ..errors import MocapError
+
+    try:
+        fh = open(path, "w", encoding="utf-8")
+    except OSError as exc:
+        raise MocapError(f"{path}: cannot write the progress file: {exc.strerror or exc}") from None
+
+    def stage(name: str, fraction: float) -> None:
+        fh.write(f"{name} {fraction:.2f}\n")
+        fh.flush()
+
+    with fh:
+        yield stage
+
+
 def cmd_retarget(args: argparse.Namespace) -> int:
     from .heap import heap_kept
     from .jobs import run_retarget
 
     inputs = [args.source] + ([args.target] if args.target else [])
     _check_output(args.output, inputs, "output")
-    for extra, what in ((args.report, "report"), (args.plot, "plot")):
+    for extra, what in ((args.report, "report"), (args.plot, "plot"), (args.progress_file, "progress file")):
         if extra:
             _check_output(extra, inputs + [args.output], what)
-    with heap_kept():  # freed arrays reused within the conversion (see .heap)
+    with heap_kept(), _progress_file(args.progress_file) as stage:  # (heap: see .heap)
         summary = run_retarget(
             args.source, args.output, scales=dict(args.scale), bone_scales=dict(args.scale_bone),
             target_path=args.target, mode=args.mode, method=args.method, solver=args.solver, tol=args.tol,
             max_iter=args.max_iter, start=args.start, n_jobs=args.jobs, up=args.up, report_path=args.report,
             plot_path=args.plot, quiet=args.quiet, command=["mocap-retarget"] + sys.argv[1:],
-            extra_options=_quality_options(args))
+            extra_options=_quality_options(args), stage=stage)
     if not args.quiet:
         s = summary["summary"]
         sys.stderr.write(
@@ -245,7 +299,31 @@ def cmd_batch(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
-COMMANDS = {"retarget": cmd_retarget, "info": cmd_info, "plot": cmd_plot, "batch": cmd_batch}
+def cmd_preview(args: argparse.Namespace) -> int:
+    from ..measures.preview import check_output_format, write_preview
+
+    check_output_format(args.output)  # a bad suffix, or MP4 without ffmpeg: before any work
+    _check_output(args.output, [args.source, args.result], "preview")
+    info = write_preview(args.source, args.result, args.output, start=args.start, end=args.end, fps=args.fps,
+                         view=args.view, width=args.width, up=args.up)
+    if not args.quiet:
+        sys.stderr.write(f"{args.output}: {info['frames']} frames (clip frames {info['first']}-{info['last']}) at "
+                         f"{info['fps']:.4g} fps, {info['panels']} panels, {info['width']}x{info['height']}\n")
+        if info["note"]:
+            sys.stderr.write(f"note: {info['note']}\n")
+    return EXIT_OK
+
+
+def cmd_blender_addon(args: argparse.Namespace) -> int:
+    from .addon_zip import build_addon_zip
+
+    build_addon_zip(_check_output(args.output, [], "add-on zip"))
+    sys.stderr.write(f"{args.output}: install it in Blender with Edit > Preferences > Add-ons > Install\n")
+    return EXIT_OK
+
+
+COMMANDS = {"retarget": cmd_retarget, "info": cmd_info, "plot": cmd_plot, "batch": cmd_batch,
+            "preview": cmd_preview, "blender-addon": cmd_blender_addon}
 
 
 def main(argv: list[str] | None = None) -> int:

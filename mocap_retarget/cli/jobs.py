@@ -10,7 +10,7 @@ from __future__ import annotations
 import sys
 import time
 from pathlib import Path
-from typing import Any
+from typing import Any, Callable
 
 import numpy as np
 
@@ -32,12 +32,19 @@ def run_retarget(source_path: str, output_path: str, *, scales: dict[str, str] |
                  tol: float = 1e-5, max_iter: int = 2000, start: str = "warm", n_jobs: int | None = None,
                  up: str | None = None, report_path: str | None = None, plot_path: str | None = None,
                  quiet: bool = True, command: list[str] | None = None, precision: int = 6,
-                 extra_options: dict[str, Any] | None = None) -> dict[str, Any]:
+                 extra_options: dict[str, Any] | None = None,
+                 stage: Callable[[str, float], None] | None = None) -> dict[str, Any]:
     """Retarget one file; returns the report (also written to ``report_path`` if given).
 
     ``extra_options`` are further :class:`~mocap_retarget.method.options.RetargetOptions` fields
-    (anchor, bone_weight, contact_weight, smooth, foot_lock, foot_strength...).
+    (anchor, bone_weight, contact_weight, smooth, foot_lock, foot_strength...). ``stage``, when
+    given, is called as each stage starts with its name and a rough fraction of the run done:
+    ``read`` 0, ``solve`` 0.1, ``fit`` 0.6, ``write`` 0.8, then ``done`` 1.
     """
+    def at(name: str, fraction: float) -> None:
+        if stage is not None:
+            stage(name, fraction)
+
     from ..bvh import format_bvh_bytes, parse_bvh, read_bvh
     from ..errors import SkeletonMismatchError, TargetError
     from ..files import atomic_write_bytes, atomic_write_text
@@ -48,6 +55,7 @@ def run_retarget(source_path: str, output_path: str, *, scales: dict[str, str] |
     from ..method.target import make_target
 
     t0 = time.perf_counter()
+    at("read", 0.0)
     motion = read_bvh(source_path)
     other = read_bvh(target_path) if target_path else None
     options = RetargetOptions(mode=mode, method=method, solver=solver, tol=tol, max_iter=max_iter,
@@ -60,12 +68,19 @@ def run_retarget(source_path: str, output_path: str, *, scales: dict[str, str] |
         raise type(exc)(f"{blamed}: {exc}") from None
     warnings = check_target(motion, target, info)
     bar = _progress_bar(motion.n_frames, quiet, Path(source_path).name)
+
+    def solved(frames: int) -> None:  # retarget calls it when the solve is done
+        if bar is not None:
+            bar.update(frames)
+        at("fit", 0.6)
+
+    at("solve", 0.1)
     try:
-        result = retarget(motion, target, mode=mode, options=options,
-                          progress=(bar.update if bar is not None else None), analysis=info)
+        result = retarget(motion, target, mode=mode, options=options, progress=solved, analysis=info)
     finally:
         if bar is not None:
             bar.close()
+    at("write", 0.8)
     data = format_bvh_bytes(result.motion, precision, n_jobs=n_jobs)
     written = parse_bvh(data, output_path, check_with_bvhio=False)  # exactly what the file holds
     metrics = evaluate(motion, written, result)
@@ -85,6 +100,7 @@ def run_retarget(source_path: str, output_path: str, *, scales: dict[str, str] |
         from ..measures.plot import plot_report
 
         plot_report(report, plot_path)
+    at("done", 1.0)
     return report
 
 
