@@ -114,8 +114,9 @@ def run_case(args: list[str], work: Path) -> dict:
     if r.returncode == 0:
         res["bvh"] = _digest(out.read_bytes())
         res["report"] = _report_digest(rep)
-    else:
-        res["stderr"] = r.stderr.decode(errors="replace").strip()
+    else:  # the error line, with the checkout's paths left out (recordings of two checkouts compare)
+        res["stderr"] = r.stderr.decode(errors="replace").strip().replace(str(ROOT), "<root>").replace(
+            str(SHARED), "<shared>").replace(str(work), "<work>")
     return res
 
 

@@ -1,21 +1,27 @@
-"""Quality of the distance method against rotation copy, on real clips (issue #3's table).
+"""Quality of the distance method against rotation copy, on real clips (issues #3 and #13).
 
-For every walking clip of ../shared/bvh (cmu_02_01_walk, cmu_12_01_walk, pymo_av_8walk_xyz) and
-every scenario of the paper's Table II, plus cmu_02_01_walk retargeted onto cmu_12_01_walk's
-skeleton, it retargets with the default options (rotations mode) and with ``--method copy``,
-measures both outputs as written (the BVH text is parsed back), and checks the bars:
+For every walking clip of ../shared/bvh (cmu_02_01_walk, cmu_12_01_walk, pymo_av_8walk_xyz,
+bvhtoolbox_walk01_exp3), of each ``--extra`` folder, and every scenario of the paper's Table II,
+plus cmu_02_01_walk retargeted onto cmu_12_01_walk's skeleton, it retargets with the default
+options (rotations mode) and with ``--method copy``, measures both outputs as written (the BVH
+text is parsed back), and checks the bars:
 
 1. bone error <= 1e-6
 2. median distance error <= 0.8 x rotation copy's
-3. foot skating <= 0.8 x rotation copy's
-4. jitter <= 1.1 x rotation copy's
-5. floor penetration no worse than rotation copy's
-6. on bandai_bow_old_001 (hands together on the belly), arms and spine scenarios:
+3. foot skating (planted feet, the lock's old measure) <= 0.8 x rotation copy's
+4. contact skating (toe contacts as papers measure them, see mocap_retarget.metrics.toe_contacts)
+   <= 0.5 x rotation copy's, and never above the source's own (scaled by the leg ratio)
+5. toe catch-up: on every step touching a source contact, the output toe is at most
+   CATCH_UP_MARGIN (0.05) leg lengths/s faster than the source's toe scaled by the leg ratio
+6. jitter <= 1.05 x rotation copy's
+7. floor penetration no worse than rotation copy's
+8. on bandai_bow_old_001 (hands together on the belly), arms and spine scenarios:
    contact error <= 0.5 x rotation copy's + 0.005
 
-Usage: ``python scripts/quality.py [--out out] [--jobs 2] [--quick]``. Prints the table, marks
-every missed bar with ``MISS``, writes ``quality.md`` and ``quality.csv`` into ``--out``, and
-exits with 1 if any bar is missed.
+Usage: ``python scripts/quality.py [--out out] [--jobs 2] [--quick] [--extra DIR ...]``. Prints
+the table, marks every missed bar with ``MISS``, writes ``quality.md`` and ``quality.csv`` into
+``--out``, and exits with 1 if any bar is missed. ``--extra DIR`` adds every ``*.bvh`` under DIR
+as a walk (held-out clips that are not part of the repository).
 """
 
 from __future__ import annotations
@@ -34,17 +40,18 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 SHARED = Path(os.environ.get("MOCAP_SHARED_BVH") or ROOT.parent / "shared" / "bvh")
 
-WALKS = ["cmu_02_01_walk.bvh", "cmu_12_01_walk.bvh", "pymo_av_8walk_xyz.bvh"]
+WALKS = ["cmu_02_01_walk.bvh", "cmu_12_01_walk.bvh", "pymo_av_8walk_xyz.bvh", "bvhtoolbox_walk01_exp3.bvh"]
 BOW = "bandai_bow_old_001.bvh"
 TABLE2 = ([("spine", f) for f in (-20, -10, 10, 20, 30, 40, 60)]
           + [("legs", f) for f in (-20, -15, -10, 10, 15, 20, 30)]
           + [("arms", f) for f in (-15, -10, -5, 5, 10, 15, 20)])
 TARGET_ROW = ("cmu_02_01_walk.bvh", "target", "cmu_12_01_walk.bvh")
-METRICS = ("bone", "distance", "skating", "jitter", "penetration", "contact")
+METRICS = ("bone", "distance", "skating", "contact_skating", "catch_up", "jitter", "penetration", "contact")
 
 
 def measure(clip: str, kind: str, value) -> dict:
-    """Metrics of the method and of rotation copy for one clip and scenario."""
+    """Metrics of the method and of rotation copy for one clip (a path, or a name in SHARED) and
+    scenario."""
     from mocap_retarget.bvh import format_bvh, parse_bvh, read_bvh
     from mocap_retarget.measures.report import evaluate
     from mocap_retarget.method.analysis import analyse
@@ -52,7 +59,8 @@ def measure(clip: str, kind: str, value) -> dict:
     from mocap_retarget.method.pipeline import retarget
     from mocap_retarget.method.target import make_target
 
-    motion = read_bvh(SHARED / clip)
+    path = Path(clip) if Path(clip).is_absolute() else SHARED / clip
+    motion = read_bvh(path)
     info = analyse(motion)
     if kind == "target":
         target = make_target(motion, target=read_bvh(SHARED / value), analysis=info)
@@ -60,7 +68,7 @@ def measure(clip: str, kind: str, value) -> dict:
     else:
         target = make_target(motion, {kind: 1 + value / 100}, analysis=info)
         label = f"{kind} {value:+d}%"
-    row = {"clip": Path(clip).stem, "scenario": label}
+    row = {"clip": path.stem, "scenario": label}
     for name, opts in (("method", RetargetOptions(n_jobs=1)), ("copy", RetargetOptions(method="copy"))):
         t0 = time.perf_counter()
         res = retarget(motion, target, options=opts, analysis=info)
@@ -70,14 +78,22 @@ def measure(clip: str, kind: str, value) -> dict:
         row[f"{name}_bone"] = float(m["bone_error"].max()) if motion.n_frames else 0.0
         row[f"{name}_distance"] = float(np.median(m["distance_error"]))
         row[f"{name}_skating"] = m["clip_foot_skating"]
+        row[f"{name}_contact_skating"] = m["clip_contact_skating"]
+        row[f"{name}_catch_up"] = m["worst_toe_catch_up"]
+        row[f"{name}_catch_up_frame"] = m["worst_toe_catch_up_frame"]
         row[f"{name}_jitter"] = m["clip_jitter"]
         row[f"{name}_penetration"] = m["clip_floor_penetration"]
         row[f"{name}_contact"] = m["clip_contact_error"]
+        # the source's own contact skating in its leg lengths/s: in the target's leg lengths, the
+        # source's toe speed scaled by the leg ratio
+        row["source_contact_skating"] = m["source_contact_skating"]
     return row
 
 
 def bars(row: dict, bow: bool) -> dict[str, bool]:
     """Which bars the row meets (only those that apply to it)."""
+    from mocap_retarget.measures.metrics import CATCH_UP_MARGIN
+
     eps = 1e-12
     ok = {"bone": row["method_bone"] <= 1e-6}
     if bow:
@@ -85,7 +101,10 @@ def bars(row: dict, bow: bool) -> dict[str, bool]:
         return ok
     ok["distance"] = row["method_distance"] <= 0.8 * row["copy_distance"] + eps
     ok["skating"] = row["method_skating"] <= 0.8 * row["copy_skating"] + eps
-    ok["jitter"] = row["method_jitter"] <= 1.1 * row["copy_jitter"] + eps
+    ok["contact_skating"] = (row["method_contact_skating"] <= 0.5 * row["copy_contact_skating"] + eps
+                             and row["method_contact_skating"] <= row["source_contact_skating"] + eps)
+    ok["catch_up"] = row["method_catch_up"] <= CATCH_UP_MARGIN
+    ok["jitter"] = row["method_jitter"] <= 1.05 * row["copy_jitter"] + eps
     ok["penetration"] = row["method_penetration"] <= row["copy_penetration"] + 1e-9
     return ok
 
@@ -99,13 +118,22 @@ def main(argv=None) -> int:
     ap.add_argument("--out", default=str(ROOT / "out"), help="folder for quality.md and quality.csv")
     ap.add_argument("--jobs", type=int, default=os.cpu_count() or 1)
     ap.add_argument("--quick", action="store_true", help="one scenario per group")
+    ap.add_argument("--extra", action="append", default=[], metavar="DIR",
+                    help="a folder of more walks (every *.bvh under it), measured like the shared ones")
     args = ap.parse_args(argv)
     missing = [c for c in WALKS + [BOW] if not (SHARED / c).is_file()]
     if missing:
         print(f"quality: shared BVH files missing in {SHARED}: {', '.join(missing)}", file=sys.stderr)
         return 2
+    extra = []
+    for folder in args.extra:
+        found = sorted(str(p.resolve()) for p in Path(folder).rglob("*.bvh"))
+        if not found:
+            print(f"quality: no *.bvh under --extra {folder}", file=sys.stderr)
+            return 2
+        extra += found
     table2 = TABLE2 if not args.quick else [("spine", 60), ("legs", 30), ("arms", -15)]
-    jobs = [(c, k, v) for c in WALKS for k, v in table2] + [TARGET_ROW]
+    jobs = [(c, k, v) for c in WALKS + extra for k, v in table2] + [TARGET_ROW]
     jobs += [(BOW, k, v) for k, v in table2 if k in ("arms", "spine")]
     t0 = time.perf_counter()
     with ProcessPoolExecutor(max_workers=max(1, args.jobs)) as ex:
@@ -113,7 +141,8 @@ def main(argv=None) -> int:
     wall = time.perf_counter() - t0
 
     header = ["clip", "scenario", "bone error", "distance (method / copy = ratio)",
-              "skating (method / copy = ratio)", "jitter (method / copy = ratio)",
+              "skating (method / copy = ratio)", "contact skating (method / copy = ratio; source)",
+              "catch-up, worst (method @ frame / copy)", "jitter (method / copy = ratio)",
               "penetration (method / copy)", "contact (method / copy)", "bars"]
     lines, csv_rows, n_miss, n_bars = [], [], 0, 0
     for row in rows:
@@ -127,8 +156,13 @@ def main(argv=None) -> int:
             text = f"{a:{fmt}} / {b:{fmt}}" + (f" = {ratio(a, b)}" if with_ratio else "")
             return text + (" MISS" if ok.get(metric) is False else "")
 
+        catch = (f"{row['method_catch_up']:.3f} @ {row['method_catch_up_frame']} / {row['copy_catch_up']:.3f}"
+                 + (" MISS" if ok.get("catch_up") is False else ""))
+        contact_sk = cell("contact_skating", ".4f")
+        contact_sk = contact_sk.replace(" MISS", "") + f"; {row['source_contact_skating']:.4f}" + (
+            " MISS" if ok.get("contact_skating") is False else "")
         cells = [row["clip"], row["scenario"], f"{row['method_bone']:.1e}" + (" MISS" if not ok["bone"] else ""),
-                 cell("distance", ".4f"), cell("skating", ".4f"), cell("jitter", ".2f"),
+                 cell("distance", ".4f"), cell("skating", ".4f"), contact_sk, catch, cell("jitter", ".2f"),
                  cell("penetration", ".4f", False), cell("contact", ".4f"),
                  "ok" if all(ok.values()) else "MISS: " + ", ".join(k for k, v in ok.items() if not v)]
         lines.append(cells)
@@ -136,17 +170,28 @@ def main(argv=None) -> int:
 
     md = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
     md += ["| " + " | ".join(c) + " |" for c in lines]
-    ratios = {m: [r[f"method_{m}"] / r[f"copy_{m}"] for r in rows if r[f"copy_{m}"] > 0 and
-                  (r["clip"] != Path(BOW).stem)] for m in ("distance", "skating", "jitter")}
+    walk_rows = [r for r in rows if r["clip"] != Path(BOW).stem]
+    ratios = {m: [r[f"method_{m}"] / r[f"copy_{m}"] for r in walk_rows if r[f"copy_{m}"] > 0]
+              for m in ("distance", "skating", "contact_skating", "jitter")}
+    to_source = [r["method_contact_skating"] / r["source_contact_skating"] for r in walk_rows
+                 if r["source_contact_skating"] > 0]
+    worst_catch = max(walk_rows, key=lambda r: r["method_catch_up"]) if walk_rows else None
     bow_contact = [(r["method_contact"], 0.5 * r["copy_contact"] + 0.005) for r in rows if r["clip"] == Path(BOW).stem]
     summary = [
         f"{len(rows)} rows, {n_bars} bars checked, {n_miss} missed; {wall:.1f} s wall with {args.jobs} processes.",
         "Worst ratios to rotation copy over the walk rows: " + ", ".join(
-            f"{m} {max(v):.2f}" for m, v in ratios.items() if v) + ".",
+            f"{m.replace('_', ' ')} {max(v):.2f}" for m, v in ratios.items() if v) + ".",
+        (f"Contact skating over the source's own (scaled): worst {max(to_source):.2f}." if to_source else ""),
+        (f"Worst toe catch-up: {worst_catch['method_catch_up']:.3f} leg/s over the source's (scaled) at frame "
+         f"{worst_catch['method_catch_up_frame']} of {worst_catch['clip']} {worst_catch['scenario']} (bar 0.05; "
+         f"rotation copy's worst {max(r['copy_catch_up'] for r in walk_rows):.3f})." if worst_catch else ""),
         f"Bow contact error: worst margin {min(b - a for a, b in bow_contact):+.4f} to its bar." if bow_contact else "",
         "Units: distance error is relative; skating in target leg lengths per second (planted source feet); "
-        "jitter in leg lengths per second squared; penetration in leg lengths below the clip's floor; contact "
-        "error in normalized distance.",
+        "contact skating in target leg lengths per second (toe contacts of the source: within 5% of a leg "
+        "of the toe's lowest height, slower than 0.5 leg/s, landing and take-off frames included), the "
+        "source's own in its leg lengths per second; catch-up in target leg lengths per second above the "
+        "source toe's speed times the leg ratio; jitter in leg lengths per second squared; penetration in "
+        "leg lengths below the clip's floor; contact error in normalized distance.",
     ]
     text = "\n".join(md) + "\n\n" + "\n".join(s for s in summary if s) + "\n"
     print(text)

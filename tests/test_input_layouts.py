@@ -156,7 +156,10 @@ def test_retarget_every_fixture(name, mode, tmp_path):
     """The API run of the command line on every fixture: finite output, FK of the written file
     has the right shape, and the report has no NaN."""
     motion = read_bvh(FIXTURES / name)
-    groups = {"legs": 1.3} if motion.skeleton.n_joints > 1 else {}
+    from mocap_retarget.method.analysis import analyse
+
+    legs = motion.skeleton.n_joints > 1 and analyse(motion).parts.groups["legs"]
+    groups = {"legs": 1.3} if legs else ({"all": 1.1} if motion.skeleton.n_joints > 1 else {})
     out = tmp_path / "out.bvh"
     report = run_retarget(str(FIXTURES / name), str(out), scales=groups, mode=mode, report_path=str(tmp_path / "r.json"))
     written = read_bvh(out)

@@ -1,4 +1,4 @@
-"""Issue #3: exact bones, planted feet, kept contacts, identity, better than rotation copy."""
+"""Issues #3, #13: exact bones, planted feet, kept contacts, identity, better than rotation copy."""
 
 from __future__ import annotations
 
@@ -50,11 +50,15 @@ def test_planted_foot_stays_planted():
     e_out, e_copy = evaluate(m, out, res), evaluate(m, cp, copy)
     # stated tolerance: planted feet move less than 0.01 leg lengths per second on average
     assert e_out["clip_foot_skating"] < 0.01
-    assert e_out["clip_foot_skating"] <= e_copy["clip_foot_skating"]
+    # toe contacts as papers measure them (landing and take-off frames included): at most half
+    # of rotation copy's skating, never above the source's own, and no catch-up after the lock
+    assert e_out["clip_contact_skating"] <= 0.5 * e_copy["clip_contact_skating"]
+    assert e_out["clip_contact_skating"] <= e_out["source_contact_skating"]
+    assert e_out["worst_toe_catch_up"] <= 0.05
     # and over a whole stance, a planted toe drifts less than 1% of the leg
     from mocap_retarget.core.body import foot_joints
     from mocap_retarget.method.contacts import planted
-    from mocap_retarget.method.feet import _runs
+    from mocap_retarget.method.contacts import runs as _runs
     info = res.analysis
     feet = foot_joints(m.skeleton, info.parts)
     mask, lowest = planted(m.positions(), feet, info.parts.up, 1.0, m.frame_time)
@@ -126,7 +130,10 @@ def test_better_than_rotation_copy_on_a_real_walk(scale):
     assert a["bone_error"].max() <= 1e-6
     assert np.median(a["distance_error"]) <= 0.8 * np.median(b["distance_error"])
     assert a["clip_foot_skating"] <= 0.8 * b["clip_foot_skating"]
-    assert a["clip_jitter"] <= 1.1 * b["clip_jitter"]
+    assert a["clip_contact_skating"] <= 0.5 * b["clip_contact_skating"]
+    assert a["clip_contact_skating"] <= a["source_contact_skating"]
+    assert a["worst_toe_catch_up"] <= 0.05
+    assert a["clip_jitter"] <= 1.05 * b["clip_jitter"]
     assert a["clip_floor_penetration"] <= b["clip_floor_penetration"] + 1e-9
 
 

@@ -98,6 +98,15 @@ def test_report_has_no_nan_and_every_key(walk):
         assert all(np.isfinite(rep["per_frame"][key]))
         assert set(rep["summary"][key]) == {"median", "mean", "max"}
     assert rep["summary"]["solve_seconds"] > 0
+    # the toe-contact measures beside the planted-feet one (issue #13)
+    for key in ("foot_skating", "contact_skating", "toe_catch_up"):
+        assert len(rep["per_frame"][key]) == walk.n_frames and all(np.isfinite(rep["per_frame"][key]))
+    summary = rep["summary"]
+    assert summary["contact_skating"]["clip"] >= 0 and summary["contact_skating"]["source"] > 0
+    assert 0 < summary["contact_fraction"] < 1
+    worst = summary["toe_catch_up"]["worst_frame"]
+    assert 0 <= worst < walk.n_frames
+    assert rep["per_frame"]["toe_catch_up"][worst] == summary["toe_catch_up"]["max"]
 
 
 def test_cap_is_flagged(walk):

@@ -12,7 +12,7 @@ from mocap_retarget.core.kinematics import euler_to_matrix
 from mocap_retarget.core.motion import Motion
 from mocap_retarget.method.analysis import analyse, leg_ratio
 from mocap_retarget.method.channels import channel_values
-from mocap_retarget.method.feet import hold_feet, lock_strength, planted_feet
+from mocap_retarget.method.feet import body_shift, hold_feet, lock_strength, planted_feet
 from mocap_retarget.method.fit import body_joint, fit_target
 from mocap_retarget.method.options import RetargetOptions
 from mocap_retarget.method.placement import place
@@ -98,12 +98,12 @@ def test_planted_feet_on_the_sample_walk(walk):
     # a uniform scale asks for no clean-up (bone ratios equal but for rounding)
     assert lock_strength(info, make_target(m, {"all": 1.2}, analysis=info), m.n_frames, foot_lock=True,
                          foot_strength=1.0) < 1e-20
-    plant = planted_feet(m, info, m.positions(), strength)
-    assert plant.mask.shape == (m.n_frames, 2)
-    assert 0.3 < plant.mask.mean() < 0.9  # a walk: each foot planted for part of the cycle
-    assert plant.mask.any(axis=1).mean() > 0.9  # nearly always one foot down
-    for k, foot in enumerate(plant.feet):
-        assert set(np.unique(plant.lowest[:, k])) <= set(foot)
+    plant = planted_feet(m, info, m.positions(), leg_ratio(m, info, target))
+    assert plant.contacts.shape == (m.n_frames, 2)
+    assert 0.3 < plant.contacts.mean() < 0.9  # a walk: each foot in contact for part of the cycle
+    assert plant.contacts.any(axis=1).mean() > 0.9  # nearly always one foot down
+    assert [foot[-1] for foot in plant.feet] == plant.toes
+    assert np.allclose(plant.guide, 1.3 * m.positions()[:, plant.toes])  # the source's toes, scaled
 
 
 # ------------------------------------------------------------------------------ 5. weighted problem, solve
@@ -114,7 +114,7 @@ def test_solve_input_weights_body_and_anchors():
     problem = distance_problem(info, target)
     post = reference_postures(bandai, info, target, leg_ratio(bandai, info, target))
     setup = solve_input(problem, post, None, anchor=0.2, bone_weight=5.0, contact_weight=5.0, start="warm",
-                        foot_weight=2.0, foot_blend_frames=3.0)
+                        foot_weight=2.0, foot_strength=1.0, foot_blend_frames=3.0)
     root_point = problem.points.joint_point[bandai.skeleton.index("joint_Root")]
     assert not setup.body[root_point] and setup.body.sum() == problem.n_points - 1  # the static root is out
     m = int(setup.body.sum())
@@ -131,7 +131,7 @@ def test_solve_on_the_own_skeleton_gives_the_source(walk):
     problem = distance_problem(info, target)
     post = reference_postures(m, info, target, 1.0)
     setup = solve_input(problem, post, None, anchor=0.2, bone_weight=5.0, contact_weight=5.0, start="warm",
-                        foot_weight=2.0, foot_blend_frames=3.0)
+                        foot_weight=2.0, foot_strength=1.0, foot_blend_frames=3.0)
     sol = solve(setup, tol=1e-8)
     assert sol.converged.all()
     assert np.abs(sol.points - setup.source).max() < 1e-6 * _height(m)
@@ -191,24 +191,20 @@ def test_hold_feet_stills_the_planted_feet(walk):
     ratio = leg_ratio(m, info, target)
     copy = _copy(m, info, target)
     post = reference_postures(m, info, target, ratio)
-    plant = planted_feet(m, info, post.source, 1.0)
+    plant = planted_feet(m, info, post.source, ratio)
     body = body_joint(info)
     before = channel_values(fit_target(copy, info, post.copy, mode="rotations", keep_legs=True), copy, post.copy,
                             mode="rotations", body=body).positions()
     fitted = fit_target(copy, info, post.copy, mode="rotations", keep_legs=True)
-    shift = hold_feet(fitted, copy, info, plant, ratio, blend=0.1, root_smooth=0.0)
+    shift = hold_feet(fitted, copy, info, plant, ratio, strength=1.0, blend=0.1, root_smooth=0.0)
     after = channel_values(fitted, copy, post.copy, mode="rotations", body=body, shift=shift).positions()
     up = info.parts.up
 
-    def slide(p):
-        both = plant.mask[:-1] & plant.mask[1:]
-        v = []
-        for k in range(2):
-            j = plant.lowest[:-1, k]
-            d = p[np.arange(1, m.n_frames), j] - p[np.arange(m.n_frames - 1), j]
-            d -= (d @ up)[:, None] * up
-            v.append(np.linalg.norm(d, axis=-1)[both[:, k]])
-        return np.concatenate(v).mean()
+    def slide(p):  # toe speed over steps held still by the source (its toe slower than 0.2 leg/s)
+        still = (plant.contacts[:-1] & plant.contacts[1:]) & (plant.hold > 0.999)
+        d = np.diff(p[:, plant.toes], axis=0)
+        d -= (d @ up)[..., None] * up
+        return np.linalg.norm(d, axis=-1)[still].mean()
 
     assert slide(after) < 0.2 * slide(before)  # longer legs slide under the copy; held, they stand
     lengths = np.linalg.norm(after - after[:, np.maximum(m.skeleton.parents, 0)], axis=-1)[:, 1:]
@@ -224,15 +220,19 @@ def test_pipeline_is_the_list_of_stages(walk):
     copy = copy_motion(m, info, target, ratio)
     problem = distance_problem(info, target)
     post = reference_postures(m, info, target, ratio)
-    plant = planted_feet(m, info, post.source, lock_strength(info, target, m.n_frames, foot_lock=True,
-                                                             foot_strength=1.0))
+    strength = lock_strength(info, target, m.n_frames, foot_lock=True, foot_strength=1.0)
+    plant = planted_feet(m, info, post.source, ratio)
+    post.copy[:, m.skeleton.subtree(body_joint(info))] += body_shift(
+        post.copy, plant, strength=strength, blend_frames=opts.foot_blend / m.frame_time,
+        smooth_frames=opts.root_smooth / m.frame_time)[:, None, :]
     setup = solve_input(problem, post, plant, anchor=opts.anchor, bone_weight=opts.bone_weight,
                         contact_weight=opts.contact_weight, start=opts.start, foot_weight=opts.foot_weight,
-                        foot_blend_frames=opts.foot_blend / m.frame_time)
+                        foot_strength=strength, foot_blend_frames=opts.foot_blend / m.frame_time)
     sol = solve(setup, tol=opts.tol, max_iter=opts.max_iter)
     solved = place(sol, problem.points, anchored=True, smooth_frames=opts.smooth / m.frame_time)
     fitted = fit_target(copy, info, solved, mode="rotations", keep_legs=True)
-    shift = hold_feet(fitted, copy, info, plant, ratio, blend=opts.foot_blend, root_smooth=opts.root_smooth)
+    shift = hold_feet(fitted, copy, info, plant, ratio, strength=strength, blend=opts.foot_blend,
+                      root_smooth=opts.root_smooth)
     out = channel_values(fitted, copy, solved, mode="rotations", body=body_joint(info), shift=shift)
     assert np.array_equal(out.values, res.motion.values)
     assert isinstance(out, Motion) and np.array_equal(sol.iterations, res.iterations)

@@ -200,13 +200,33 @@ def _path(sk: Skeleton, top: int, bottom: int) -> list[int]:
     return up[: up.index(top) + 1][::-1]
 
 
-def leg_length(sk: Skeleton, parts: BodyParts, offsets: np.ndarray | None = None) -> float:
-    """Mean length of the legs (hip to the chain's end), or of the whole skeleton if none."""
+def leg_length(sk: Skeleton, parts: BodyParts, offsets: np.ndarray | None = None,
+               bones: np.ndarray | None = None) -> float:
+    """Mean length of the legs (hip to the chain's end), or of all the skeleton's bones if none.
+
+    Parameters
+    ----------
+    sk : Skeleton
+    parts : BodyParts
+    offsets : ndarray, shape (J, 3), optional
+        Offsets to measure (default: the skeleton's).
+    bones : ndarray, shape (J,), bool, optional
+        Joints that end a real bone (default: every non-root joint). Links whose translation
+        moves are no bones: their length is not a proportion of the body (a target keeps them
+        as written while the source's realise another length), so they are not counted.
+    """
     off = sk.offsets if offsets is None else offsets
     lengths = sk.bone_lengths(off)
+    if bones is not None:
+        lengths = np.where(bones, lengths, 0.0)
     if parts.leg_chains:
         return float(np.mean([lengths[chain[1:]].sum() for chain in parts.leg_chains]))
     return float(lengths.sum())
+
+
+def toe_joints(feet: list[list[int]]) -> list[int]:
+    """Each foot's toe joint: the last joint of the foot chain (the ankle where there is none)."""
+    return [int(f[-1]) for f in feet]
 
 
 def foot_joints(skeleton: Skeleton, parts: BodyParts) -> list[list[int]]:

@@ -134,6 +134,131 @@ def foot_skating(positions: np.ndarray, planted_mask: np.ndarray, lowest: np.nda
     return per_frame, float((speeds * both).sum() / total) if total else 0.0
 
 
+# ------------------------------------------------------------------------------ toe contacts
+#: a source toe is in contact while it is within CONTACT_HEIGHT leg lengths of its lowest height
+#: in the clip and moves horizontally slower than CONTACT_SPEED leg lengths per second (the
+#: slower of its steps into and out of the frame, so landing and take-off frames count)
+CONTACT_HEIGHT = 0.05
+CONTACT_SPEED = 0.5
+#: during source contacts, the output toe may move at most this much faster (target leg lengths
+#: per second) than the source's toe scaled by the leg ratio
+CATCH_UP_MARGIN = 0.05
+
+
+def horizontal_speeds(positions: np.ndarray, joints: list[int], up: np.ndarray, frame_time: float) -> np.ndarray:
+    """Horizontal speed of each joint over each step (f, f+1), shape (F-1, K), units per second."""
+    p = positions[:, joints]
+    d = np.diff(p, axis=0)
+    d = d - (d @ up)[..., None] * up
+    return np.linalg.norm(d, axis=-1) / frame_time
+
+
+def toe_contacts(positions: np.ndarray, toes: list[int], up: np.ndarray, leg: float,
+                 frame_time: float) -> np.ndarray:
+    """Frames where each source toe is in contact with the ground (the measure's definition).
+
+    Parameters
+    ----------
+    positions : ndarray, shape (F, J, 3)
+        Source positions.
+    toes : list of int
+        Toe joint of each foot (:func:`toe_joints`), K of them.
+    up : ndarray, shape (3,)
+    leg : float
+        Source leg length.
+    frame_time : float
+
+    Returns
+    -------
+    ndarray, shape (F, K), bool
+        The toe is within CONTACT_HEIGHT x leg of its lowest height in the clip and the slower of
+        its horizontal steps into and out of the frame is below CONTACT_SPEED x leg per second.
+    """
+    F, K = positions.shape[0], len(toes)
+    if F == 0 or K == 0 or leg <= 0:
+        return np.zeros((F, K), dtype=bool)
+    h = positions[:, toes] @ up
+    low = h - h.min(axis=0) < CONTACT_HEIGHT * leg
+    if F == 1:
+        return low
+    v = horizontal_speeds(positions, toes, up, frame_time)
+    slow = np.full((F, K), np.inf)
+    slow[:-1] = v
+    slow[1:] = np.minimum(slow[1:], v)
+    return low & (slow < CONTACT_SPEED * leg)
+
+
+def contact_skating(positions: np.ndarray, contacts: np.ndarray, toes: list[int], up: np.ndarray, leg: float,
+                    frame_time: float) -> tuple[np.ndarray, float]:
+    """Horizontal toe speed over pairs of consecutive contact frames, in leg lengths per second.
+
+    Parameters
+    ----------
+    positions : ndarray, shape (F, J, 3)
+        Output positions (or the source's, for its own skating).
+    contacts : ndarray, shape (F, K), bool
+        The source's contacts (:func:`toe_contacts`).
+    toes : list of int
+    up : ndarray, shape (3,)
+    leg : float
+        Leg length of the skeleton of ``positions``.
+    frame_time : float
+
+    Returns
+    -------
+    per_frame : ndarray, shape (F,)
+        Mean over the feet in contact in frames f and f+1 of the toe's speed over that step
+        (0 where there is none).
+    mean : float
+        Mean over every (step, foot) in contact.
+    """
+    F, K = contacts.shape
+    per_frame = np.zeros(F)
+    if F < 2 or K == 0 or leg <= 0:
+        return per_frame, 0.0
+    both = contacts[:-1] & contacts[1:]
+    v = horizontal_speeds(positions, toes, up, frame_time) / leg
+    count = both.sum(axis=1)
+    total = (v * both).sum(axis=1)
+    per_frame[:-1] = np.divide(total, count, out=np.zeros(F - 1), where=count > 0)
+    n = int(both.sum())
+    return per_frame, float(total.sum() / n) if n else 0.0
+
+
+def toe_catch_up(out_positions: np.ndarray, src_positions: np.ndarray, contacts: np.ndarray, toes: list[int],
+                 up: np.ndarray, leg_out: float, leg_src: float, frame_time: float) -> tuple[np.ndarray, float, int]:
+    """How much faster the output toe moves than the source's (scaled), on steps touching a contact.
+
+    On every step (f, f+1) where the source toe is in contact in frame f or f+1, the output toe's
+    horizontal speed minus the source toe's speed times the leg ratio ``leg_out / leg_src``, in
+    output leg lengths per second. A foot that catches up after a lock moves faster than the
+    source's: the check is that this stays below CATCH_UP_MARGIN on every step.
+
+    Returns
+    -------
+    per_frame : ndarray, shape (F,)
+        Largest excess over the feet of step (f, f+1) (0 where no step touches a contact, and
+        never below 0).
+    worst : float
+        The largest excess (0 when none is positive).
+    worst_frame : int
+        Frame f of that step (-1 when there is no contact).
+    """
+    F, K = contacts.shape
+    per_frame = np.zeros(F)
+    if F < 2 or K == 0 or leg_out <= 0 or leg_src <= 0:
+        return per_frame, 0.0, -1
+    touch = contacts[:-1] | contacts[1:]
+    if not touch.any():
+        return per_frame, 0.0, -1
+    excess = (horizontal_speeds(out_positions, toes, up, frame_time) / leg_out
+              - horizontal_speeds(src_positions, toes, up, frame_time) / leg_src)
+    excess = np.where(touch, excess, -np.inf).max(axis=1)
+    f = int(np.argmax(excess))
+    per_frame[:-1] = np.maximum(excess, 0.0)
+    return per_frame, float(max(excess[f], 0.0)), f
+
+
 def jitter(positions: np.ndarray, leg: float, frame_time: float) -> tuple[np.ndarray, float]:
     """Mean norm of the second difference of joint positions, in leg lengths per second squared.
 

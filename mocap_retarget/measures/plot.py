@@ -17,6 +17,8 @@ CURVES = [
     ("stress", "weighted stress\n(units$^2$)", True),
     ("iterations", "solver iterations\n(per frame)", False),
     ("foot_skating", "foot skating\n(leg lengths / s)", False),
+    ("contact_skating", "contact skating\n(toe, leg lengths / s)", False),
+    ("toe_catch_up", "toe catch-up\n(leg lengths / s)", False),
     ("contact_error", "contact error\n(|D_out - D_src|)", False),
 ]
 

@@ -629,7 +629,7 @@ def build_preview(src: Motion, out: Motion, *, start: int = 0, end: int | None =
     sk = src.skeleton
     src_pos = src.positions()
     planted = planted_feet(src, info, src_pos, 1.0)
-    feet, plant = planted.feet, planted.mask
+    feet, plant = planted.feet, planted.contacts
     contacts, held = held_contacts(src_pos, sk.parents, info)
     pelvis = info.parts.pelvis if info.parts.pelvis is not None else 0
     front = facing(src_pos, feet, pelvis, upv)

@@ -11,7 +11,7 @@ from typing import Any
 import numpy as np
 
 from .. import __version__
-from ..core.body import foot_joints, leg_length
+from ..core.body import foot_joints, leg_length, toe_joints
 from ..core.motion import Motion
 from ..method import contacts
 from ..method.analysis import bone_lengths
@@ -19,10 +19,10 @@ from ..method.problem import distance_problem
 from . import metrics as mt
 from .metrics import bone_error, pair_metrics, summarize
 
-PER_FRAME_KEYS = ("stress", "bone_error", "distance_error", "iterations", "foot_skating",
-                  "contact_error", "jitter", "floor_penetration")
-#: clip-level values (means over planted feet / contacts / frames, max penetration)
-CLIP_KEYS = ("foot_skating", "contact_error", "jitter", "floor_penetration")
+PER_FRAME_KEYS = ("stress", "bone_error", "distance_error", "iterations", "foot_skating", "contact_skating",
+                  "toe_catch_up", "contact_error", "jitter", "floor_penetration")
+#: clip-level values (means over planted feet / toe contacts / contacts / frames, max penetration)
+CLIP_KEYS = ("foot_skating", "contact_skating", "contact_error", "jitter", "floor_penetration")
 
 
 def evaluate(source: Motion, output: Motion, result) -> dict[str, np.ndarray]:
@@ -66,16 +66,19 @@ def evaluate(source: Motion, output: Motion, result) -> dict[str, np.ndarray]:
 
 def motion_quality(source: Motion, src_pos: np.ndarray, out_pos: np.ndarray, result, problem,
                    pairs: dict | None = None) -> dict:
-    """Foot skating, jitter, floor penetration and contact error (see :mod:`.metrics`).
+    """Foot skating, contact skating, toe catch-up, jitter, floor penetration and contact error
+    (see :mod:`.metrics`).
 
-    Per-frame arrays under their names, clip values under ``clip_<name>``.
+    Per-frame arrays under their names, clip values under ``clip_<name>``; the source's own
+    contact skating (source leg lengths per second) under ``source_contact_skating``; the worst
+    catch-up and its frame under ``worst_toe_catch_up`` and ``worst_toe_catch_up_frame``.
     """
     info = result.analysis
     sk = source.skeleton
     up = info.parts.up
     feet = foot_joints(sk, info.parts)
-    leg_src = leg_length(sk, info.parts, info.offsets)
-    leg_tgt = leg_length(sk, info.parts, result.target.offsets)
+    leg_src = leg_length(sk, info.parts, info.offsets, info.bones)
+    leg_tgt = leg_length(sk, info.parts, result.target.offsets, info.bones)
     floor_src = contacts.floor_level(src_pos, feet, up)
     plant, lowest = contacts.planted(src_pos, feet, up, leg_src, source.frame_time, floor_src)
     out: dict = {}
@@ -92,6 +95,15 @@ def motion_quality(source: Motion, src_pos: np.ndarray, out_pos: np.ndarray, res
         out["contact_error"], out["clip_contact_error"], out["contacts"] = (
             pairs["contact_error"], pairs["clip_contact_error"], pairs["contacts"])
     out["planted_fraction"] = float(plant.mean()) if plant.size else 0.0
+    # toe contacts as papers measure them (from the source alone, not the lock's own mask)
+    toes = toe_joints(feet)
+    in_contact = mt.toe_contacts(src_pos, toes, up, leg_src, source.frame_time)
+    out["contact_skating"], out["clip_contact_skating"] = mt.contact_skating(
+        out_pos, in_contact, toes, up, leg_tgt, source.frame_time)
+    _, out["source_contact_skating"] = mt.contact_skating(src_pos, in_contact, toes, up, leg_src, source.frame_time)
+    out["toe_catch_up"], out["worst_toe_catch_up"], out["worst_toe_catch_up_frame"] = mt.toe_catch_up(
+        out_pos, src_pos, in_contact, toes, up, leg_tgt, leg_src, source.frame_time)
+    out["contact_fraction"] = float(in_contact.mean()) if in_contact.size else 0.0
     return out
 
 
@@ -137,6 +149,9 @@ def make_report(source: Motion, output: Motion, result, *, command: list[str] | 
         summary[k]["clip"] = float(m.get("clip_" + k, 0.0))
     summary["contacts"] = int(m.get("contacts", 0))
     summary["planted_fraction"] = float(m.get("planted_fraction", 0.0))
+    summary["contact_skating"]["source"] = float(m.get("source_contact_skating", 0.0))
+    summary["contact_fraction"] = float(m.get("contact_fraction", 0.0))
+    summary["toe_catch_up"]["worst_frame"] = int(m.get("worst_toe_catch_up_frame", -1))
     summary["frames"] = F
     summary["unconverged_frames"] = int((~m["converged"]).sum())
     summary["solve_seconds"] = solve_s

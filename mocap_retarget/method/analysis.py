@@ -72,6 +72,6 @@ def bone_lengths(info: SourceAnalysis, offsets: np.ndarray) -> np.ndarray:
 
 def leg_ratio(motion: Motion, info: SourceAnalysis, target: Skeleton) -> float:
     """Target leg length over the source's: the scale of the root trajectory (1 if no legs)."""
-    src = leg_length(motion.skeleton, info.parts, info.offsets)
-    tgt = leg_length(motion.skeleton, info.parts, target.offsets)
+    src = leg_length(motion.skeleton, info.parts, info.offsets, info.bones)
+    tgt = leg_length(motion.skeleton, info.parts, target.offsets, info.bones)
     return tgt / src if src > 0 else 1.0

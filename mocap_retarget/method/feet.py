@@ -1,26 +1,30 @@
-"""Stage 7, feet: hold the feet where the source's are planted, keep them above the floor.
+"""Stages 4 and 8, feet: toes that stay where they landed while the source's foot is in contact.
 
-The source's planted feet (:func:`planted_feet`, see :mod:`.contacts`) are anchored still in the
-solve (:func:`planted_anchors`), and after the fit :func:`hold_feet` moves the whole body so they
-stand still (rigidly: no distance changes), then corrects what is left on each leg. That last step
-is a post-process on local rotations (bone lengths stay exact): for each leg, a two-bone inverse
-kinematics (hip and knee rotations, the knee kept in its bend plane) moves the ankle by a
-correction, and the ankle keeps its world orientation, so the whole foot moves rigidly.
+The source's foot contacts (:func:`planted_feet`, detected by :mod:`.contacts` with hysteresis
+and minimum durations) shape the solve: the reference walks on feet that stand still
+(:func:`body_shift` of rotation copy's posture) and the feet in contact are anchored there
+(:func:`planted_anchors`); after the fit, :func:`hold_feet` does the same to the output.
 
-* While the source foot is planted (:func:`mocap_retarget.method.contacts.planted`), the joint that is
-  the source's lowest is held at one horizontal position: the mean of its positions over the
-  run of frames where it is the lowest.
-* Around each planted run the correction fades in and out over ``blend`` seconds (smoothstep).
-* In every frame the lowest foot joint is lifted to the floor if it is below it.
+A post-process on local rotations (bone lengths stay exact), in three parts:
+
+* a rigid horizontal shift of the whole body (:func:`root_shift`; no distance between joints
+  changes) so the toes in contact move as the lock asks, and an upward one where a foot would
+  go below the floor (:func:`floor_lift`);
+* for what is left (double support, legs that disagree), horizontal corrections of each foot
+  (:func:`hold_corrections`): over every step touching a contact of the source
+  (:mod:`.contacts`) the toe makes its own step, never longer than the source's
+  toe's scaled by the leg ratio, and none while the source's toe is still; after the contact the
+  correction blends out;
+* two-bone inverse kinematics on each leg (:func:`lock_feet`: hip and knee rotations, the knee
+  kept in its bend plane) moving the ankle by the correction while the ankle keeps its world
+  orientation, so the whole foot moves rigidly and its heel rolls about the held toe.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 
-from ..core.body import foot_joints, leg_length
+from ..core.body import foot_joints, leg_length, toe_joints
 from ..core.filters import gaussian_smooth
 from ..core.kinematics import (
     _matmul,
@@ -33,48 +37,22 @@ from ..core.motion import Motion
 from ..core.skeleton import Skeleton
 from . import contacts
 from .analysis import SourceAnalysis, bone_lengths
+from .contacts import FootContacts, runs
 from .fit import Fitted, body_joint
 
-__all__ = ["CLEANUP_CHANGE", "Planted", "lock_strength", "cleanup_strength", "planted_feet", "planted_anchors",
-           "hold_feet", "lock_corrections", "root_shift", "two_bone_ik", "lock_feet"]
+__all__ = ["CLEANUP_CHANGE", "lock_strength", "cleanup_strength", "planted_feet", "body_shift", "planted_anchors",
+           "hold_feet", "held_steps", "hold_corrections", "root_shift", "floor_lift", "two_bone_ik", "lock_feet",
+           "release_weights"]
 
 #: proportion change (max relative bone-length change) from which the feet are fully cleaned up
 CLEANUP_CHANGE = 0.01
-
-
-@dataclass
-class Planted:
-    """The source's planted feet, and how strongly the output holds them.
-
-    Attributes
-    ----------
-    feet : list of list of int
-        Per leg, the foot joints (ankle and below).
-    mask : ndarray, shape (F, K), bool
-        Frames where foot k is planted in the source.
-    lowest : ndarray, shape (F, K), int
-        Foot k's lowest joint in frame f.
-    floor : float
-        The source's floor height along ``up``.
-    up : ndarray, shape (3,)
-        The source's up axis.
-    strength : float
-        Fraction of the sliding removed (0 to 1).
-    """
-
-    feet: list[list[int]]
-    mask: np.ndarray
-    lowest: np.ndarray
-    floor: float
-    up: np.ndarray
-    strength: float
 
 
 def cleanup_strength(src_lengths: np.ndarray, tgt_lengths: np.ndarray) -> float:
     """How much foot clean-up a target asks for: 0 for the source's proportions, 1 from 1% change.
 
     Retargeting a clip to its own skeleton, or to a uniformly scaled copy of it, must give back
-    the clip (scaled), so the clean-up of planted feet (which also removes the source's own foot
+    the clip (scaled), so the clean-up of the feet (which also removes the source's own foot
     sliding) ramps in smoothly as the largest change of proportions (bone-length ratio relative
     to the median ratio) grows from 0 to CLEANUP_CHANGE.
 
@@ -105,70 +83,101 @@ def lock_strength(info: SourceAnalysis, target: Skeleton, n_frames: int, *, foot
     return foot_strength * cleanup_strength(bone_lengths(info, info.offsets), bone_lengths(info, target.offsets))
 
 
-def planted_feet(motion: Motion, info: SourceAnalysis, source_positions: np.ndarray, strength: float) -> Planted:
-    """The source's planted feet (:func:`~mocap_retarget.method.contacts.planted`).
+def planted_feet(motion: Motion, info: SourceAnalysis, source_positions: np.ndarray, ratio: float) -> FootContacts:
+    """The source's foot contacts as the lock uses them (:func:`~.contacts.foot_contacts`).
 
     Parameters
     ----------
     motion : Motion
     info : SourceAnalysis
     source_positions : ndarray, shape (F, J, 3)
-    strength : float
-        From :func:`lock_strength`.
+    ratio : float
+        Target / source leg length: how far the target's toes may move in a step.
 
     Returns
     -------
-    Planted
+    FootContacts
     """
     sk = motion.skeleton
     foot = foot_joints(sk, info.parts)
-    leg_src = leg_length(sk, info.parts, info.offsets)
+    leg_src = leg_length(sk, info.parts, info.offsets, info.bones)
     floor_src = contacts.floor_level(source_positions, foot, info.parts.up)
-    mask, lowest = contacts.planted(source_positions, foot, info.parts.up, leg_src, motion.frame_time, floor_src)
-    return Planted(foot, mask, lowest, floor_src, info.parts.up, strength)
+    return contacts.foot_contacts(source_positions, foot, toe_joints(foot), info.parts.up, leg_src,
+                                  motion.frame_time, floor_src, ratio)
 
 
-def planted_anchors(copy_positions: np.ndarray, plant: Planted, points, anchor: float, foot_weight: float,
-                    blend_frames: float) -> tuple[np.ndarray, np.ndarray]:
-    """Anchor postures and weights for the solve: rotation copy, with planted feet held still.
+def body_shift(positions: np.ndarray, plant: FootContacts, *, strength: float, blend_frames: float,
+               smooth_frames: float, toes: list[int] | None = None) -> np.ndarray:
+    """Horizontal shift of the whole body that keeps the toes in contact where the lock wants them.
 
-    While a source foot is planted, the points of that foot are anchored (weight ``foot_weight``,
-    faded in and out over ``blend_frames``) at the rotation copy's foot shifted to stand still.
+    :func:`root_shift` times ``strength``, low-passed over ``smooth_frames`` (Gaussian sigma).
+
+    Parameters
+    ----------
+    positions : ndarray, shape (F, J, 3)
+        Postures on the target skeleton (rotation copy before the solve, the fitted output after).
+    plant : FootContacts
+    toes : list of int, optional
+        The toe joints in ``positions`` (default: ``plant.toes``).
+
+    Returns
+    -------
+    ndarray, shape (F, 3)
+    """
+    toes = plant.toes if toes is None else toes
+    shift = strength * root_shift(positions, plant.contacts, toes, plant.up, blend_frames, plant.guide, plant.hold)
+    if smooth_frames > 0:
+        shift = gaussian_smooth(shift, smooth_frames)
+    return shift
+
+
+def planted_anchors(copy_positions: np.ndarray, plant: FootContacts, points, *, anchor: float, foot_weight: float,
+                    strength: float, blend_frames: float) -> tuple[np.ndarray, np.ndarray]:
+    """Anchor postures and weights for the solve: rotation copy, with the feet in contact held.
+
+    While a source foot is in contact, the points of that foot are anchored (weight
+    ``foot_weight``, released after) at the rotation copy's foot moved so that its toe stays
+    where it landed (:func:`hold_corrections`).
 
     Parameters
     ----------
     copy_positions : ndarray, shape (F, J, 3)
-        Rotation copy's postures.
-    plant : Planted
+        Rotation copy's postures (walking on held feet: :func:`body_shift`).
+    plant : FootContacts
     points : PointModel
         The distance problem's points.
     anchor : float
         Anchor weight of every other point.
+    strength : float
+        From :func:`lock_strength`.
+    blend_frames : float
+        Release after a contact, in frames.
 
     Returns
     -------
     anchors : ndarray, shape (F, n, 3)
     weights : ndarray, shape (F, n)
     """
-    corr, weight = lock_corrections(copy_positions, plant.mask, plant.lowest, plant.up, blend_frames,
-                                    with_weights=True)
+    corr, weight = hold_corrections(copy_positions, plant.contacts, plant.toes, plant.up, blend_frames, plant.guide,
+                                    plant.hold, with_weights=True)
     anchors = copy_positions.copy()
     mu = np.full((copy_positions.shape[0], points.n_points), anchor)
     for k, joints in enumerate(plant.feet):
-        anchors[:, joints] += plant.strength * corr[:, k, None, :]
+        anchors[:, joints] += strength * corr[:, k, None, :]
         pts = np.unique(points.joint_point[joints])
-        mu[:, pts] = np.maximum(mu[:, pts], plant.strength * foot_weight * weight[:, k, None])
+        mu[:, pts] = np.maximum(mu[:, pts], strength * foot_weight * weight[:, k, None])
     return np.ascontiguousarray(points.to_points(anchors)), mu
 
 
-def hold_feet(fitted: Fitted, reference: Motion, info: SourceAnalysis, plant: Planted, ratio: float, *,
-              blend: float, root_smooth: float) -> np.ndarray:
-    """Hold the feet where the source's are planted, and above the floor.
+def hold_feet(fitted: Fitted, reference: Motion, info: SourceAnalysis, plant: FootContacts, ratio: float, *,
+              strength: float, blend: float, root_smooth: float) -> np.ndarray:
+    """Keep the toes where the source's feet are in contact, and the feet above the floor.
 
-    Moves the whole body horizontally so the planted feet stand still (rigid, so no distance
-    changes), low-passed over ``root_smooth`` seconds, then turns each leg by two-bone IK for
-    what is left (double support) and to keep every foot above the floor (the source's scaled by
-    ``ratio``), fading in and out over ``blend`` seconds.
+    Moves the whole body (no distance changes) so the toes in contact move as the lock asks
+    (:func:`body_shift`, low-passed over ``root_smooth`` seconds) and up where a foot would go
+    below the floor (the source's scaled by ``ratio``; :func:`floor_lift`), then turns each leg
+    by two-bone IK for what is left (double support; :func:`hold_corrections`, released over
+    ``blend`` seconds after each contact).
 
     ``fitted.local`` (the kept joints: legs, feet and their ancestors) and the body's translation
     in ``fitted.translations`` are changed in place. ``reference`` is rotation copy on the target
@@ -186,14 +195,15 @@ def hold_feet(fitted: Fitted, reference: Motion, info: SourceAnalysis, plant: Pl
     sub, parents_k = fitted.index, fitted.kept_parents
     trans_k = np.ascontiguousarray(trans[:, keep])
     foot_k = [[int(sub[j]) for j in f] for f in plant.feet]
-    lowest_k = sub[plant.lowest]
-    strength = plant.strength
+    toes_k = [int(sub[j]) for j in plant.toes]
     # of the kept joints only, on the path (compiled or numpy) the whole skeleton would take
     pos = fk_positions(parents_k, local_k, trans_k, size=reference.n_frames * sk.n_joints)
-    # 1. move the whole body so the planted feet stand still (no distance changes)
-    shift = strength * root_shift(pos, plant.mask, lowest_k, up, blend / frame_time)
-    if root_smooth > 0:
-        shift = gaussian_smooth(shift, root_smooth / frame_time)
+    # 1. move the whole body (no distance changes) so the toes in contact stand still, and up
+    #    where a foot is below the floor
+    shift = body_shift(pos, plant, strength=strength, blend_frames=blend / frame_time,
+                       smooth_frames=root_smooth / frame_time, toes=toes_k)
+    shift += strength * floor_lift(pos + shift[:, None, :], foot_k, up, ratio * plant.floor,
+                                   root_smooth / frame_time)[:, None] * up
     body = body_joint(info)
     p = parents_k[sub[body]]
     delta = shift if p < 0 else np.einsum("fba,fb->fa", world_rotation(parents_k, local_k, p), shift)
@@ -201,123 +211,196 @@ def hold_feet(fitted: Fitted, reference: Motion, info: SourceAnalysis, plant: Pl
     trans_k[:, sub[body]] += delta
     pos += shift[:, None, :]
     # 2. what is left (double support, legs that disagree): two-bone IK on each leg
-    corr = strength * lock_corrections(pos, plant.mask, lowest_k, up, blend / frame_time)
+    corr = hold_corrections(pos, plant.contacts, toes_k, up, blend / frame_time, plant.guide, plant.hold)
     lengths = bone_lengths(info, sk.offsets)[keep]
     legs_k = [[int(sub[j]) for j in chain] for chain in info.parts.leg_chains]
-    fitted.local = lock_feet(parents_k, local_k, trans_k, legs_k, lengths, corr, ratio * plant.floor, up, foot_k,
-                             lift=strength, positions=pos)
+    fitted.local = lock_feet(parents_k, local_k, trans_k, legs_k, lengths, strength * corr, ratio * plant.floor, up,
+                             foot_k, lift=strength, positions=pos)
     return shift
 
 
-def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
-    """Half-open runs [a, b) of True values in a 1-D boolean array."""
-    if mask.size == 0:
-        return []
-    m = np.concatenate(([False], mask, [False])).astype(np.int8)
-    d = np.diff(m)
-    return list(zip(np.flatnonzero(d == 1), np.flatnonzero(d == -1)))
+def _smoothstep(u: np.ndarray) -> np.ndarray:
+    return u * u * (3.0 - 2.0 * u)
 
 
-def lock_corrections(positions: np.ndarray, planted: np.ndarray, lowest: np.ndarray, up: np.ndarray,
-                     blend_frames: float, with_weights: bool = False):
-    """Horizontal corrections of each foot that hold planted joints in place.
+def release_weights(n: int) -> np.ndarray:
+    """Weights (n,) of the n frames after a contact: from near 1 down to near 0 (smoothstep)."""
+    return _smoothstep(1.0 - np.arange(1, n + 1) / (n + 1.0))
+
+
+def _flat(v: np.ndarray, up: np.ndarray) -> np.ndarray:
+    """The horizontal part of vectors (..., 3)."""
+    return v - (v @ up)[..., None] * up
+
+
+def held_steps(toes: np.ndarray, guide: np.ndarray, hold: np.ndarray, up: np.ndarray) -> np.ndarray:
+    """Horizontal steps (F-1, K, 3) of the toes the lock asks for.
+
+    Each toe makes its own step (``toes``, the output's toe positions (F, K, 3)), shortened to
+    at most the guide's (the source's toe scaled by the leg ratio, (F, K, 3)), times 1 - hold
+    ((F-1, K): 0 where the toe is held still).
+    """
+    d = _flat(np.diff(toes, axis=0), up)
+    n = np.linalg.norm(d, axis=-1)
+    g = np.linalg.norm(_flat(np.diff(guide, axis=0), up), axis=-1)
+    scale = np.divide(g, n, out=np.ones_like(n), where=n > g)
+    return d * (scale * (1.0 - hold))[..., None]
+
+
+def hold_corrections(positions: np.ndarray, contacts: np.ndarray, toes: list[int], up: np.ndarray,
+                     release_frames: float, guide: np.ndarray, hold: np.ndarray, with_weights: bool = False):
+    """Horizontal corrections of each foot that keep its toe where it landed, then let it go.
+
+    Over every step that touches a contact [a, b) of foot k (steps a-1 -> a to b-1 -> b) the
+    toe joint moves by ``steps`` (:func:`held_steps`): not at all while the source's toe is
+    still, as the source's toe scaled by the leg ratio while it lands and takes off, so the
+    output's toe is never faster there than the source's (scaled). The walk starts from where
+    the output's toe is in frame a-1 (with the correction carried in). Moving the whole foot by
+    the correction keeps its orientation: the heel rolls about the toe as the source's does.
+    After frame b the correction blends out over ``release_frames`` frames (smoothstep); a
+    contact that starts before it has gone carries the rest.
 
     Parameters
     ----------
     positions : ndarray, shape (F, J, 3)
         Output positions before the lock.
-    planted, lowest : ndarray, shape (F, K)
-        The source's planted frames and lowest foot joint (see :func:`metrics.planted`).
+    contacts : ndarray, shape (F, K), bool
+        The source's contacts (:func:`mocap_retarget.contacts.detect_contacts`).
+    toes : list of int
+        The toe joint of each foot (indices into ``positions``).
     up : ndarray, shape (3,)
-    blend_frames : float
-        Fade-in/out length around planted runs, in frames.
-
+    release_frames : float
+        Length of the release after each contact, in frames.
+    guide : ndarray, shape (F, K, 3)
+        The source's toe positions times the leg ratio (:class:`~.contacts.FootContacts`).
+    hold : ndarray, shape (F - 1, K)
+        How firmly each step of each toe is held (1: still; :func:`~.contacts.hold_strength`).
     with_weights : bool
-        Also return the fade weights.
+        Also return the weights.
 
     Returns
     -------
     ndarray, shape (F, K, 3)
         Horizontal correction to add to every joint of foot k in frame f.
     weights : ndarray, shape (F, K)
-        1 in planted frames, fading to 0 around them (only with ``with_weights``).
+        1 where the lock leads the toe, the release weight after (only with ``with_weights``).
     """
-    F, K = planted.shape
+    F, K = contacts.shape
     corr = np.zeros((F, K, 3))
     weight = np.zeros((F, K))
+    steps = held_steps(positions[:, toes], guide, hold, up)
+    n = int(np.ceil(release_frames))
+    w_rel = release_weights(n)
     for k in range(K):
-        for a, b in _runs(planted[:, k]):
-            # sub-runs where one joint is the lowest: hold that joint still
-            seg = lowest[a:b, k]
-            starts = np.concatenate(([0], np.flatnonzero(np.diff(seg)) + 1, [b - a]))
-            for s, e in zip(starts[:-1], starts[1:]):
-                j = seg[s]
-                p = positions[a + s:a + e, j]
-                if s == 0:
-                    target = p.mean(axis=0)
-                else:  # the lowest joint changed (heel off): continue from the last correction
-                    target = p[0] + corr[a + s - 1, k]
-                c = target - p
-                corr[a + s:a + e, k] = c - (c @ up)[:, None] * up
-            weight[a:b, k] = 1.0
-            n = int(np.ceil(blend_frames))
-            for i in range(1, n + 1):  # fade the run's end corrections out, both sides
-                u = 1.0 - i / (n + 1)
-                w = u * u * (3.0 - 2.0 * u)
-                if a - i >= 0 and weight[a - i, k] < w:
-                    weight[a - i, k] = w
-                    corr[a - i, k] = corr[a, k]
-                if b - 1 + i < F and weight[b - 1 + i, k] < w:
-                    weight[b - 1 + i, k] = w
-                    corr[b - 1 + i, k] = corr[b - 1, k]
+        u = _flat(positions[:, toes[k]], up)
+        for a, b in runs(contacts[:, k]):
+            e, x = max(a - 1, 0), min(b, F - 1)
+            path = np.empty((x - e + 1, 3))
+            path[0] = u[e] + corr[e, k]
+            np.cumsum(steps[e:x, k], axis=0, out=path[1:])
+            path[1:] += path[0]
+            corr[e:x + 1, k] = path - u[e:x + 1]
+            weight[e:x + 1, k] = np.maximum(weight[e:x + 1, k], (np.arange(e, x + 1) >= a) * 1.0)
+            m = min(n, F - 1 - x)
+            if m > 0:
+                corr[x + 1:x + 1 + m, k] = corr[x, k] * w_rel[:m, None]
+                weight[x + 1:x + 1 + m, k] = w_rel[:m]
     if with_weights:
-        return corr * weight[..., None], weight
-    return corr * weight[..., None]
+        return corr, weight
+    return corr
 
 
-def root_shift(positions: np.ndarray, planted: np.ndarray, lowest: np.ndarray, up: np.ndarray,
-               blend_frames: float) -> np.ndarray:
-    """Horizontal shift of the whole body that holds the planted feet still.
+def root_shift(positions: np.ndarray, contacts: np.ndarray, toes: list[int], up: np.ndarray,
+               blend_frames: float, guide: np.ndarray | None = None, hold: np.ndarray | None = None) -> np.ndarray:
+    """Horizontal shift of the whole body that holds the toes in contact still.
 
-    The body moves rigidly, so no distance between joints changes. While feet are planted, the
-    shift cancels the mean horizontal velocity of their lowest joints (double support: the
-    mean of both); elsewhere it keeps its value. Planted weights fade over ``blend_frames``.
+    The body moves rigidly, so no distance between joints changes. While feet are in contact,
+    the shift cancels the mean horizontal velocity of their toes (double support: the mean of
+    both); elsewhere it keeps its value. Contact weights fade over ``blend_frames``.
 
     Parameters
     ----------
     positions : ndarray, shape (F, J, 3)
-    planted, lowest : ndarray, shape (F, K)
+    contacts : ndarray, shape (F, K), bool
+    toes : list of int
+        The toe joint of each foot.
     up : ndarray, shape (3,)
     blend_frames : float
+    guide, hold : ndarray, optional
+        As in :func:`hold_corrections`: the steps the toes should make (:func:`held_steps`);
+        default: stand still.
 
     Returns
     -------
     ndarray, shape (F, 3)
         World-space shift to add to the body in each frame (0 in frame 0).
     """
-    F, K = planted.shape
+    F, K = contacts.shape
     shift = np.zeros((F, 3))
     if F < 2 or K == 0:
         return shift
-    f = np.arange(F - 1)
-    both = (planted[:-1] & planted[1:]).astype(np.float64)
+    both = (contacts[:-1] & contacts[1:]).astype(np.float64)
     if blend_frames >= 2:
         both = np.minimum(both, gaussian_smooth(both, blend_frames / 3.0) * 1.5)
-    vel = np.zeros((F - 1, K, 3))
-    for k in range(K):
-        j = lowest[:-1, k]
-        d = positions[f + 1, j] - positions[f, j]
-        vel[:, k] = d - (d @ up)[:, None] * up
+    vel = _flat(np.diff(positions[:, toes], axis=0), up)
+    if guide is not None:
+        vel -= held_steps(positions[:, toes], guide, hold, up)
     total = both.sum(axis=1)
     step = -(both[..., None] * vel).sum(axis=1) / np.maximum(total, 1.0)[:, None]
     shift[1:] = np.cumsum(step, axis=0)
     return shift
 
 
-def two_bone_ik(hip: np.ndarray, knee: np.ndarray, ankle: np.ndarray, target: np.ndarray):
+def floor_lift(positions: np.ndarray, feet: list[list[int]], up: np.ndarray, floor: float,
+               smooth_frames: float) -> np.ndarray:
+    """Upward shift (F,) of the whole body that keeps the feet above the floor.
+
+    The depth of the lowest foot joint below ``floor`` is spread to the frames around it (a
+    running maximum over two ``smooth_frames`` on each side) and low-passed (Gaussian of
+    ``smooth_frames``), so the body rises smoothly before a foot would go through the floor.
+    The body moves rigidly: no distance between joints changes (the legs' IK lifts what is left).
+
+    Parameters
+    ----------
+    positions : ndarray, shape (F, J, 3)
+    feet : list of list of int
+        Each foot's joints.
+    up : ndarray, shape (3,)
+    floor : float
+        Floor height along ``up``.
+    smooth_frames : float
+
+    Returns
+    -------
+    ndarray, shape (F,)
+    """
+    F = positions.shape[0]
+    if F == 0 or not feet:
+        return np.zeros(F)
+    low = np.min([(positions[:, f] @ up).min(axis=1) for f in feet], axis=0)
+    need = np.maximum(0.0, floor - low)
+    if smooth_frames <= 0 or not need.any():
+        return need
+    r = int(max(1, round(2 * smooth_frames)))
+    padded = np.concatenate([np.zeros(r), need, np.zeros(r)])
+    spread = np.lib.stride_tricks.sliding_window_view(padded, 2 * r + 1).max(axis=1)
+    return gaussian_smooth(spread, smooth_frames)
+
+
+def two_bone_ik(hip: np.ndarray, knee: np.ndarray, ankle: np.ndarray, target: np.ndarray,
+                hint: np.ndarray | None = None):
     """New knee positions putting the ankle at ``target``, the knee kept in its bend plane.
 
-    All arrays have shape (F, 3). Unreachable targets are clamped to the leg's reach.
+    All arrays have shape (F, 3). Unreachable targets are clamped to the leg's reach; a target
+    at the current ankle gives the current knee.
+
+    Parameters
+    ----------
+    hip, knee, ankle, target : ndarray, shape (F, 3)
+    hint : ndarray, shape (F, 3), optional
+        A direction the knee bends towards (the foot's forward direction). A nearly straight leg
+        has no bend plane to keep (its knee's small offset from the hip-ankle line turns from
+        frame to frame): bending it further goes towards ``hint``.
 
     Returns
     -------
@@ -327,18 +410,23 @@ def two_bone_ik(hip: np.ndarray, knee: np.ndarray, ankle: np.ndarray, target: np
     l2 = np.linalg.norm(ankle - knee, axis=-1)
     d = target - hip
     dist = np.linalg.norm(d, axis=-1)
-    lo = np.abs(l1 - l2) + 1e-9 * (l1 + l2)
-    hi = (l1 + l2) * (1.0 - 1e-9)
+    lo = np.maximum(np.abs(l1 - l2), 1e-12 * (l1 + l2))
+    hi = l1 + l2  # a reachable target (the current ankle) is kept: the leg does not move
     dist_c = np.clip(dist, lo, hi)
     u = np.where(dist[:, None] > 0, d / np.maximum(dist, 1e-300)[:, None], ankle - hip)
     u /= np.linalg.norm(u, axis=-1, keepdims=True)
+    a = (l1 ** 2 - l2 ** 2 + dist_c ** 2) / (2.0 * dist_c)
+    h = np.sqrt(np.maximum(l1 ** 2 - a ** 2, 0.0))
     pole = (knee - hip) - np.sum((knee - hip) * u, axis=-1, keepdims=True) * u
+    if hint is not None:  # the bend added beyond the current one goes towards the hint
+        side = hint - np.sum(hint * u, axis=-1, keepdims=True) * u
+        sn = np.linalg.norm(side, axis=-1, keepdims=True)
+        side = np.divide(side, sn, out=np.zeros_like(side), where=sn > 0)
+        pole = pole + np.maximum(h - np.linalg.norm(pole, axis=-1), 0.0)[:, None] * side
     pn = np.linalg.norm(pole, axis=-1, keepdims=True)
     # straight leg: bend towards the current knee direction of the ankle line, else any normal
     fallback = np.cross(u, np.where(np.abs(u[:, :1]) < 0.9, [[1.0, 0, 0]], [[0, 1.0, 0]]))
     pole = np.where(pn > 1e-9 * l1[:, None], pole / np.maximum(pn, 1e-300), fallback / np.linalg.norm(fallback, axis=-1, keepdims=True))
-    a = (l1 ** 2 - l2 ** 2 + dist_c ** 2) / (2.0 * dist_c)
-    h = np.sqrt(np.maximum(l1 ** 2 - a ** 2, 0.0))
     knee_new = hip + a[:, None] * u + h[:, None] * pole
     ankle_new = hip + dist_c[:, None] * u
     return knee_new, ankle_new
@@ -360,7 +448,7 @@ def lock_feet(parents: np.ndarray, local_r: np.ndarray, trans: np.ndarray, legs:
         Each leg's chain from the hip joint down.
     bone_lengths : ndarray, shape (J,)
     corrections : ndarray, shape (F, K, 3)
-        From :func:`lock_corrections`.
+        From :func:`hold_corrections`.
     floor : float
         Floor height along ``up``; foot joints are lifted to it.
     feet : list of list of int
@@ -413,7 +501,8 @@ def lock_feet(parents: np.ndarray, local_r: np.ndarray, trans: np.ndarray, legs:
         if not moving.any():
             continue
         hip_p, knee_p, ankle_p = pos[:, r1], pos[:, knee_j], pos[:, ankle_j]
-        knee_n, ankle_n = two_bone_ik(hip_p, knee_p, ankle_p, ankle_p + c)
+        hint = pos[:, feet[k][-1]] - ankle_p if feet[k][-1] != ankle_j else None  # the toes point forward
+        knee_n, ankle_n = two_bone_ik(hip_p, knee_p, ankle_p, ankle_p + c, hint)
         q1 = minimal_rotation(knee_p - hip_p, knee_n - hip_p)
         thigh_child = _matvec(q1, ankle_p - knee_p)
         q2 = minimal_rotation(thigh_child, ankle_n - knee_n)
@@ -428,7 +517,7 @@ def lock_feet(parents: np.ndarray, local_r: np.ndarray, trans: np.ndarray, legs:
         q21 = _matmul(q2, q1)
         wp2 = _matmul(q1, w_p2)
         out[:, r2] = _matmul(_matmul(wp2, q21, transpose_a=True), w_r2)
-        # the ankle keeps its world orientation: the foot moves rigidly
+        # the ankle keeps its world orientation: the foot moves rigidly (about the held toe)
         wpa = _matmul(q21, w_pa)
         out[:, ankle_j] = _matmul(wpa, w_a, transpose_a=True)
     return out

@@ -38,7 +38,7 @@ from ..core.skeleton import Skeleton
 from .analysis import SourceAnalysis, analyse, leg_ratio
 from .channels import channel_values
 from .distances import DistanceProblem
-from .feet import hold_feet, lock_strength, planted_feet
+from .feet import body_shift, hold_feet, lock_strength, planted_feet
 from .fit import body_joint, fit_target
 from .options import RetargetOptions
 from .placement import place
@@ -150,7 +150,8 @@ def retarget(motion: Motion, target: Skeleton, mode: str | None = None,
         # 8. feet: the body shifted and the legs turned so the planted feet stand still
         shift = None
         if planted is not None:
-            shift = hold_feet(fitted, copy, info, planted, ratio, blend=opts.foot_blend, root_smooth=opts.root_smooth)
+            shift = hold_feet(fitted, copy, info, planted, ratio, strength=strength, blend=opts.foot_blend,
+                              root_smooth=opts.root_smooth)
         # 9. channel values
         out = channel_values(fitted, copy, solved, mode=opts.mode, body=body_joint(info), shift=shift, n_jobs=jobs)
     return RetargetResult(out, solution.iterations, solution.stress, solution.converged, clock, problem, ratio,
@@ -160,16 +161,23 @@ def retarget(motion: Motion, target: Skeleton, mode: str | None = None,
 def _solve(motion, info, target, problem, ratio, strength, opts, jobs, clock, t0):
     """Stages 3-5: reference postures, planted feet, the weighted problem solved.
 
-    Returns the :class:`~.problem.Solution` and the :class:`~.feet.Planted` feet (None when the
-    feet are not held); the (F, J, 3) postures and the solve's input are freed on return.
+    Returns the :class:`~.problem.Solution` and the source's :class:`~.contacts.FootContacts`
+    (None when the feet are not held); the (F, J, 3) postures and the solve's input are freed on
+    return.
     """
     postures = reference_postures(motion, info, target, ratio, n_jobs=jobs)
     clock["fk"] = time.perf_counter() - t0
-    planted = planted_feet(motion, info, postures.source, strength) if strength > 0 else None
+    planted = None
+    if strength > 0:
+        planted = planted_feet(motion, info, postures.source, ratio)
+        # the reference (and so the solution) walks on feet that stand still
+        postures.copy[:, motion.skeleton.subtree(body_joint(info))] += body_shift(
+            postures.copy, planted, strength=strength, blend_frames=opts.foot_blend / motion.frame_time,
+            smooth_frames=opts.root_smooth / motion.frame_time)[:, None, :]
     with _timed(clock, "solve"):
         setup = solve_input(problem, postures, planted, anchor=opts.anchor, bone_weight=opts.bone_weight,
                             contact_weight=opts.contact_weight, start=opts.start, foot_weight=opts.foot_weight,
-                            foot_blend_frames=opts.foot_blend / motion.frame_time)
+                            foot_strength=strength, foot_blend_frames=opts.foot_blend / motion.frame_time)
         solution = solve(setup, method=opts.solver, tol=opts.tol, max_iter=opts.max_iter, n_jobs=jobs)
     return solution, planted
 

@@ -16,7 +16,8 @@ import numpy as np
 from ..core.skeleton import Skeleton
 from . import distances, solver
 from .analysis import SourceAnalysis, bone_lengths
-from .feet import Planted, planted_anchors
+from .contacts import FootContacts
+from .feet import planted_anchors
 from .reference import Postures
 
 __all__ = ["distance_problem", "SolveInput", "solve_input", "Solution", "solve"]
@@ -81,9 +82,9 @@ class SolveInput:
     reference: np.ndarray
 
 
-def solve_input(problem: distances.DistanceProblem, postures: Postures, planted: Planted | None, *,
+def solve_input(problem: distances.DistanceProblem, postures: Postures, planted: FootContacts | None, *,
                 anchor: float, bone_weight: float, contact_weight: float, start: str,
-                foot_weight: float, foot_blend_frames: float) -> SolveInput:
+                foot_weight: float, foot_strength: float, foot_blend_frames: float) -> SolveInput:
     """The weighted problem of every frame.
 
     Parameters
@@ -91,8 +92,8 @@ def solve_input(problem: distances.DistanceProblem, postures: Postures, planted:
     problem : DistanceProblem
     postures : Postures
         Source and rotation copy, (F, J, 3) each.
-    planted : Planted or None
-        The source's planted feet, anchored still in the solve (None: no foot lock).
+    planted : FootContacts or None
+        The source's foot contacts, anchored where the lock holds them (None: no foot lock).
     anchor : float
         Weight holding each point near rotation copy (0: the paper's problem, unanchored).
     bone_weight : float
@@ -102,9 +103,11 @@ def solve_input(problem: distances.DistanceProblem, postures: Postures, planted:
     start : {'warm', 'source'}
         Warm start from the previous frame, or each frame from the source (or anchor) posture.
     foot_weight : float
-        Anchor weight of planted feet (0: planted feet are not anchored).
+        Anchor weight of the feet in contact (0: they are not anchored).
+    foot_strength : float
+        How strongly the feet are held (:func:`~.feet.lock_strength`).
     foot_blend_frames : float
-        Fade of the planted feet's anchors, in frames.
+        Release of the feet's anchors after a contact, in frames.
 
     Returns
     -------
@@ -122,7 +125,8 @@ def solve_input(problem: distances.DistanceProblem, postures: Postures, planted:
     if anchor > 0:
         anchors, mu = copy_pts, anchor
         if planted is not None and foot_weight > 0:
-            anchors, mu = planted_anchors(postures.copy, planted, pm, anchor, foot_weight, foot_blend_frames)
+            anchors, mu = planted_anchors(postures.copy, planted, pm, anchor=anchor, foot_weight=foot_weight,
+                                          strength=foot_strength, blend_frames=foot_blend_frames)
         mode = "warm_start" if start == "warm" else "start"
     else:
         mode = "warm" if start == "warm" else "start"
