@@ -1,4 +1,4 @@
-"""Command line: ``mocap-retarget retarget | info | plot | batch | preview | blender-addon``.
+"""Command line: ``mocap-retarget retarget | info | map | plot | batch | preview | blender-addon``.
 
 Exit codes: 0 success, 1 bad input data (a bad BVH file, a target that cannot be built),
 2 bad usage (unknown option, missing argument). Errors are one line on stderr.
@@ -60,6 +60,17 @@ def build_parser() -> argparse.ArgumentParser:
     i.add_argument("file", metavar="FILE.bvh")
     i.add_argument("--json", action="store_true", help="print JSON")
     i.add_argument("--up", default=None, help="up axis (x, y, z, -y...); detected when omitted")
+
+    mp = sub.add_parser("map", help="print the joint map between two skeletons",
+                        description="Pair SRC.bvh's joints with RIG.bvh's (other names, joint counts, rest "
+                                    "pose), from the body's structure; print the map and what is left unmatched.")
+    mp.add_argument("source", metavar="SRC.bvh")
+    mp.add_argument("rig", metavar="RIG.bvh")
+    mp.add_argument("--json", action="store_true",
+                    help='print {"pairs": {source: rig}, "unmatched_source": [...], "unmatched_target": [...]}')
+    mp.add_argument("-o", "--output", metavar="MAP.json", help="write the map as JSON")
+    mp.add_argument("--map", dest="user_map", metavar="MAP.json",
+                    help="a map whose pairs override and extend the automatic ones")
 
     b = sub.add_parser("batch", help="retarget every BVH file of a folder tree",
                        description="Retarget every *.bvh file under IN_DIR (recursively, any suffix case) "
@@ -252,6 +263,22 @@ def cmd_info(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def cmd_map(args: argparse.Namespace) -> int:
+    from ..bvh import read_bvh
+    from ..files import atomic_write_text
+    from ..method.mapping import find_map
+
+    if args.output:
+        _check_output(args.output, [args.source, args.rig] + ([args.user_map] if args.user_map else []), "map")
+    joint_map = find_map(read_bvh(args.source), read_bvh(args.rig), args.user_map,
+                         source_label=args.source, rig_label=args.rig)
+    text = json.dumps(joint_map.to_json(), indent=1) + "\n"
+    if args.output:
+        atomic_write_text(args.output, text)
+    sys.stdout.write(text if args.json else joint_map.table() + "\n")
+    return EXIT_OK
+
+
 def cmd_plot(args: argparse.Namespace) -> int:
     from ..errors import MocapError
     from ..measures.plot import plot_report
@@ -322,7 +349,7 @@ def cmd_blender_addon(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
-COMMANDS = {"retarget": cmd_retarget, "info": cmd_info, "plot": cmd_plot, "batch": cmd_batch,
+COMMANDS = {"retarget": cmd_retarget, "info": cmd_info, "map": cmd_map, "plot": cmd_plot, "batch": cmd_batch,
             "preview": cmd_preview, "blender-addon": cmd_blender_addon}
 
 

@@ -1,0 +1,1046 @@
+"""Joint correspondence between two skeletons: which rig joint plays each source joint's part.
+
+:func:`find_map` pairs the joints of a source skeleton with those of another character's rig
+(other names, other joint counts, another rest pose) from the body's structure:
+
+1. each skeleton's body is found from its tree and a pose (:func:`find_body`): the pelvis (where
+   the spine and two legs branch), the chest (where two arms branch), the head, and in each limb
+   its root, middle and end joints (hip, knee, ankle / shoulder, elbow, wrist), the toes and the
+   fingers;
+2. left and right come from geometry: the feet point forward and the knees bend forward, so
+   with the body's up axis they tell which leg is on which side (names only where the geometry
+   says nothing, and to confirm);
+3. the parts are paired role by role; the joints between two roles (spine, neck, collar, twist
+   joints, phalanges) are paired along their chains, at the ends and proportionally in between
+   (by where each joint lies along the chain), so 3 spine joints pair with 1 and Neck + Neck1
+   with Neck;
+4. joints still unpaired under paired parents (eyes, twist leaves, end joints) are paired by
+   the direction of their bone in the body's frame.
+
+Names only break ties (``Left``/``Right``, ``L``/``R``, ``_l``, ``.L``, ``prefix:`` namespaces,
+finger names, ``_End`` tips, ``Twist``/``Roll`` joints): joint *roles* never come from names,
+since they lie (Xsens-style ``RightShoulder`` is the upper arm, CMU's is the clavicle).
+
+A user's map (:func:`load_map`, the JSON that ``mocap-retarget map --json`` prints) overrides
+and extends the automatic pairs.
+"""
+
+from __future__ import annotations
+
+import json
+import re
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from ..core.body import _main_chain
+from ..core.motion import Motion
+from ..core.skeleton import Skeleton
+from ..errors import MapError
+
+__all__ = ["JointMap", "Body", "Limb", "find_body", "find_map", "load_map", "name_side", "name_tokens"]
+
+#: poses sampled from a clip to find its body (sides, heights)
+N_POSES = 32
+#: a geometric left/right cue (forward foot reach + knee bend over a clip, in leg lengths) must
+#: exceed this; in a rest pose (feet only) REST_SIDE_CUE: real rest feet reach forward 0.15-0.27
+#: leg lengths on the shared files, a foot pointing down swung by 40 degrees at most 0.06
+SIDE_CUE = 0.02
+REST_SIDE_CUE = 0.1
+#: in an arm, bones at least this fraction of the longest are "long" (collar, upper arm, forearm)
+LONG_BONE = 0.5
+#: leftover children are paired when their bone directions (body frame) agree this well (cosine)
+LEFTOVER_COS = 0.7
+
+# ------------------------------------------------------------------------------ names
+_TOKEN = re.compile(r"[A-Z]+(?=[A-Z][a-z])|[A-Z]?[a-z]+|[A-Z]+|\d+")
+_SIDE_WORDS = {"l": "L", "left": "L", "lft": "L", "r": "R", "right": "R", "rt": "R", "rgt": "R"}
+_TIP_WORDS = {"end", "nub", "top", "tip", "site", "endsite"}
+_TWIST_WORDS = {"twist", "roll"}
+FINGERS = ("thumb", "index", "middle", "ring", "pinky")
+_FINGER_WORDS = {"thumb": "thumb", "pollex": "thumb", "index": "index", "pointer": "index",
+                 "middle": "middle", "mid": "middle", "ring": "ring", "pinky": "pinky",
+                 "pinkie": "pinky", "little": "pinky"}
+
+
+def name_tokens(name: str) -> list[str]:
+    """Lower-case words of a joint name without its namespace: ``mixamorig:LeftUpLeg`` ->
+    ``['left', 'up', 'leg']``, ``upperarm.L`` -> ``['upperarm', 'l']``, ``LHipJoint`` ->
+    ``['l', 'hip', 'joint']``."""
+    base = re.split(r"[:|]", name)[-1]
+    return [t.lower() for t in _TOKEN.findall(base)]
+
+
+def name_side(name: str) -> str | None:
+    """``'L'``, ``'R'`` or None: the side a joint name says (Left/Right, L/R, _l, .L, l/r prefixes)."""
+    sides = {_SIDE_WORDS[t] for t in name_tokens(name) if t in _SIDE_WORDS}
+    return sides.pop() if len(sides) == 1 else None
+
+
+def _is_tip(name: str) -> bool:
+    """A name that says the joint only marks an end (``HeadTop_End``, ``Toe0Nub``)."""
+    return any(t in _TIP_WORDS for t in name_tokens(name))
+
+
+def _is_twist(name: str) -> bool:
+    return any(t in _TWIST_WORDS for t in name_tokens(name))
+
+
+def _finger_name(names: list[str]) -> str | None:
+    """The finger a path's joint names say (thumb, index, middle, ring, pinky; 3ds Max
+    ``Finger0``..``Finger4``), or None."""
+    found = set()
+    for n in names:
+        tokens = name_tokens(n)
+        found.update(_FINGER_WORDS[t] for t in tokens if t in _FINGER_WORDS)
+        for a, b in zip(tokens, tokens[1:]):
+            if a == "finger" and b.isdigit() and int(b) < 5:
+                found.add(FINGERS[int(b)])
+    return found.pop() if len(found) == 1 else None
+
+
+def _bare(name: str) -> tuple[str, ...]:
+    """Name words without side words: what two names must share to 'agree'."""
+    return tuple(t for t in name_tokens(name) if t not in _SIDE_WORDS)
+
+
+# ------------------------------------------------------------------------------ skeleton view
+@dataclass
+class _View:
+    """A skeleton with what the body search reads: lengths, rest pose, sampled poses."""
+
+    sk: Skeleton
+    offsets: np.ndarray          # (J, 3) as the motion realises them
+    lengths: np.ndarray          # (J,) bone length ending at each joint; 0 for roots, moving links
+    rest: np.ndarray             # (J, 3) rest positions
+    rest_sites: dict             # joint -> (3,) End Site position at rest
+    poses: np.ndarray            # (P, J, 3) positions of sampled frames (the rest pose if none)
+    pose_sites: dict             # joint -> (P, 3) End Site positions in those poses
+    children: list = field(default_factory=list)
+    size: np.ndarray = None      # (J,) joints in each subtree
+    frame: np.ndarray = None     # (3, 3) rest body frame (forward, left, up), once the legs are found
+    moving_clip: bool = False    # the poses are frames of a clip (else the rest pose)
+
+    @classmethod
+    def of(cls, x: Motion | Skeleton) -> "_View":
+        motion = x if isinstance(x, Motion) else None
+        sk = x.skeleton if motion is not None else x
+        if motion is not None and motion.n_frames:
+            offsets, moving = motion.realised_offsets(), motion.moving_links()
+        else:
+            offsets, moving = sk.offsets.copy(), sk.parents < 0
+        lengths = np.where(moving, 0.0, sk.bone_lengths(offsets))
+        rest = sk.rest_positions(offsets)
+        rest_sites = {j: rest[j] + e for j, e in sk.end_sites.items()}
+        if motion is not None and motion.n_frames:
+            idx = np.unique(np.linspace(0, motion.n_frames - 1, min(N_POSES, motion.n_frames)).astype(int))
+            rot, poses = Motion(sk, motion.values[idx], motion.frame_time).world()
+            pose_sites = {j: poses[:, j] + rot[:, j] @ e for j, e in sk.end_sites.items()}
+        else:
+            poses, pose_sites = rest[None], {j: p[None] for j, p in rest_sites.items()}
+        children = [[] for _ in range(sk.n_joints)]
+        for j, p in enumerate(sk.parents):
+            if p >= 0:
+                children[p].append(j)
+        size = np.ones(sk.n_joints, dtype=np.int64)
+        for j in range(sk.n_joints - 1, 0, -1):
+            if sk.parents[j] >= 0:
+                size[sk.parents[j]] += size[j]
+        return cls(sk, offsets, lengths, rest, rest_sites, poses, pose_sites, children, size,
+                   moving_clip=motion is not None and motion.n_frames > 0)
+
+    @property
+    def scale(self) -> float:
+        return max(float(self.lengths.sum()), 1e-12)
+
+    def name(self, j: int) -> str:
+        return self.sk.names[j]
+
+    def chain(self, start: int) -> list[int]:
+        """From ``start``, the child reaching farthest at each step (:func:`skeleton._main_chain`)."""
+        return _main_chain(self.sk, start, self.lengths)
+
+    def n_bones(self, chain: list[int]) -> int:
+        return int(sum(self.lengths[j] > 1e-9 * self.scale for j in chain))
+
+    def tip(self, j: int, rest: bool = False) -> np.ndarray:
+        """Where joint ``j``'s own bone ends when it is a leaf: its End Site, else itself;
+        shape (3,) at rest, (P, 3) in the poses."""
+        if rest:
+            site = self.rest_sites.get(j)
+            return site if site is not None else self.rest[j]
+        site = self.pose_sites.get(j)
+        return site if site is not None else self.poses[:, j]
+
+    def link_direction(self, j: int) -> np.ndarray | None:
+        """Rest direction from joint ``j``'s parent to it if they are apart (an eye, a hand's end
+        joint), else :meth:`reach_direction`; shape (3,) or None."""
+        p = int(self.sk.parents[j])
+        d = self.rest[j] - self.rest[p] if p >= 0 else np.zeros(3)
+        n = np.linalg.norm(d)
+        return d / n if n > 1e-9 * self.scale else self.reach_direction(j)
+
+    def reach_direction(self, j: int) -> np.ndarray | None:
+        """Rest direction of joint ``j``'s bone: to its first descendant at a distance along its
+        main chain, else to its End Site; None if it has neither (shape (3,))."""
+        for k in self.chain(j)[1:]:
+            d = self.rest[k] - self.rest[j]
+            if np.linalg.norm(d) > 1e-9 * self.scale:
+                return d / np.linalg.norm(d)
+        k = self.chain(j)[-1]
+        d = self.tip(k, rest=True) - self.rest[j]
+        n = np.linalg.norm(d)
+        return d / n if n > 1e-9 * self.scale else None
+
+
+def _path_down(sk: Skeleton, top: int, bottom: int) -> list[int]:
+    """Joints from ``top`` down to its descendant ``bottom``, both included."""
+    up = sk.path_to_root(bottom)
+    return up[: up.index(top) + 1][::-1]
+
+
+def _unit(v: np.ndarray) -> np.ndarray:
+    n = np.linalg.norm(v, axis=-1, keepdims=True)
+    return v / np.where(n > 0, n, 1.0)
+
+
+# ------------------------------------------------------------------------------ body
+@dataclass
+class Limb:
+    """One arm or leg.
+
+    Attributes
+    ----------
+    side : {'L', 'R'}
+    root, mid, end : int
+        Hip, knee, ankle (leg) or shoulder, elbow, wrist (arm).
+    base : list of int
+        Joints between the trunk joint (pelvis, chest) and ``root``: CMU's ``LHipJoint``, collars.
+    upper, lower : list of int
+        Joints between ``root`` and ``mid``, and between ``mid`` and ``end`` (in-chain twists).
+    extremity : list of int
+        Leg: the joints after the ankle along the foot (toes, toe tip).
+    fingers : dict of str to list of int
+        Arm: each finger's joints from the wrist's child to its tip, by name (thumb, index,
+        middle, ring, pinky).
+    side_from : str
+        How the side was decided: ``geometry``, ``names`` or ``guess``.
+    """
+
+    side: str
+    root: int
+    mid: int
+    end: int
+    base: list[int]
+    upper: list[int]
+    lower: list[int]
+    extremity: list[int] = field(default_factory=list)
+    fingers: dict[str, list[int]] = field(default_factory=dict)
+    side_from: str = "geometry"
+
+
+@dataclass
+class Body:
+    """A skeleton's body found from its tree and a pose (:func:`find_body`).
+
+    Attributes
+    ----------
+    pelvis, chest, head : int or None
+    root_path : list of int
+        Joints from the root down to the pelvis, the pelvis excluded (a static ``joint_Root``).
+    spine : list of int
+        Joints between the pelvis and the chest.
+    neck : list of int
+        Joints between the chest and the head.
+    legs, arms : dict of str to Limb
+        By side, ``'L'`` and ``'R'``.
+    frame : ndarray, shape (3, 3)
+        Rest-pose body frame: columns forward, left, up (from the rest pose itself, so a rest
+        pose lying along x has its own frame).
+    missing : list of str
+        Parts not found (``'left leg'``, ``'chest'``...).
+    notes : list of str
+        How the sides were decided, and where names disagree.
+    """
+
+    pelvis: int | None = None
+    chest: int | None = None
+    head: int | None = None
+    root_path: list[int] = field(default_factory=list)
+    spine: list[int] = field(default_factory=list)
+    neck: list[int] = field(default_factory=list)
+    legs: dict[str, Limb] = field(default_factory=dict)
+    arms: dict[str, Limb] = field(default_factory=dict)
+    frame: np.ndarray = field(default_factory=lambda: np.eye(3))
+    missing: list[str] = field(default_factory=list)
+    notes: list[str] = field(default_factory=list)
+
+
+def _find_pelvis(v: _View) -> tuple[int, int, list[int]] | None:
+    """(pelvis, spine child, leg candidates): going down the largest subtree from the root, the
+    first joint with two or more other children whose chains hold two bones or more."""
+    j = 0
+    while v.children[j]:
+        kids = v.children[j]
+        big = max(kids, key=lambda c: v.size[c])
+        legs = [c for c in kids if c != big and v.n_bones(v.chain(c)) >= 2]
+        if len(legs) >= 2:
+            return j, big, legs
+        j = big
+    return None
+
+
+def _body_axis(v: _View, low: int, high: int) -> np.ndarray:
+    """Per pose, the unit direction from joint ``low`` to joint ``high``, shape (P, 3)."""
+    return _unit(v.poses[:, high] - v.poses[:, low])
+
+
+def _pick_legs(v: _View, pelvis: int, spine: int, legs: list[int]) -> list[int]:
+    """The two leg candidates whose subtrees reach lowest (along the pelvis-to-spine axis)."""
+    if len(legs) <= 2:
+        return legs
+    up = _unit(v.poses[:, v.sk.subtree(spine)].mean(axis=1) - v.poses[:, pelvis])
+    depth = {c: float(np.mean(np.min(np.einsum("pjk,pk->pj", v.poses[:, v.sk.subtree(c)], up), axis=1)))
+             for c in legs}
+    return sorted(sorted(legs, key=lambda c: depth[c])[:2])
+
+
+def _find_chest(v: _View, spine: int) -> int | None:
+    """Up the spine (largest subtree), the first joint with two children of three bones or more."""
+    j = spine
+    while True:
+        kids = v.children[j]
+        if not kids:
+            return None
+        if sum(v.n_bones(v.chain(c)) >= 3 for c in kids) >= 2:
+            return j
+        j = max(kids, key=lambda c: v.size[c])
+
+
+def _segments(v: _View, chain: list[int]) -> list[tuple[int, int, float]]:
+    """Bones of a limb chain as (start, end, length): zero-length links skipped, a joint named
+    as a twist merged into the bone it splits. ``chain[0]`` is the trunk joint; a segment starts
+    at the previous one's end (the first at ``chain[1]``)."""
+    segs, start, acc = [], chain[1], 0.0
+    for j in chain[1:]:
+        acc += float(v.lengths[j])
+        if acc > 1e-9 * v.scale and not (_is_twist(v.name(j)) and j != chain[-1]):
+            if start == j:  # the chain's first joint ends the link from the trunk
+                segs.append((chain[0], j, acc))
+            else:
+                segs.append((start, j, acc))
+            start, acc = j, 0.0
+    return segs
+
+
+def _leg_roles(v: _View, chain: list[int]) -> tuple[int, int, int] | None:
+    """Hip, knee, ankle: where the longest pair of consecutive bones (thigh, shin) starts, bends, ends."""
+    segs = [s for s in _segments(v, chain) if s[0] != chain[0]] or _segments(v, chain)
+    if len(segs) < 2:
+        return None
+    k = max(range(len(segs) - 1), key=lambda i: segs[i][2] + segs[i + 1][2])
+    return segs[k][0], segs[k][1], segs[k + 1][1]
+
+
+def _arm_roles(v: _View, chain: list[int]) -> tuple[int, int, int] | None:
+    """Shoulder, elbow, wrist: the chain is cut where it branches into fingers (a joint with two
+    children that have children of their own); there, the last two consecutive long bones
+    (>= LONG_BONE of the longest) are the upper arm and the forearm (the hand and finger bones
+    after them are short; collar bones before them)."""
+    cut = len(chain)
+    for i, j in enumerate(chain[1:], start=1):
+        if sum(bool(v.children[c]) for c in v.children[j]) >= 2:
+            cut = i + 1
+            break
+    segs = _segments(v, chain[:cut])
+    if len(segs) < 2:
+        return None
+    top = max(s[2] for s in segs)
+    pairs = [i for i in range(len(segs) - 1) if min(segs[i][2], segs[i + 1][2]) >= LONG_BONE * top]
+    k = pairs[-1] if pairs else max(range(len(segs) - 1), key=lambda i: segs[i][2] + segs[i + 1][2])
+    if segs[k][0] == chain[0]:  # the upper arm cannot start at the chest: it starts at the chain's first joint
+        return chain[1], segs[k][1], segs[k + 1][1]
+    return segs[k][0], segs[k][1], segs[k + 1][1]
+
+
+def _between(sk: Skeleton, top: int, bottom: int) -> list[int]:
+    """Joints strictly between ``top`` and its descendant ``bottom``."""
+    return _path_down(sk, top, bottom)[1:-1]
+
+
+def _make_limb(v: _View, trunk: int, first: int, arm: bool) -> Limb | None:
+    chain = [trunk] + v.chain(first)
+    roles = _arm_roles(v, chain) if arm else _leg_roles(v, chain)
+    if roles is None:
+        return None
+    root, mid, end = roles
+    limb = Limb("?", root, mid, end, _between(v.sk, trunk, root), _between(v.sk, root, mid),
+                _between(v.sk, mid, end))
+    if arm:
+        limb.fingers = _fingers(v, end)
+    else:
+        limb.extremity = chain[chain.index(end) + 1:]
+    return limb
+
+
+def _fingers(v: _View, wrist: int) -> dict[str, list[int]]:
+    """Each finger's joints (wrist's child to tip), named by their names or else ordered by how
+    far forward they leave the hand at rest (thumb first, then index to pinky). Leaves named as
+    tips or twists on their own are not fingers."""
+    paths = []
+    for leaf in v.sk.subtree(wrist)[1:]:
+        if v.children[leaf]:
+            continue
+        path = _path_down(v.sk, wrist, leaf)[1:]
+        if len(path) == 1 and (_is_tip(v.name(leaf)) or _is_twist(v.name(leaf))):
+            continue
+        paths.append(path)
+    if not paths:
+        return {}
+    forward = v.frame[:, 0] if v.frame is not None else np.array([0.0, 0.0, 1.0])
+
+    def base(p: list[int]) -> np.ndarray:
+        """Where the finger leaves the hand: its first joint away from the wrist (a swing of the
+        finger's own bones moves its tip, not this), else its tip."""
+        for j in p:
+            if np.linalg.norm(v.rest[j] - v.rest[wrist]) > 1e-9 * v.scale:
+                return v.rest[j]
+        return v.tip(p[-1], rest=True)
+
+    ahead = {id(p): float((base(p) - v.rest[wrist]) @ forward) for p in paths}
+    out: dict[str, list[int]] = {}
+    for p in paths:
+        label = _finger_name([v.name(j) for j in p])
+        if label and label not in out:
+            out[label] = p
+    rest = [p for p in sorted(paths, key=lambda p: -ahead[id(p)]) if all(p is not q for q in out.values())]
+    free = [f for f in FINGERS if f not in out]
+    for p, label in zip(rest, free):
+        out[label] = p
+    return _own_joints({f: out[f] for f in FINGERS if f in out}, v)
+
+
+def _own_joints(fingers: dict[str, list[int]], v: _View) -> dict[str, list[int]]:
+    """Give a joint shared by several fingers' paths (the 60-joint file's thumb hangs off
+    ``HandIndex``) to one finger only: the one its name says, else the one its main chain
+    continues into; the others' paths start below it."""
+    owner: dict[int, str] = {}
+    for f, path in fingers.items():
+        for j in path:
+            sharing = [g for g, p in fingers.items() if j in p]
+            if len(sharing) < 2:
+                continue
+            said = _finger_name([v.name(j)])
+            nxt = v.chain(j)[1] if len(v.chain(j)) > 1 else None
+            owner[j] = said if said in sharing else next((g for g in sharing if nxt in fingers[g]), sharing[0])
+    return {f: [j for j in p if owner.get(j, f) == f] for f, p in fingers.items() if any(owner.get(j, f) == f for j in p)}
+
+
+def _side_cue(v: _View, pelvis: int, chest: int, a: Limb, b: Limb) -> float:
+    """How far forward (in leg lengths) the feet reach, and in a clip the knees bend, if leg
+    ``a`` is the left one: positive means ``a`` is left. Forward = (hip_a - hip_b) x up, up =
+    pelvis to chest. A rest pose's knees are straight: there only the feet count."""
+    P = v.poses
+    up = _body_axis(v, pelvis, chest)
+    fwd = _unit(np.cross(P[:, a.root] - P[:, b.root], up))
+    cue = 0.0
+    for leg in (a, b):
+        length = float(np.mean(np.linalg.norm(P[:, leg.mid] - P[:, leg.root], axis=-1)
+                               + np.linalg.norm(P[:, leg.end] - P[:, leg.mid], axis=-1)))
+        if length <= 0:
+            continue
+        foot = leg.extremity[-1] if leg.extremity else leg.end
+        ahead = v.tip(foot) - P[:, leg.end]
+        if v.moving_clip:
+            ahead = ahead + P[:, leg.mid] - 0.5 * (P[:, leg.root] + P[:, leg.end])
+        cue += float(np.mean(np.sum(ahead * fwd, axis=-1))) / length
+    return cue / 2
+
+
+def _limb_name_side(v: _View, limb: Limb, extra: list[int]) -> str | None:
+    votes = [name_side(v.name(j)) for j in [limb.root, limb.mid, limb.end] + limb.base + extra]
+    n_left, n_right = votes.count("L"), votes.count("R")
+    return "L" if n_left > n_right else "R" if n_right > n_left else None
+
+
+def _assign_sides(v: _View, body: Body, pelvis: int, chest: int, legs: list[Limb], arms: list[Limb]) -> None:
+    """Sides of the legs (geometry first, then names, else a guess) and of the arms (which side
+    of the body they are on, relative to the legs' left)."""
+    a, b = legs
+    cue = _side_cue(v, pelvis, chest, a, b)
+    names = (_limb_name_side(v, a, a.extremity), _limb_name_side(v, b, b.extremity))
+    named = names[0] if names[0] and names[1] and names[0] != names[1] else None
+    if abs(cue) >= (SIDE_CUE if v.moving_clip else REST_SIDE_CUE):
+        a_side, how = ("L" if cue > 0 else "R"), "geometry"
+        if named and named != a_side:
+            body.notes.append(f"legs: the names say the other side ({v.name(a.root)} is {named}); "
+                              "the geometry (feet and knees point forward) wins")
+    elif named:
+        a_side, how = named, "names"
+        body.notes.append("legs: sides from the names (the feet and knees do not tell forward)")
+    else:
+        up = body.frame[:, 2]
+        conv = np.array([0.0, 0.0, 1.0]) if abs(up[2]) < 0.7 else np.array([0.0, -1.0, 0.0])
+        left = np.cross(up, conv)
+        a_side, how = ("L" if (v.rest[a.root] - v.rest[b.root]) @ left > 0 else "R"), "guess"
+        body.notes.append("legs: sides guessed (no geometric cue, no side in the names): facing +Z "
+                          "(Y-up) or -Y (Z-up) assumed")
+    a.side, b.side = a_side, "R" if a_side == "L" else "L"
+    a.side_from = b.side_from = how
+    body.legs = {a.side: a, b.side: b}
+    left_hip, right_hip = body.legs["L"].root, body.legs["R"].root
+    if len(arms) != 2:
+        return
+    lat = v.poses[:, left_hip] - v.poses[:, right_hip]
+    side_a = float(np.mean(np.sum((v.poses[:, arms[0].root] - v.poses[:, arms[1].root]) * lat, axis=-1)))
+    arm_names = tuple(_limb_name_side(v, arm, []) for arm in arms)
+    if abs(side_a) > 1e-9 * v.scale ** 2:
+        first, how = ("L" if side_a > 0 else "R"), "geometry"
+    elif arm_names[0] and arm_names[0] != arm_names[1]:
+        first, how = arm_names[0], "names"
+    else:
+        first, how = "L", "guess"
+    arms[0].side, arms[1].side = first, "R" if first == "L" else "L"
+    arms[0].side_from = arms[1].side_from = how
+    if arm_names[0] and arm_names[1] and arm_names[0] != arm_names[1] and arm_names[0] != first:
+        body.notes.append(f"arms: the names say the other side ({v.name(arms[0].root)} is {arm_names[0]}); "
+                          "the geometry wins")
+    body.arms = {arm.side: arm for arm in arms}
+
+
+def _rest_frame(v: _View, pelvis: int, chest: int, left_hip: int, right_hip: int) -> np.ndarray:
+    """Columns forward, left, up of the rest pose (up: pelvis to chest; left: right hip to left)."""
+    up = _unit(v.rest[chest] - v.rest[pelvis])
+    lat = v.rest[left_hip] - v.rest[right_hip]
+    left = _unit(lat - (lat @ up) * up)
+    return np.stack([np.cross(left, up), left, up], axis=1)
+
+
+def _head_chain(v: _View, pelvis: int, chest: int, arms: list[int]) -> list[int]:
+    """Neck joints then the head: the chest child (not an arm) whose chain ends highest; end
+    joints (named as tips) and leaves beside others (eyes, jaw) are the head's, not the chain's."""
+    others = [c for c in v.children[chest] if c not in arms]
+    if not others:
+        return []
+    up = _body_axis(v, pelvis, chest)
+    head = max(others, key=lambda c: float(np.mean(np.sum((v.poses[:, v.chain(c)[-1]] - v.poses[:, chest]) * up,
+                                                          axis=-1))))
+    chain = v.chain(head)
+    while len(chain) > 1 and (_is_tip(v.name(chain[-1])) or len(v.children[chain[-2]]) >= 2):
+        chain = chain[:-1]
+    return chain
+
+
+def find_body(x: Motion | Skeleton) -> Body:
+    """Find a skeleton's body: pelvis, spine, chest, neck, head, legs, arms, fingers, sides.
+
+    Parameters
+    ----------
+    x : Motion or Skeleton
+        With frames, a sample of up to :data:`N_POSES` frames is the pose read (Bandai's rest
+        pose lies along x); else the rest pose.
+
+    Returns
+    -------
+    Body
+        ``missing`` lists the parts not found.
+
+    Notes
+    -----
+    * The pelvis: going down the largest subtree from the root, the first joint with at least
+      two other children whose chains hold two bones or more (static roots, a floor root and
+      one-bone helpers such as IK targets are skipped); its largest child starts the spine, the
+      two other chains reaching lowest are the legs.
+    * The chest: up the spine, the first joint with two children of three bones or more (the
+      arms); the head branch is its other child whose chain ends highest.
+    * Hip, knee, ankle: where the longest pair of consecutive leg bones starts, bends and ends.
+      Shoulder, elbow, wrist: the last two consecutive long bones before the fingers branch.
+    * Left and right: see :func:`_side_cue`; arms by which side of the body they are on.
+    """
+    v = _View.of(x)
+    body = Body()
+    found = _find_pelvis(v)
+    if found is None:
+        body.missing = ["pelvis", "left leg", "right leg", "chest", "left arm", "right arm"]
+        return body
+    pelvis, spine_child, leg_kids = found
+    body.pelvis = pelvis
+    body.root_path = v.sk.path_to_root(pelvis)[1:][::-1]
+    legs = [limb for c in _pick_legs(v, pelvis, spine_child, leg_kids)
+            if (limb := _make_limb(v, pelvis, c, arm=False)) is not None]
+    chest = _find_chest(v, spine_child)
+    body.chest = chest
+    arms: list[Limb] = []
+    arm_kids: list[int] = []
+    if chest is not None:
+        body.spine = _between(v.sk, pelvis, chest)
+        kids = [c for c in v.children[chest] if v.n_bones(v.chain(c)) >= 3]
+        reach = {c: float(v.lengths[v.chain(c)].sum()) for c in kids}
+        arm_kids = sorted(sorted(kids, key=lambda c: -reach[c])[:2])
+    if len(legs) == 2 and chest is not None:
+        left0, right0 = legs[0].root, legs[1].root  # provisional frame: fingers are ordered along forward
+        v.frame = _rest_frame(v, pelvis, chest, left0, right0)
+    for c in arm_kids:
+        limb = _make_limb(v, chest, c, arm=True)
+        if limb is not None:
+            arms.append(limb)
+    if len(legs) == 2 and chest is not None:
+        _assign_sides(v, body, pelvis, chest, legs, arms)
+        body.frame = _rest_frame(v, pelvis, chest, body.legs["L"].root, body.legs["R"].root)
+        if body.frame[:, 0] @ v.frame[:, 0] < 0:  # the provisional forward was backwards: reorder fingers
+            v.frame = body.frame
+            for arm in arms:
+                arm.fingers = _fingers(v, arm.end)
+    else:
+        for limb in legs:
+            limb.side = name_side(v.name(limb.root)) or "?"
+        body.legs = {limb.side: limb for limb in legs}
+    if chest is not None:
+        chain = _head_chain(v, pelvis, chest, arm_kids)
+        if chain:
+            body.head, body.neck = chain[-1], chain[:-1]
+    for side, word in (("L", "left"), ("R", "right")):
+        if side not in body.legs:
+            body.missing.append(f"{word} leg")
+    if chest is None:
+        body.missing.append("chest (where the arms branch)")
+    for side, word in (("L", "left"), ("R", "right")):
+        if side not in body.arms:
+            body.missing.append(f"{word} arm")
+    return body
+
+
+# ------------------------------------------------------------------------------ matching
+@dataclass
+class JointMap:
+    """Which rig joint plays each source joint's part.
+
+    Attributes
+    ----------
+    source_names, rig_names : list of str
+        The two skeletons' joint names, in file order.
+    pairs : dict of str to str
+        Source joint -> rig joint, in source file order; one source and one rig joint per pair.
+    unmatched_source, unmatched_target : list of str
+        Joints of either side left out, in file order.
+    parts : list of tuple (str, str or None, str or None)
+        Rows (part, source joint, rig joint), the roles found: ``('left leg: knee', 'LeftLeg',
+        'LowerLeg_L')``; a role found on one side only has None on the other.
+    notes : list of str
+        How sides were decided, where names disagree with the structure, user-map changes.
+    """
+
+    source_names: list[str]
+    rig_names: list[str]
+    pairs: dict[str, str]
+    unmatched_source: list[str]
+    unmatched_target: list[str]
+    parts: list[tuple[str, str | None, str | None]] = field(default_factory=list)
+    notes: list[str] = field(default_factory=list)
+
+    @property
+    def source_index(self) -> np.ndarray:
+        """Source joint index of each pair, shape (K,), in source file order."""
+        return np.array([self.source_names.index(s) for s in self.pairs], dtype=np.int64)
+
+    @property
+    def rig_index(self) -> np.ndarray:
+        """Rig joint index of each pair, shape (K,), aligned with :attr:`source_index`."""
+        return np.array([self.rig_names.index(r) for r in self.pairs.values()], dtype=np.int64)
+
+    def rig_to_source(self) -> np.ndarray:
+        """For each rig joint, its source joint's index or -1, shape (J_rig,)."""
+        out = np.full(len(self.rig_names), -1, dtype=np.int64)
+        out[self.rig_index] = self.source_index
+        return out
+
+    def to_json(self) -> dict:
+        """The JSON object ``mocap-retarget map --json`` prints and ``--map`` reads."""
+        return {"pairs": dict(self.pairs), "unmatched_source": list(self.unmatched_source),
+                "unmatched_target": list(self.unmatched_target)}
+
+    def table(self) -> str:
+        """A human-readable table: each part with its two joints, then what is left out."""
+        rows = [("part", "source", "rig")] + [(p, s or "-", r or "-") for p, s, r in self.parts]
+        w0, w1 = max(len(r[0]) for r in rows), max(len(r[1]) for r in rows)
+        lines = [f"{p:<{w0}}  {s:<{w1}}  {r}" for p, s, r in rows]
+        lines.append(f"{len(self.pairs)} pairs; unmatched source ({len(self.unmatched_source)}): "
+                     + (", ".join(self.unmatched_source) or "none"))
+        lines.append(f"unmatched rig ({len(self.unmatched_target)}): " + (", ".join(self.unmatched_target) or "none"))
+        lines += [f"note: {n}" for n in self.notes]
+        return "\n".join(lines)
+
+
+def _chain_positions(v: _View, start: int | None, joints: list[int], end: int) -> np.ndarray:
+    """Where each joint lies along the chain ``start -> joints -> end``, as a fraction of the
+    chain's rest length, shape (len(joints),); equal spacing where the chain has no length.
+    (Positions, not the bones' middles: a rig that splits a source bone in two then keeps the
+    source's joints paired with themselves, the new one between them unpaired.)"""
+    path = ([start] if start is not None else []) + list(joints) + [end]
+    arc = np.concatenate(([0.0], np.cumsum(np.linalg.norm(np.diff(v.rest[path], axis=0), axis=1))))
+    if arc[-1] <= 1e-9 * v.scale:
+        arc = np.arange(len(path), dtype=float)
+    off = 1 if start is not None else 0
+    return arc[off:off + len(joints)] / arc[-1]
+
+
+def _align(a: np.ndarray, b: np.ndarray, a_names: list[str], b_names: list[str]) -> list[tuple[int, int]]:
+    """Monotone pairing of min(len(a), len(b)) positions of two chains, least total |a_i - b_j|
+    (names that agree break ties). Returns index pairs (i, j)."""
+    n, m = len(a), len(b)
+    if n == 0 or m == 0:
+        return []
+    swap = n > m
+    if swap:
+        a, b, a_names, b_names, n, m = b, a, b_names, a_names, m, n
+    cost = np.abs(a[:, None] - b[None, :]) + 1e-3 * np.array([[_bare(x) != _bare(y) for y in b_names] for x in a_names])
+    D = np.full((n + 1, m + 1), np.inf)
+    D[0, :] = 0.0
+    for i in range(1, n + 1):
+        for j in range(i, m + 1):
+            D[i, j] = min(D[i, j - 1], D[i - 1, j - 1] + cost[i - 1, j - 1])
+    out, i, j = [], n, m
+    while i > 0:
+        if j > i and D[i, j] == D[i, j - 1]:
+            j -= 1
+        else:
+            out.append((i - 1, j - 1))
+            i, j = i - 1, j - 1
+    out.reverse()
+    return [(q, p) for p, q in out] if swap else out
+
+
+#: two fingers pair only if their angles from the forearm differ by less than this (degrees)
+FINGER_SPREAD = 30.0
+
+
+def _spread(v: _View, arm: Limb, path: list[int]) -> float | None:
+    """Rest angle (degrees) between the forearm and the direction from the wrist to the far end
+    of a finger (its last joint's End Site, else the joint); None where either has no length."""
+    fore = v.rest[arm.end] - v.rest[arm.mid]
+    d = v.tip(path[-1], rest=True) - v.rest[arm.end]
+    if np.linalg.norm(d) <= 1e-9 * v.scale:
+        d = v.rest[path[-1]] - v.rest[arm.end]
+    n = np.linalg.norm(fore) * np.linalg.norm(d)
+    if n <= 1e-18 * v.scale ** 2:
+        return None
+    return float(np.degrees(np.arccos(np.clip(fore @ d / n, -1.0, 1.0))))
+
+
+def _same_spread(sv: _View, s_arm: Limb, s_path: list[int], rv: _View, r_arm: Limb, r_path: list[int]) -> bool:
+    """Whether two fingers leave their hands at about the same angle from the forearm (unknown
+    counts as the same): what is left of a finger's name when names say nothing."""
+    a, b = _spread(sv, s_arm, s_path), _spread(rv, r_arm, r_path)
+    return a is None or b is None or abs(a - b) < FINGER_SPREAD
+
+
+#: a lone leaf under paired joints pairs with the other's if their bends from the bone before
+#: them agree this well (degrees): a limb turned at rest moves the body frame, not the bend
+LEAF_BEND = 45.0
+
+
+def _bend(v: _View, j: int) -> float | None:
+    """Rest angle (degrees) between joint ``j``'s link (:meth:`_View.link_direction`) and the
+    bone that ends at its parent; None where either has no length."""
+    d, p = v.link_direction(j), int(v.sk.parents[j])
+    g = int(v.sk.parents[p]) if p >= 0 else -1
+    if d is None or g < 0:
+        return None
+    prev = v.rest[p] - v.rest[g]
+    n = np.linalg.norm(prev)
+    return None if n <= 1e-9 * v.scale else float(np.degrees(np.arccos(np.clip(d @ prev / n, -1.0, 1.0))))
+
+
+class _Matcher:
+    """Pairs two bodies' joints role by role, then along chains, then leftovers."""
+
+    def __init__(self, sv: _View, sb: Body, rv: _View, rb: Body):
+        self.sv, self.sb, self.rv, self.rb = sv, sb, rv, rb
+        self.pairs: dict[int, int] = {}
+        self.used: set[int] = set()
+        self.parts: list[tuple[str, int | None, int | None]] = []
+
+    def add(self, s: int | None, r: int | None, part: str) -> None:
+        self.parts.append((part, s, r))
+        if s is None or r is None or s in self.pairs or r in self.used:
+            return
+        self.pairs[s] = r
+        self.used.add(r)
+
+    def chain(self, part: str, s_start, s_joints, s_end, r_start, r_joints, r_end) -> None:
+        """Pair the joints between two paired roles, proportionally along the two chains."""
+        if not s_joints and not r_joints:
+            return
+        a = _chain_positions(self.sv, s_start, s_joints, s_end) if s_joints else np.zeros(0)
+        b = _chain_positions(self.rv, r_start, r_joints, r_end) if r_joints else np.zeros(0)
+        done = set()
+        for i, j in _align(a, b, [self.sv.name(k) for k in s_joints], [self.rv.name(k) for k in r_joints]):
+            self.add(s_joints[i], r_joints[j], part)
+            done.add(i)
+        for i, s in enumerate(s_joints):
+            if i not in done:
+                self.parts.append((part, s, None))
+        paired = {r for _, _, r in self.parts if r is not None}
+        for r in r_joints:
+            if r not in paired:
+                self.parts.append((part, None, r))
+
+    def path(self, part: str, s_path: list[int], r_path: list[int], tip_s: bool, tip_r: bool) -> None:
+        """Pair two paths (a finger, a foot) at their first joints, at their tips (when both are
+        named as tips, or neither is) and proportionally in between."""
+        if not s_path or not r_path:
+            for s in s_path:
+                self.parts.append((part, s, None))
+            for r in r_path:
+                self.parts.append((part, None, r))
+            return
+        self.add(s_path[0], r_path[0], part)
+        s_rest, r_rest = s_path[1:], r_path[1:]
+        if s_rest and r_rest and tip_s == tip_r:
+            self.add(s_rest[-1], r_rest[-1], part)
+            self.chain(part, s_path[0], s_rest[:-1], s_rest[-1], r_path[0], r_rest[:-1], r_rest[-1])
+        else:
+            self.chain(part, s_path[0], s_rest, s_rest[-1] if s_rest else s_path[0],
+                       r_path[0], r_rest, r_rest[-1] if r_rest else r_path[0])
+
+    def limb(self, word: str, s: Limb | None, r: Limb | None, trunk_s, trunk_r, arm: bool) -> None:
+        names = ("shoulder", "elbow", "wrist") if arm else ("hip", "knee", "ankle")
+        if s is None or r is None:
+            for n, k in zip(names, ("root", "mid", "end")):
+                self.parts.append((f"{word}: {n}", getattr(s, k) if s else None, getattr(r, k) if r else None))
+            return
+        for n, k in zip(names, ("root", "mid", "end")):
+            self.add(getattr(s, k), getattr(r, k), f"{word}: {n}")
+        self.chain(f"{word}: {'collar' if arm else 'hip link'}", trunk_s, s.base, s.root, trunk_r, r.base, r.root)
+        self.chain(f"{word}: {'upper arm' if arm else 'thigh'}", s.root, s.upper, s.mid, r.root, r.upper, r.mid)
+        self.chain(f"{word}: {'forearm' if arm else 'shin'}", s.mid, s.lower, s.end, r.mid, r.lower, r.end)
+        if arm:
+            for f in FINGERS:
+                if f in s.fingers or f in r.fingers:
+                    sp, rp = s.fingers.get(f, []), r.fingers.get(f, [])
+                    if sp and rp and not _same_spread(self.sv, s, sp, self.rv, r, rp):
+                        sp, rp = [], []  # a thumb is not a hand's end joint
+                    self.path(f"{word}: {f}", sp, rp, bool(sp) and _is_tip(self.sv.name(sp[-1])),
+                              bool(rp) and _is_tip(self.rv.name(rp[-1])))
+        else:
+            sx, rx = s.extremity, r.extremity
+            self.path(f"{word}: toes", sx, rx, bool(sx) and _is_tip(self.sv.name(sx[-1])),
+                      bool(rx) and _is_tip(self.rv.name(rx[-1])))
+
+    def leftovers(self) -> None:
+        """Unpaired children of paired joints (eyes, twist leaves, ends), paired when their links
+        point the same way in the two bodies' rest frames, bend as much from the bone before them
+        and agree on being named as tips (or are both leaves: a hand's end joint whose name no
+        longer says so)."""
+        queue = list(self.pairs.items())
+        while queue:
+            s, r = queue.pop()
+            cs = [c for c in self.sv.children[s] if c not in self.pairs]
+            cr = [c for c in self.rv.children[r] if c not in self.used]
+            if not cs or not cr:
+                continue
+            ds = {c: self.sv.link_direction(c) for c in cs}
+            dr = {c: self.rv.link_direction(c) for c in cr}
+            scores, fits = [], []
+            for a in cs:
+                for b in cr:
+                    leaves = not self.sv.children[a] and not self.rv.children[b]
+                    if _is_tip(self.sv.name(a)) != _is_tip(self.rv.name(b)) and not leaves:
+                        continue
+                    bend_a, bend_b = _bend(self.sv, a), _bend(self.rv, b)
+                    if bend_a is not None and bend_b is not None and abs(bend_a - bend_b) >= LEAF_BEND:
+                        continue  # a thumb across the hand is not the hand's end joint along it
+                    fits.append((a, b, leaves and bend_a is not None and bend_b is not None))
+                    if ds[a] is None or dr[b] is None:
+                        score = 1.0 if len(cs) == len(cr) == 1 and ds[a] is None and dr[b] is None else -1.0
+                    else:
+                        score = float((self.sb.frame.T @ ds[a]) @ (self.rb.frame.T @ dr[b]))
+                    if score >= LEFTOVER_COS:
+                        scores.append((score, a, b))
+            if not scores:  # a limb turned at rest moves the body frame, not the bends: two leaves
+                for a, b, bent in fits:  # that are each other's only fit (a hand's end joint) pair
+                    if bent and sum(x == a for x, _, _ in fits) == 1 and sum(y == b for _, y, _ in fits) == 1:
+                        scores.append((0.0, a, b))
+            for score, a, b in sorted(scores, reverse=True):
+                if a not in self.pairs and b not in self.used:
+                    self.add(a, b, "other")
+                    queue.append((a, b))
+
+    def run(self) -> None:
+        sb, rb = self.sb, self.rb
+        if sb.pelvis is None or rb.pelvis is None:
+            return
+        self.add(sb.pelvis, rb.pelvis, "pelvis")
+        self.chain("root", None, sb.root_path, sb.pelvis, None, rb.root_path, rb.pelvis)
+        for side, word in (("L", "left"), ("R", "right")):
+            self.limb(f"{word} leg", sb.legs.get(side), rb.legs.get(side), sb.pelvis, rb.pelvis, arm=False)
+        if sb.chest is not None and rb.chest is not None:
+            self.add(sb.chest, rb.chest, "chest")
+            self.chain("spine", sb.pelvis, sb.spine, sb.chest, rb.pelvis, rb.spine, rb.chest)
+            if sb.head is not None and rb.head is not None:
+                self.add(sb.head, rb.head, "head")
+                self.chain("neck", sb.chest, sb.neck, sb.head, rb.chest, rb.neck, rb.head)
+            for side, word in (("L", "left"), ("R", "right")):
+                self.limb(f"{word} arm", sb.arms.get(side), rb.arms.get(side), sb.chest, rb.chest, arm=True)
+        self.leftovers()
+
+
+def _describe_missing(label: str, body: Body) -> str:
+    return f"{label}: no {', '.join(body.missing)} found"
+
+
+def find_map(source: Motion | Skeleton, rig: Motion | Skeleton, user_map: dict | str | Path | None = None, *,
+             source_label: str = "source", rig_label: str = "rig", map_label: str | None = None) -> JointMap:
+    """Pair the source's joints with the rig's, automatically, then apply a user's map.
+
+    Parameters
+    ----------
+    source, rig : Motion or Skeleton
+        With frames, their motion helps (poses for left/right and heights); without, the rest pose.
+    user_map : dict, str or Path, optional
+        A map (:func:`load_map`'s object, or its file): its pairs override and extend the
+        automatic ones; joints it lists as unmatched are left out.
+    source_label, rig_label, map_label : str
+        Names used in error messages (the files).
+
+    Returns
+    -------
+    JointMap
+
+    Raises
+    ------
+    MapError
+        A body that lacks two legs and two arms (and no user map), or a bad user map.
+    """
+    sv, rv = _View.of(source), _View.of(rig)
+    sb, rb = find_body(source), find_body(rig)
+    user = None
+    if user_map is not None:
+        if isinstance(user_map, (str, Path)):
+            map_label = map_label or str(user_map)
+            user_map = load_map(user_map)
+        user = _check_user_map(user_map, sv.sk, rv.sk, map_label or "map", source_label, rig_label)
+    elif sb.missing or rb.missing:
+        raise MapError("; ".join(_describe_missing(lbl, b) for lbl, b in ((source_label, sb), (rig_label, rb))
+                                 if b.missing) + " (give a joint map with --map)")
+    m = _Matcher(sv, sb, rv, rb)
+    m.run()
+    notes = [f"source: {n}" for n in sb.notes] + [f"rig: {n}" for n in rb.notes]
+    pairs = dict(m.pairs)
+    if user is not None:
+        pairs = _merge(pairs, user, sv.sk, rv.sk, notes)
+    order = sorted(pairs)
+    named = {sv.name(s): rv.name(pairs[s]) for s in order}
+    used = set(pairs.values())
+    parts = [(p, sv.name(s) if s is not None else None, rv.name(r) if r is not None else None) for p, s, r in m.parts]
+    return JointMap(list(sv.sk.names), list(rv.sk.names), named,
+                    [n for j, n in enumerate(sv.sk.names) if j not in pairs],
+                    [n for j, n in enumerate(rv.sk.names) if j not in used], parts, notes)
+
+
+# ------------------------------------------------------------------------------ user maps
+_MAP_KEYS = ("pairs", "unmatched_source", "unmatched_target")
+
+
+def load_map(path: str | Path) -> dict:
+    """Read a joint map file: ``{"pairs": {"<source joint>": "<rig joint>", ...},
+    "unmatched_source": [...], "unmatched_target": [...]}`` (both lists optional).
+
+    Raises
+    ------
+    MapError
+        Unreadable, not JSON, or not of that shape; a source joint listed twice.
+    """
+    label = str(path)
+    try:
+        text = Path(path).read_text(encoding="utf-8")
+    except OSError as exc:
+        raise MapError(f"{label}: cannot read the joint map: {exc.strerror or exc}") from None
+    except UnicodeDecodeError:
+        raise MapError(f"{label}: the joint map is not UTF-8 text") from None
+
+    def no_duplicates(items):
+        seen = {}
+        for k, v in items:
+            if k in seen:
+                raise MapError(f"{label}: {k!r} is listed twice in one JSON object")
+            seen[k] = v
+        return seen
+
+    try:
+        data = json.loads(text, object_pairs_hook=no_duplicates)
+    except json.JSONDecodeError as exc:
+        raise MapError(f"{label}:{exc.lineno}: the joint map is not JSON ({exc.msg})") from None
+    return _check_shape(data, label)
+
+
+def _check_shape(data, label: str) -> dict:
+    if not isinstance(data, dict):
+        raise MapError(f"{label}: a joint map is a JSON object {{\"pairs\": {{source: rig}}, ...}}, "
+                       f"not a {type(data).__name__}")
+    extra = [k for k in data if k not in _MAP_KEYS]
+    if extra:
+        raise MapError(f"{label}: unknown key {extra[0]!r} in the joint map (expected {', '.join(_MAP_KEYS)})")
+    if "pairs" not in data:
+        raise MapError(f"{label}: the joint map has no \"pairs\" object")
+    pairs = data["pairs"]
+    if not isinstance(pairs, dict) or not all(isinstance(k, str) and isinstance(v, str) for k, v in pairs.items()):
+        raise MapError(f"{label}: \"pairs\" must be an object of source joint name -> rig joint name (strings)")
+    for key in _MAP_KEYS[1:]:
+        value = data.get(key, [])
+        if not isinstance(value, list) or not all(isinstance(x, str) for x in value):
+            raise MapError(f"{label}: \"{key}\" must be a list of joint names")
+    return {"pairs": dict(pairs), "unmatched_source": list(data.get("unmatched_source", [])),
+            "unmatched_target": list(data.get("unmatched_target", []))}
+
+
+def _check_user_map(data: dict, src: Skeleton, rig: Skeleton, label: str, src_label: str, rig_label: str) -> dict:
+    """Check a map's joints against the two skeletons: each name on its own side, no rig joint
+    paired twice, no joint both paired and unmatched."""
+    data = _check_shape(data, label)
+    src_names, rig_names = set(src.names), set(rig.names)
+
+    def check(name: str, side: str) -> None:
+        names, other = (src_names, rig_names) if side == "source" else (rig_names, src_names)
+        if name in names:
+            return
+        where = src_label if side == "source" else rig_label
+        hint = (f" (it is a {'rig' if side == 'source' else 'source'} joint: pairs go source joint -> rig joint)"
+                if name in other else "")
+        raise MapError(f"{label}: {side} joint {name!r} is not in the {side} skeleton {where}{hint}")
+
+    seen: dict[str, str] = {}
+    for s, r in data["pairs"].items():
+        check(s, "source")
+        check(r, "rig")
+        if r in seen:
+            raise MapError(f"{label}: rig joint {r!r} is paired twice (with {seen[r]!r} and {s!r})")
+        seen[r] = s
+    for s in data["unmatched_source"]:
+        check(s, "source")
+        if s in data["pairs"]:
+            raise MapError(f"{label}: source joint {s!r} is both paired and listed as unmatched")
+    for r in data["unmatched_target"]:
+        check(r, "rig")
+        if r in seen:
+            raise MapError(f"{label}: rig joint {r!r} is both paired and listed as unmatched")
+    return data
+
+
+def _merge(auto: dict[int, int], user: dict, src: Skeleton, rig: Skeleton, notes: list[str]) -> dict[int, int]:
+    """The automatic pairs with the user's: theirs replace any automatic pair of the same source
+    or rig joint; joints they list as unmatched lose their automatic pair."""
+    out = dict(auto)
+    drop_s = {src.index(n) for n in user["unmatched_source"]}
+    drop_r = {rig.index(n) for n in user["unmatched_target"]}
+    for s, r in user["pairs"].items():
+        drop_s.add(src.index(s))
+        drop_r.add(rig.index(r))
+    changed = [s for s, r in out.items() if s in drop_s or r in drop_r]
+    out = {s: r for s, r in out.items() if s not in drop_s and r not in drop_r}
+    for s, r in user["pairs"].items():
+        out[src.index(s)] = rig.index(r)
+    if user["pairs"] or changed:
+        notes.append(f"user map: {len(user['pairs'])} pair(s) given, {len(changed)} automatic pair(s) replaced or dropped")
+    return out

@@ -1,0 +1,551 @@
+"""Another character's rig: its up axis, and rotation copy onto it through a joint map.
+
+:func:`rig_copy` is the rest-aligned rotation copy that Blender add-ons do (``--method copy``
+across skeletons, the baseline the distance method is measured against):
+
+* G, the smallest rotation taking the source's up axis onto the rig's (Y-up onto Z-up: +90
+  degrees about X, the usual BVH -> Blender convention, so a source facing +Z faces -Y);
+* in BVH every rest local frame is world-aligned, so two rigs differ at rest only in the
+  directions of their bones. Each rig joint j gets a rest alignment A_j with A_j d_rig ~ G d_src
+  for its own bones, d the rest direction from the joint to the next paired joint(s) below it
+  (:func:`_targets`: the same bones whichever skeleton is the rig, so round trips come home): a
+  Wahba fit where there are several (pelvis, chest, a hand with fingers; it also aligns the two
+  rigs' rest facings), else the smallest turn after the parent's,
+  A_j = minimal_rotation(A_parent d_rig, G d_src) @ A_parent, which carries the facing and the
+  twist down the chain (an A-pose arm, or any bone swung at rest, is turned as a whole onto the
+  source's). A leaf uses its End Site; a joint with no bone of its own takes its parent's, and
+  the first paired joint with none (CMU's Hips, whose children all start where it is) the axis
+  rotation that best aligns the two rest body frames (:func:`_rest_facing`);
+* a paired rig joint j (source joint k) turns as its source joint does, relative to the rest:
+  W_rig(j) = G W_src(k) G^T A_j. An unpaired rig joint keeps its parent's rotation (local
+  identity relative to the alignment): eyes, twist leaves, a floor root, and the joints that
+  split a source bone (an extra spine joint between two paired ones), since that bone is one
+  rigid segment in the source: turning the pieces apart (sharing the turn between the two paired
+  joints) would move every joint above them off the source's (by 0.15% of the height on a CMU
+  walk with the Spine bone split in two). Local rotations are W_rig(parent)^T W_rig(j);
+* the rig's pelvis is placed at leg ratio x G x the source's pelvis position (leg ratio = rig
+  hip-to-ankle length / source's), written into the deepest joint with position channels on the
+  rig's root-to-pelvis path (Bandai's ``Hips`` under its static ``joint_Root``); every other
+  position channel restates the rig's offset.
+
+Facing convention: the output faces where the source faces, carried by G. The rigs' rest facings
+do not matter (the pelvis alignment turns the rig's rest onto the source's), and neither does the
+direction the rig's own clip faces: a Y-up source facing +Z on a Z-up rig faces -Y.
+
+Up axes (:func:`up_axis`): from the motion where a skeleton has frames, else from its rest pose;
+a rest pose more than 30 degrees off every axis (bones swung at rest) takes the source's.
+
+For the distance method built on it (phase 2), :class:`RigCopy` keeps the map's index arrays,
+G, every A_j, and the copy's world rotations and positions on the rig.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..core.body import AXES, axis_vector, find_body_parts
+from ..core.kinematics import (
+    _matmul,
+    euler_to_matrix,
+    matrix_to_euler,
+    minimal_rotation,
+    wahba_rotation,
+)
+from ..core.motion import Motion
+from ..core.skeleton import POSITION_CHANNELS, Skeleton
+from .mapping import JointMap, _View, find_body, find_map
+
+__all__ = ["RigCopy", "up_axis", "rig_copy", "continuous_euler"]
+
+
+# ------------------------------------------------------------------------------ up axis
+def _snap(v: np.ndarray) -> np.ndarray:
+    """The signed coordinate axis nearest to ``v``, shape (3,)."""
+    k = int(np.argmax(np.abs(v)))
+    return np.sign(v[k]) * AXES["xyz"[k]] if abs(v[k]) > 0 else AXES["y"].copy()
+
+
+#: a rest pose's head-over-feet direction must be this close to an axis to say it (degrees)
+CLEAR_UP = 30.0
+#: else the prior (the source's up axis) is taken if the direction is this close to it
+PRIOR_UP = 60.0
+
+
+def up_axis(x: Motion | Skeleton, override: str | None = None, body=None,
+            prior: np.ndarray | None = None) -> np.ndarray:
+    """A skeleton's up axis, shape (3,): the axis along which its head stands above its feet.
+
+    In the middle frame of its motion where it has frames (Bandai's rest pose lies along x yet
+    its clips are Y-up; the 60-joint file stands Y-up at rest and is Z-up in motion), else in its
+    rest pose. ``override`` ('y', '-z'...) wins. Without a head and two legs, the direction from
+    the legs to the spine branch (:func:`skeleton.find_body_parts`). ``body``: an earlier
+    :func:`mapping.find_body` of ``x``.
+
+    A rest pose says an axis when its head-over-feet direction is within :data:`CLEAR_UP`
+    degrees of it; a crooked one (bones swung at rest) that does not, takes ``prior`` (the
+    source's up axis) if within :data:`PRIOR_UP` degrees of it, else the nearest axis.
+    """
+    if override:
+        return axis_vector(override)
+    motion = x if isinstance(x, Motion) else None
+    sk = motion.skeleton if motion is not None else x
+    if motion is not None and motion.n_frames:
+        f = motion.n_frames // 2
+        pose = Motion(sk, motion.values[f:f + 1], motion.frame_time).positions()[0]
+        offsets = motion.realised_offsets()
+    else:
+        pose, offsets = None, sk.offsets
+    body = body or find_body(x)
+    if body.head is None or len(body.legs) != 2:
+        return find_body_parts(sk, offsets, pose=pose).up
+    p = pose if pose is not None else sk.rest_positions(offsets)
+    v = p[body.head] - np.mean([p[leg.end] for leg in body.legs.values()], axis=0)
+    axis = _snap(v)
+    if pose is not None or prior is None:
+        return axis
+    cos = v @ np.asarray(prior, dtype=np.float64) / max(np.linalg.norm(v), 1e-300)
+    if axis @ v / np.linalg.norm(v) < np.cos(np.radians(CLEAR_UP)) and cos >= np.cos(np.radians(PRIOR_UP)):
+        return np.asarray(prior, dtype=np.float64).copy()
+    return axis
+
+
+def continuous_euler(R: np.ndarray, order: str, reference: np.ndarray | None = None) -> np.ndarray:
+    """Euler angles (degrees) of rotations over time, continuous from frame to frame.
+
+    Each frame takes, of its two Euler solutions and their 360-degree shifts, the one nearest to
+    the previous frame's (as ``matrix_to_euler(R[t], near_deg=angles[t-1])`` frame by frame,
+    batched: which solution is nearest does not depend on the previous choice, so the branch is
+    a running parity and the shifts an unwrap). Frame 0 is the solution nearest ``reference``.
+
+    Parameters
+    ----------
+    R : ndarray, shape (F, 3, 3)
+    order : str
+        Three distinct axes, e.g. ``"ZXY"``.
+    reference : ndarray, shape (3,), optional
+        Angles frame 0 should be nearest to (default: the principal solution, |middle| <= 90).
+
+    Returns
+    -------
+    ndarray, shape (F, 3)
+    """
+    sol = matrix_to_euler(R, order)
+    if sol.shape[0] == 0:
+        return sol
+    alt = sol + np.array([180.0, 0.0, 180.0])
+    alt[:, 1] = 180.0 - sol[:, 1]
+
+    def wrap(x):
+        return (x + 180.0) % 360.0 - 180.0
+
+    flip = np.zeros(sol.shape[0], dtype=bool)
+    if sol.shape[0] > 1:
+        same = np.abs(wrap(sol[1:] - sol[:-1])).sum(-1)
+        cross = np.abs(wrap(alt[1:] - sol[:-1])).sum(-1)
+        flip[1:] = cross < same
+    first = False
+    if reference is not None:
+        ref = np.asarray(reference, dtype=np.float64)
+        first = bool(np.abs(wrap(alt[0] - ref)).sum() < np.abs(wrap(sol[0] - ref)).sum())
+    branch = (np.cumsum(flip) % 2).astype(bool) ^ first
+    out = np.unwrap(np.where(branch[:, None], alt, sol), period=360.0, axis=0)
+    ref = np.zeros(3) if reference is None else np.asarray(reference, dtype=np.float64)
+    return out - 360.0 * np.round((out[0] - ref) / 360.0)
+
+
+def _channel_angles(R: np.ndarray, channels_order: str, reference: np.ndarray | None) -> np.ndarray:
+    """Angles for a joint's rotation channels (any count, repeats allowed), shape (F, k).
+
+    Three distinct axes: :func:`continuous_euler`. Otherwise the rotation is decomposed on three
+    distinct axes starting with the channels' own, and each channel axis takes its angle (a
+    repeated axis the first time only): the closest the channels can hold."""
+    if len(channels_order) == 3 and len(set(channels_order)) == 3:
+        return continuous_euler(R, channels_order, reference)
+    full = "".join(dict.fromkeys(channels_order + "ZXY"))[:3]
+    ang = continuous_euler(R, full)
+    out, seen = np.zeros((R.shape[0], len(channels_order))), set()
+    for i, a in enumerate(channels_order):
+        if a not in seen:
+            out[:, i] = ang[:, full.index(a)]
+            seen.add(a)
+    return out
+
+
+# ------------------------------------------------------------------------------ rotation copy
+@dataclass
+class RigCopy:
+    """Rotation copy onto a rig, with what the distance method (phase 2) builds on.
+
+    Attributes
+    ----------
+    motion : Motion
+        The clip on the rig's skeleton (names, tree, OFFSETs, CHANNELS, End Sites), the source's
+        frame count and frame time.
+    joint_map : JointMap
+        ``joint_map.source_index`` / ``rig_index``: the shared joints as index arrays (K,).
+    G : ndarray, shape (3, 3)
+        Source world -> rig world (the smallest turn of the source's up axis onto the rig's).
+    align : ndarray, shape (J_rig, 3, 3)
+        Rest alignment A_j of each rig joint.
+    world_rotations : ndarray, shape (F, J_rig, 3, 3)
+        World rotation of every rig joint, as the written channels give them (a view of a
+        joint-major array: each joint's frames are contiguous).
+    positions : ndarray, shape (F, J_rig, 3)
+        World position of every rig joint.
+    leg_ratio : float
+        Rig hip-to-ankle length / source's: the scale of the root trajectory.
+    carrier : int or None
+        Rig joint whose position channels carry the translation (None: the rig cannot move).
+    kind : list of str, length J_rig
+        ``'paired'``, ``'chain'`` (unpaired, between a paired joint and the one paired joint
+        below it: where phase 2 interpolates along the chain) or ``'follow'`` (any other
+        unpaired joint). Both unpaired kinds keep their parent's rotation here.
+    chains : dict of int to (int, int, float)
+        For each chain joint: the paired joint above it, the paired joint below it, and the
+        fraction of the rest length between them at which it lies.
+    source_up, rig_up : ndarray, shape (3,)
+    """
+
+    motion: Motion
+    joint_map: JointMap
+    G: np.ndarray
+    align: np.ndarray
+    world_rotations: np.ndarray
+    positions: np.ndarray
+    leg_ratio: float
+    carrier: int | None
+    kind: list[str]
+    chains: dict[int, tuple[int, int, float]]
+    source_up: np.ndarray
+    rig_up: np.ndarray
+
+
+def _first_paired_below(rv: _View, j: int, src_of: np.ndarray) -> list[int]:
+    """Paired rig joints first reached down each branch below ``j``."""
+    out, stack = [], list(rv.children[j])
+    while stack:
+        c = stack.pop()
+        if src_of[c] >= 0:
+            out.append(c)
+        else:
+            stack.extend(rv.children[c])
+    return sorted(out)
+
+
+def _targets(rv: _View, sv: _View, j: int, src_of: np.ndarray) -> list[tuple[np.ndarray, np.ndarray]]:
+    """(rig, source) rest vectors of paired joint ``j``'s own bones, the same set whichever of
+    the two skeletons is the rig (so a round trip gives the rotations back).
+
+    A paired joint t below ``j`` whose source joint is below ``j``'s counts if no other paired
+    joint lies between them in both trees (the 60-joint file's thumb hangs off HandIndex, an
+    Unreal-like one's off the hand: both count the thumb). Paired joints at no distance from
+    ``j`` in both skeletons (CMU's Hips -> LowerBack onto a CMU-like rig) have bones of their own,
+    turned by their own rotation in both: they block what lies below them and are no bones of
+    ``j`` (a swing of theirs at rest would tilt ``j``'s frame). At no distance on one side only
+    (CMU's LowerBack paired with the 60-joint file's Spine) they are seen through: the next one
+    gives the direction (the spine's).
+    """
+    k = int(src_of[j])
+    eps_r, eps_s = 1e-9 * rv.scale, 1e-9 * sv.scale
+    s_below = set(sv.sk.subtree(k)[1:])
+    found = {}  # rig joint -> (d_rig, d_src, seen through)
+    for t in rv.sk.subtree(j)[1:]:
+        if src_of[t] < 0 or int(src_of[t]) not in s_below:
+            continue
+        d_r = rv.rest[t] - rv.rest[j]
+        d_s = sv.rest[src_of[t]] - sv.rest[k]
+        far_r, far_s = np.linalg.norm(d_r) > eps_r, np.linalg.norm(d_s) > eps_s
+        found[t] = (d_r, d_s, far_r != far_s, far_r and far_s)
+    out = []
+    for t, (d_r, d_s, _, real) in found.items():
+        if not real:
+            continue
+        r_path = set(rv.sk.path_to_root(t)[1:])
+        s_path = set(sv.sk.path_to_root(int(src_of[t]))[1:])
+        if not any(u in r_path and int(src_of[u]) in s_path and not through
+                   for u, (_, _, through, _) in found.items() if u != t):
+            out.append((d_r, d_s))
+    return out
+
+
+def _tip(v: _View, j: int) -> np.ndarray | None:
+    """A leaf joint's own rest direction: to its End Site (None if it has none of any length, or
+    is not a leaf)."""
+    site = v.rest_sites.get(j)
+    if v.children[j] or site is None or np.linalg.norm(site - v.rest[j]) <= 1e-9 * v.scale:
+        return None
+    return site - v.rest[j]
+
+
+def _axis_rotations() -> list[np.ndarray]:
+    """The 24 rotations that permute the coordinate axes with signs."""
+    out = []
+    for perm in ((0, 1, 2), (0, 2, 1), (1, 0, 2), (1, 2, 0), (2, 0, 1), (2, 1, 0)):
+        for signs in np.array(np.meshgrid([1, -1], [1, -1], [1, -1])).T.reshape(-1, 3):
+            P = np.zeros((3, 3))
+            P[np.arange(3), perm] = signs
+            if np.linalg.det(P) > 0:
+                out.append(P)
+    return out
+
+
+def _rest_facing(source: Motion, rig: Motion | Skeleton, sb, rb, G: np.ndarray, s_up: np.ndarray,
+                 r_up: np.ndarray) -> np.ndarray:
+    """The reference alignment of a paired joint with no paired joint above it and no bones of
+    its own (CMU's Hips, all of whose children start where it is): the axis rotation that takes
+    the rig's rest up axis onto G x the source's rest up axis (rest poses need not stand as the
+    clips do: the 60-joint file) and, of those four, best aligns the two rest body frames
+    (forward, left, up). Rigs differ in rest facing by quarter turns (+Z, -Z, -Y...); a crooked
+    rest pose's tilt is ignored."""
+    if len(sb.legs) != 2 or len(rb.legs) != 2 or sb.chest is None or rb.chest is None:
+        return G.copy()
+    src_sk = source.skeleton
+    rig_sk = rig.skeleton if isinstance(rig, Motion) else rig
+    rest_s = up_axis(src_sk.with_offsets(source.realised_offsets()), prior=s_up)
+    rest_r = up_axis(rig_sk.with_offsets(_View.of(rig).offsets), prior=r_up)
+    want = G @ sb.frame @ rb.frame.T
+    fits = [P for P in _axis_rotations() if np.allclose(P @ rest_r, G @ rest_s, atol=1e-6)]
+    return max(fits, key=lambda P: np.trace(want.T @ P)) if fits else G.copy()
+
+
+def _alignments(rv: _View, sv: _View, src_of: np.ndarray, G: np.ndarray, kind: list[str],
+                facing: np.ndarray) -> np.ndarray:
+    """Rest alignment A_j of every rig joint, shape (J_rig, 3, 3) (see the module's notes);
+    ``facing`` is the reference of the first paired joints (:func:`_rest_facing`)."""
+    n = rv.sk.n_joints
+    A = np.empty((n, 3, 3))
+    below_pair = np.zeros(n, dtype=bool)  # a paired joint above
+    for j in range(n):
+        p = int(rv.sk.parents[j])
+        below_pair[j] = p >= 0 and (below_pair[p] or kind[p] == "paired")
+        if kind[j] != "paired":
+            A[j] = A[p] if p >= 0 else np.eye(3)
+            continue
+        ref = A[p] if below_pair[j] else facing
+        pairs = _targets(rv, sv, j, src_of)
+        if not pairs:
+            t_r, t_s = _tip(rv, j), _tip(sv, int(src_of[j]))
+            pairs = [(t_r, t_s)] if t_r is not None and t_s is not None else []
+        if not pairs:
+            A[j] = ref
+            continue
+        d_r = np.array([d for d, _ in pairs])
+        d_s = np.array([s for _, s in pairs]) @ G.T
+        u_r = d_r / np.linalg.norm(d_r, axis=1, keepdims=True)
+        u_s = d_s / np.linalg.norm(d_s, axis=1, keepdims=True)
+        w = np.sqrt(np.linalg.norm(d_r, axis=1) * np.linalg.norm(d_s, axis=1))
+        w = w / w.max()
+        spread = min(np.linalg.svd(u, compute_uv=False)[1] if len(pairs) >= 2 else 0.0 for u in (u_r, u_s))
+        if spread > 1e-6:  # neither side collinear: the fit is unique (no prior needed)
+            A[j] = wahba_rotation(u_r, u_s, w, prior=0.0)
+            continue
+        # one direction (or collinear ones on either side: pymo's chest has its head and both
+        # collars straight up): the smallest turn of their mean after the parent's
+        a, b = w @ u_r, w @ u_s
+        if min(np.linalg.norm(a), np.linalg.norm(b)) < 1e-6 * w.sum():
+            i = int(np.argmax(w))
+            a, b = u_r[i], u_s[i]
+        A[j] = minimal_rotation(ref @ a, b) @ ref
+    return A
+
+
+def _kinds(rv: _View, src_of: np.ndarray) -> tuple[list[str], list[int], list[int], np.ndarray]:
+    """Per rig joint: 'paired', 'chain' (unpaired, between a paired ancestor a and the single
+    paired joint b below it) or 'follow'; with a, b and the fraction of the a-to-b length at
+    which the joint lies (chain joints only)."""
+    sk = rv.sk
+    n = sk.n_joints
+    kind, anchor, below, frac = ["follow"] * n, [-1] * n, [-1] * n, np.zeros(n)
+    for j in range(n):
+        if src_of[j] >= 0:
+            kind[j] = "paired"
+            continue
+        up = next((a for a in sk.path_to_root(j)[1:] if src_of[a] >= 0), None)
+        down = _first_paired_below(rv, j, src_of)
+        if up is None or len(down) != 1:
+            continue
+        path = sk.path_to_root(down[0])
+        path = path[: path.index(up) + 1][::-1]
+        arc = np.concatenate(([0.0], np.cumsum(np.linalg.norm(np.diff(rv.rest[path], axis=0), axis=1))))
+        i = path.index(j)
+        kind[j], anchor[j], below[j] = "chain", up, down[0]
+        frac[j] = arc[i] / arc[-1] if arc[-1] > 1e-9 * rv.scale else i / (len(path) - 1)
+    return kind, anchor, below, frac
+
+
+def _leg_length(v: _View, body) -> float | None:
+    """Mean hip-to-ankle length along the legs (None without two legs)."""
+    if len(body.legs) != 2:
+        return None
+    total = []
+    for leg in body.legs.values():
+        path = v.sk.path_to_root(leg.end)
+        path = path[: path.index(leg.root)]
+        total.append(float(v.lengths[path].sum()))
+    return float(np.mean(total))
+
+
+def _mapped_length(v: _View, joints: np.ndarray) -> float:
+    """Sum of the rest distances from each of ``joints`` to its nearest ancestor among them."""
+    inside = set(int(j) for j in joints)
+    total = 0.0
+    for j in joints:
+        up = next((a for a in v.sk.path_to_root(int(j))[1:] if a in inside), None)
+        if up is not None:
+            total += float(np.linalg.norm(v.rest[j] - v.rest[up]))
+    return total
+
+
+def _carrier(sk: Skeleton, pelvis: int) -> int | None:
+    """The deepest joint with position channels on the root-to-pelvis path."""
+    return next((j for j in sk.path_to_root(pelvis) if sk.has_position_channels(j)), None)
+
+
+def _times(R: np.ndarray, M: np.ndarray) -> np.ndarray:
+    """``R @ M`` for a C-contiguous stack R (F, 3, 3) and one matrix M (3, 3), as one
+    (3F, 3) x (3, 3) product (M made contiguous: numpy's product with a transposed 3x3 view
+    runs about 100x slower than through BLAS)."""
+    return (R.reshape(-1, 3) @ np.ascontiguousarray(M)).reshape(R.shape)
+
+
+def _write_rotations(w_src: np.ndarray, G: np.ndarray, A: np.ndarray, rig_sk: Skeleton, source: Motion,
+                     src_of: np.ndarray, values: np.ndarray) -> np.ndarray:
+    """Write each rig joint's local rotation into its rotation channels of ``values`` (F, C_rig)
+    and return the world rotations the written angles give, joint-major (J_rig, F, 3, 3).
+
+    ``w_src`` are the source's world rotations, joint-major (J_src, F, 3, 3). A paired joint's
+    world rotation is Q_j A_j with Q_j = G W_src G^T (its turn from the aligned rest); an unpaired
+    joint's, its parent's wanted one (local identity relative to the alignment). A joint with
+    fewer than three rotation channels holds what it can, and its children are written relative
+    to what it holds.
+    """
+    n, F = rig_sk.n_joints, w_src.shape[1]
+    world = np.empty((n, F, 3, 3))
+    wanted: dict[int, np.ndarray] = {}  # wanted world rotations that the channels could not hold
+    first = source.values[0] if F else None
+    identity = np.allclose(G, np.eye(3), rtol=0, atol=1e-15)
+    for j in range(n):
+        p = int(rig_sk.parents[j])
+        k = int(src_of[j])
+        if k >= 0:  # G W G^T A = ((G (W G^T))) A, each a product with one matrix
+            q = w_src[k] if identity else np.ascontiguousarray(
+                np.swapaxes(_times(np.ascontiguousarray(np.swapaxes(_times(w_src[k], G.T), -1, -2)), G.T), -1, -2))
+            want = _times(q, A[j])
+        elif p >= 0:
+            want = wanted.get(p, world[p])
+        else:
+            want = np.broadcast_to(A[j], (F, 3, 3)).copy()
+        order = rig_sk.rotation_order(j)
+        if not order:
+            world[j] = np.eye(3) if p < 0 else world[p]
+            wanted[j] = want
+            continue
+        local = want if p < 0 else _matmul(world[p], want, transpose_a=True)
+        near = (first[source.skeleton.rotation_columns(k)]
+                if first is not None and k >= 0 and source.skeleton.rotation_order(k) == order else None)
+        ang = _channel_angles(local, order, near)
+        values[:, rig_sk.rotation_columns(j)] = ang
+        if len(order) == 3 and len(set(order)) == 3:
+            world[j] = want
+        else:
+            written = euler_to_matrix(ang, order)
+            world[j] = written if p < 0 else _matmul(world[p], written)
+            wanted[j] = want
+    return world
+
+
+def _leg_ratio(sv: _View, sb, rv: _View, rb, jm: JointMap) -> float:
+    """Rig hip-to-ankle length / source's; without two legs on both, the ratio of the lengths
+    between paired joints."""
+    s_len, r_len = _leg_length(sv, sb), _leg_length(rv, rb)
+    if s_len and r_len:
+        return r_len / s_len
+    s_m, r_m = _mapped_length(sv, jm.source_index), _mapped_length(rv, jm.rig_index)
+    return r_m / s_m if s_m > 0 else 1.0
+
+
+def _place(values: np.ndarray, world: np.ndarray, rig_sk: Skeleton, offsets: np.ndarray, carrier: int | None,
+           rig_pelvis: int, goal: np.ndarray) -> np.ndarray:
+    """Put the rig's pelvis at ``goal`` (F, 3) through the carrier's position channels, every other
+    position channel restating ``offsets``; ``world`` joint-major (J_rig, F, 3, 3). Returns the
+    joints' positions (F, J_rig, 3)."""
+    n, F = world.shape[:2]
+    trans = np.broadcast_to(offsets, (F, n, 3)).copy()
+    pos = _fk_positions(rig_sk.parents, world, offsets)
+    if carrier is not None and F:
+        cp = int(rig_sk.parents[carrier])
+        frame = world[cp] if cp >= 0 else np.broadcast_to(np.eye(3), (F, 3, 3))
+        shift = np.einsum("fji,fj->fi", frame, goal - pos[:, rig_pelvis])  # in the carrier's parent frame
+        cols = rig_sk.channel_columns(carrier)
+        shift[:, [name not in cols for name in POSITION_CHANNELS]] = 0.0  # a missing component stays
+        trans[:, carrier] += shift
+        pos[:, rig_sk.subtree(carrier)] += np.einsum("fij,fj->fi", frame, shift)[:, None]
+    for j in range(n):
+        cols = rig_sk.channel_columns(j)
+        for axis, name in enumerate(POSITION_CHANNELS):
+            if name in cols:
+                values[:, cols[name]] = trans[:, j, axis]
+    return pos
+
+
+def rig_copy(source: Motion, rig: Motion | Skeleton, joint_map: JointMap | None = None, *,
+                  source_up: str | None = None, rig_up: str | None = None,
+                  user_map: dict | str | None = None) -> RigCopy:
+    """Copy the source's rotations onto another character's rig, rest poses aligned.
+
+    Parameters
+    ----------
+    source : Motion
+        The clip.
+    rig : Motion or Skeleton
+        The character: its hierarchy and rest pose are used, its motion (if any) only for its
+        up axis, its offsets as the motion realises them.
+    joint_map : JointMap, optional
+        Default: :func:`mapping.find_map` (with ``user_map``).
+    source_up, rig_up : str, optional
+        Override the up axes ('y', 'z', '-y'...).
+    user_map : dict or str, optional
+        A user's map, when ``joint_map`` is not given.
+
+    Returns
+    -------
+    RigCopy
+    """
+    rig_sk = rig.skeleton if isinstance(rig, Motion) else rig
+    sv, rv = _View.of(source), _View.of(rig)
+    sb, rb = find_body(source), find_body(rig)
+    jm = joint_map if joint_map is not None else find_map(source, rig, user_map)
+    src_of = jm.rig_to_source()
+    s_up = up_axis(source, source_up, sb)
+    r_up = up_axis(rig, rig_up, rb, prior=s_up)
+    G = minimal_rotation(s_up, r_up)
+    kind, anchor, below, frac = _kinds(rv, src_of)
+    A = _alignments(rv, sv, src_of, G, kind, _rest_facing(source, rig, sb, rb, G, s_up, r_up))
+    chains = {j: (anchor[j], below[j], float(frac[j])) for j in range(rig_sk.n_joints) if kind[j] == "chain"}
+
+    w_src, p_src = source.world()
+    w_src = np.ascontiguousarray(np.swapaxes(w_src, 0, 1))  # joint-major: each joint's frames contiguous
+    values = np.zeros((source.n_frames, rig_sk.n_channels))
+    world = _write_rotations(w_src, G, A, rig_sk, source, src_of, values)
+    del w_src
+
+    ratio = _leg_ratio(sv, sb, rv, rb, jm)
+    s_pelvis = sb.pelvis if sb.pelvis is not None else 0
+    paired_pelvis = np.flatnonzero(src_of == s_pelvis)
+    r_pelvis = int(paired_pelvis[0]) if paired_pelvis.size else (rb.pelvis or 0)
+    carrier = _carrier(rig_sk, r_pelvis)
+    pos = _place(values, world, rig_sk, rv.offsets, carrier, r_pelvis, ratio * (p_src[:, s_pelvis] @ G.T))
+    motion = Motion(rig_sk, values, source.frame_time)
+    return RigCopy(motion, jm, G, A, np.swapaxes(world, 0, 1), pos, float(ratio), carrier, kind, chains, s_up, r_up)
+
+
+def _fk_positions(parents: np.ndarray, world: np.ndarray, offsets: np.ndarray) -> np.ndarray:
+    """Joint positions from joint-major world rotations (J, F, 3, 3) and local translations that
+    are the same on every frame (J, 3), shape (F, J, 3)."""
+    n, F = world.shape[:2]
+    pos = np.empty((F, n, 3))
+    for j, p in enumerate(parents):
+        pos[:, j] = offsets[j] if p < 0 else pos[:, p] + world[p] @ offsets[j]
+    return pos
