@@ -60,9 +60,10 @@ class Case:
     args: list[str] = field(default_factory=list)  # extra command-line arguments
     line: int | None = None  # line the message must name
     frame: int | None = None  # frame the message must name
-    blame: str = "src"  # which file the message names: src | target
+    blame: str = "src"  # which file the message names: src | target | map
     target: str | None = None  # content of a --target file
     words: str = ""  # a phrase the message must contain (case-insensitive regex)
+    map: str | None = None  # content of a --map file ({map} in args)
 
 
 J2 = _line_of("JOINT", 1)  # 'JOINT LeftLeg'
@@ -72,6 +73,27 @@ FRAMES_AT = MOTION_AT + 2
 TIME_AT = MOTION_AT + 3
 
 OTHER_NAMES = BASE.replace("LeftUpLeg", "LThigh").replace("RightHand", "RWrist")
+
+
+def _without_arms() -> str:
+    """BASE's skeleton without its arms (0 frames): a rig whose arms cannot be found."""
+    import numpy as np
+
+    from mocap_retarget.bvh import format_bvh, parse_bvh
+    from mocap_retarget.core.motion import Motion
+    from mocap_retarget.core.skeleton import Skeleton
+
+    sk = parse_bvh(BASE, check_with_bvhio=False).skeleton
+    drop = set(sk.subtree(sk.index("LeftShoulder"))) | set(sk.subtree(sk.index("RightShoulder")))
+    keep = [j for j in range(sk.n_joints) if j not in drop]
+    new = {j: i for i, j in enumerate(keep)}
+    rig = Skeleton([sk.names[j] for j in keep], [new[sk.parents[j]] if sk.parents[j] >= 0 else -1 for j in keep],
+                   sk.offsets[keep], [sk.channels[j] for j in keep],
+                   {new[j]: e for j, e in sk.end_sites.items() if j in new})
+    return format_bvh(Motion(rig, np.zeros((0, rig.n_channels)), 1 / 30))
+
+
+NO_ARMS = _without_arms()
 
 CASES = [
     # not a BVH file at all
@@ -146,8 +168,17 @@ CASES = [
          frame=3, words="values, expected 69"),
     Case("truncated in the hierarchy", BASE[:BASE.index("JOINT Spine")], words="MOTION"),
     # target skeleton
-    Case("--target with other joint names", args=["--target", "{target}"], target=OTHER_NAMES, blame="target",
-         words="LThigh"),
+    Case("--target rig without arms", args=["--target", "{target}"], target=NO_ARMS, blame="target",
+         words="left arm, right arm found"),
+    Case("--scale with a rig --target", args=["--target", "{target}", "--scale", "legs=1.2"], target=OTHER_NAMES,
+         blame="target", words="rig"),
+    Case("--map naming a joint the rig lacks", args=["--target", "{target}", "--map", "{map}"], target=OTHER_NAMES,
+         map='{"pairs": {"LeftUpLeg": "LeftThigh"}}', blame="map", words="LeftThigh"),
+    Case("--map pairing one rig joint twice", args=["--target", "{target}", "--map", "{map}"], target=OTHER_NAMES,
+         map='{"pairs": {"LeftUpLeg": "LThigh", "RightUpLeg": "LThigh"}}', blame="map", words="twice"),
+    Case("--map that is not JSON", args=["--target", "{target}", "--map", "{map}"], target=OTHER_NAMES,
+         map='{"pairs": {"LeftUpLeg": "LThigh",\n', blame="map", words="JSON"),
+    Case("--map without a rig --target", args=["--map", "{map}"], map='{"pairs": {}}', blame="map", words="--target"),
     Case("--target that is broken", args=["--target", "{target}"], target=_edit(FRAMES_AT, "Frames: 9"),
          blame="target", line=LAST, words="ends after"),
     Case("scale factor 0", args=["--scale", "legs=0"], words="positive"),
@@ -198,13 +229,16 @@ def _refused(case: Case, tmp_path: Path, existing: str) -> None:
     src = tmp_path / "src.bvh"
     data = BASE if case.data is None else case.data
     src.write_bytes(data if isinstance(data, bytes) else data.encode("utf-8"))
-    target = None
+    target = mapfile = None
     if case.target is not None:
         target = tmp_path / "target.bvh"
         target.write_text(case.target)
-    blamed = target if case.blame == "target" else src
-    args = [a.replace("{target}", str(target)) for a in case.args]
-    inputs = [p for p in (src, target) if p is not None]
+    if case.map is not None:
+        mapfile = tmp_path / "map.json"
+        mapfile.write_text(case.map)
+    blamed = {"target": target, "map": mapfile}.get(case.blame, src)
+    args = [a.replace("{target}", str(target)).replace("{map}", str(mapfile)) for a in case.args]
+    inputs = [p for p in (src, target, mapfile) if p is not None]
     before = {p: _hash(p) for p in inputs}
     out, report, plot = tmp_path / "out.bvh", tmp_path / "out.json", tmp_path / "out.png"
     previous = {out: b"previous output\n"} if existing == "bvh" else {report: b"{}\n", plot: b"png"}

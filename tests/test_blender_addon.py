@@ -61,8 +61,8 @@ def run(tmp_path_factory):
         {"name": "target file", "operator": {"filepath": str(WALK), "target": str(TALL)}, "frames": [0, 200]},
         {"name": "selected armature", "rig": str(TALL),
          "operator": {"filepath": str(WALK), "use_selected_armature": True}, "frames": [0, 200]},
-        {"name": "other joints", "rig": str(OTHER),
-         "operator": {"filepath": str(WALK), "use_selected_armature": True}},
+        {"name": "other joints", "rig": str(OTHER), "export_rig": str(tmp / "other_exported.bvh"),
+         "operator": {"filepath": str(WALK), "use_selected_armature": True}, "frames": [0, 200]},
         {"name": "bad factor", "operator": {"filepath": str(WALK), "scales": "legs=-1"}},
         {"name": "not a factor", "operator": {"filepath": str(WALK), "scales": "legs"}},
         {"name": "broken file", "operator": {"filepath": str(broken)}},
@@ -171,7 +171,6 @@ def test_selected_armature_as_target(run):
 
 
 @pytest.mark.parametrize("name, fragment", [
-    ("other joints", "the selected armature 'colon_names': target skeleton's joints differ"),
     ("bad factor", "scale factor for 'legs' must be a positive number"),
     ("not a factor", "mocap-retarget: argument --scale: expected NAME=FACTOR"),
     ("broken file", "broken.bvh"),
@@ -228,3 +227,18 @@ def test_menu_path_runs_in_the_background(run, tmp_path):
     assert shown and shown == sorted(shown)
     (arm,) = state["armatures"]
     heads_match_fk(arm, refs["walk"], [0, 359])
+
+
+def test_selected_armature_with_other_joints(run):
+    """An armature with other joint names (mixamorig:...) as the target: retargeted through the
+    joint map found automatically, the same result as the command with its file as --target."""
+    c = case(run, "other joints")
+    assert c["result"] == ["FINISHED"], c["error"]
+    (arm,) = c["armatures"]
+    assert all(name.startswith("mixamorig:") for name in arm["names"])
+    rig = run[2] / "other_exported.bvh"  # the armature as the add-on exported it
+    assert read_bvh(rig).skeleton.names == read_bvh(OTHER).skeleton.names
+    ref = run[2] / "other_ref.bvh"
+    cli("retarget", WALK, "--target", rig, "-o", ref, "--quiet")
+    heads_match_fk(arm, ref, [0, 200])
+

@@ -12,7 +12,7 @@ from conftest import ROOT
 MODULES = ["mocap_retarget", "mocap_retarget.bvh", "mocap_retarget.bvh.reader", "mocap_retarget.bvh.writer",
            "mocap_retarget.core.motion", "mocap_retarget.core.skeleton", "mocap_retarget.core.filters",
            "mocap_retarget.method.target", "mocap_retarget.method.options", "mocap_retarget.method.pipeline",
-           "mocap_retarget.method.feet"]
+           "mocap_retarget.method.feet", "mocap_retarget.method.distances"]
 
 
 @pytest.mark.parametrize("name", MODULES)

@@ -178,11 +178,41 @@ def test_held_contacts_are_drawn_between_the_joints():
     assert d < 0.1 * pf.panels[0].size  # the hands are close
 
 
-def test_other_joints_give_two_panels_and_a_note(tmp_path):
+def test_another_rig_gets_its_rotation_copy_panel(tmp_path):
+    """A result on another rig (other joint names): the baseline is the copy through the joint map."""
     other = tmp_path / "renamed.bvh"
-    other.write_text(WALK.read_text().replace("LeftToe", "LeftToes"))
+    other.write_text(WALK.read_text().replace("LeftToe", "LeftToes").replace("Chest2", "Spine2"))
     gif = tmp_path / "p.gif"
     r = run("preview", WALK, other, "-o", gif, "--width", 400, "--end", 20, "--fps", 10)
+    assert r.returncode == 0, r.stderr
+    assert "note:" not in r.stderr
+    src = read_bvh(WALK)
+    fig = pv.build_preview(src, read_bvh(other), end=20, fps=10, width=400)
+    assert len(fig.panels) == 3
+    # the renamed toe is marked planted where the source's is (matched through the map)
+    toe = fig.panels[2].planted[:, read_bvh(other).skeleton.index("LeftToes")]
+    assert np.array_equal(toe, fig.panels[0].planted[:, src.skeleton.index("LeftToe")])
+
+
+def test_no_joint_map_gives_two_panels_and_a_note(tmp_path):
+    """A result whose skeleton has no arms: no joint map, so no copy panel, and a note says why."""
+    from mocap_retarget.bvh import write_bvh
+    from mocap_retarget.core.motion import Motion
+    from mocap_retarget.core.skeleton import Skeleton
+
+    src = read_bvh(WALK)
+    sk = src.skeleton
+    drop = set(sk.subtree(sk.index("LeftCollar"))) | set(sk.subtree(sk.index("RightCollar")))
+    keep = [j for j in range(sk.n_joints) if j not in drop]
+    new = {j: i for i, j in enumerate(keep)}
+    cols = [c for j in keep for c in range(sk.channel_starts[j], sk.channel_starts[j] + len(sk.channels[j]))]
+    armless = Skeleton([sk.names[j] for j in keep], [new[sk.parents[j]] if sk.parents[j] >= 0 else -1 for j in keep],
+                       sk.offsets[keep], [sk.channels[j] for j in keep],
+                       {new[j]: e for j, e in sk.end_sites.items() if j in new})
+    out = tmp_path / "armless.bvh"
+    write_bvh(Motion(armless, src.values[:, cols], src.frame_time), out)
+    gif = tmp_path / "p.gif"
+    r = run("preview", WALK, out, "-o", gif, "--width", 400, "--end", 20, "--fps", 10)
     assert r.returncode == 0, r.stderr
     assert "note: rotation copy not shown" in r.stderr
     with Image.open(gif) as im:

@@ -7,6 +7,7 @@ import pytest
 from conftest import shared
 
 from mocap_retarget.bvh import read_bvh
+from mocap_retarget.method.targets import RigTarget
 from mocap_retarget.errors import SkeletonMismatchError, TargetError
 from mocap_retarget.method.analysis import analyse
 from mocap_retarget.method.target import make_target
@@ -75,13 +76,15 @@ def test_bad_scales(scales, bones, fragment):
         make_target(m, scales, bones)
 
 
-def test_missing_group_and_mismatched_target():
+def test_missing_group_and_another_rig_as_target():
     m = read_bvh(shared("SYNTHETIC_pybvh_rotation_first_root.bvh"))
     with pytest.raises(TargetError, match="no 'legs' group"):
         make_target(m, {"legs": 1.2})
     cmu = read_bvh(shared("cmu_02_01_walk.bvh"))
-    with pytest.raises(SkeletonMismatchError, match="only in source"):
-        make_target(cmu, target=read_bvh(shared("bvhio_biovision_example.bvh")))
+    rig = make_target(cmu, target=read_bvh(shared("bvhio_biovision_example.bvh")))  # another rig: mapped
+    assert isinstance(rig, RigTarget) and rig.joint_map.pairs["LeftArm"] == "LeftUpArm"
+    with pytest.raises(TargetError, match="rig"):  # a rig's bones are its own
+        make_target(cmu, {"legs": 1.2}, target=read_bvh(shared("bvhio_biovision_example.bvh")))
 
 
 def test_target_from_other_file():

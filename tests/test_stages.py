@@ -149,9 +149,9 @@ def test_place_turns_an_unanchored_solution_back_and_moves_it_onto_the_copy(walk
     turned = (ref - ref[:, :1]) @ R.T + 5.0  # turned about the root and moved away
     F = m.n_frames
     sol = Solution(turned, np.ones(problem.n_points, dtype=bool), ref, np.zeros(F, int), np.zeros(F), np.ones(F, bool))
-    back = place(sol, problem.points, anchored=False, smooth_frames=0.0)
-    assert np.abs(back - problem.points.to_joints(ref)).max() < 1e-9 * _height(m)
-    kept = place(sol, problem.points, anchored=True, smooth_frames=0.0)  # anchored: only moved
+    back = place(sol, anchored=False, smooth_frames=0.0)
+    assert np.abs(back - ref).max() < 1e-9 * _height(m)
+    kept = problem.points.to_joints(place(sol, anchored=True, smooth_frames=0.0))  # anchored: only moved
     assert np.allclose(kept[:, 0], post.copy[:, 0]) and not np.allclose(kept, post.copy, atol=1e-3)
 
 
@@ -229,7 +229,7 @@ def test_pipeline_is_the_list_of_stages(walk):
                         contact_weight=opts.contact_weight, start=opts.start, foot_weight=opts.foot_weight,
                         foot_strength=strength, foot_blend_frames=opts.foot_blend / m.frame_time)
     sol = solve(setup, tol=opts.tol, max_iter=opts.max_iter)
-    solved = place(sol, problem.points, anchored=True, smooth_frames=opts.smooth / m.frame_time)
+    solved = problem.points.to_joints(place(sol, anchored=True, smooth_frames=opts.smooth / m.frame_time))
     fitted = fit_target(copy, info, solved, mode="rotations", keep_legs=True)
     shift = hold_feet(fitted, copy, info, plant, ratio, strength=strength, blend=opts.foot_blend,
                       root_smooth=opts.root_smooth)

@@ -156,9 +156,10 @@ def fingerprint(options: dict) -> dict:
     for key in ("scales", "bone_scales", "extra_options"):
         fp[key] = sorted(dict(fp.get(key) or {}).items())
     fp["version"] = __version__
-    if options.get("target_path"):
-        st = os.stat(options["target_path"])
-        fp["target_stat"] = [st.st_size, st.st_mtime_ns]
+    for key in ("target_path", "map_path"):  # a changed --target or --map file converts again
+        if options.get(key):
+            st = os.stat(options[key])
+            fp[key.replace("_path", "_stat")] = [st.st_size, st.st_mtime_ns]
     return json.loads(json.dumps(fp))  # lists, not tuples: compares equal to the JSON read back
 
 
@@ -699,8 +700,8 @@ def run_batch(in_dir: str | os.PathLike, out_dir: str | os.PathLike, *, n_jobs: 
               on_result: Callable[[dict], None] | None = None, **retarget_options) -> BatchResult:
     """Convert every BVH file under ``in_dir`` into the same tree under ``out_dir``.
 
-    ``retarget_options`` are keyword arguments of :func:`~mocap_retarget.pipeline.run_retarget`
-    (scales, bone_scales, target_path, mode, method, solver, tol, max_iter, start, up,
+    ``retarget_options`` are keyword arguments of :func:`~mocap_retarget.cli.jobs.run_retarget`
+    (scales, bone_scales, target_path, map_path, target_up, mode, method, solver, tol, max_iter, start, up,
     extra_options...; its defaults otherwise). ``workers`` local processes (default: all cores),
     or the Dask cluster at ``scheduler`` (or the given ``client``). ``n_jobs`` is the solver's
     thread count per file: 1 by default (each worker is one core, so ``workers`` is the number
@@ -717,16 +718,19 @@ def run_batch(in_dir: str | os.PathLike, out_dir: str | os.PathLike, *, n_jobs: 
     t0 = time.perf_counter()
     target_path = retarget_options.get("target_path")
     target_abs = os.path.abspath(target_path) if target_path else None
-    if target_abs and not os.path.isfile(target_abs):
-        raise MocapError(f"{target_path}: cannot read: no such file")
-    planned = plan(in_dir, out_dir, extra_inputs=[target_abs] if target_abs else [])
+    map_path = retarget_options.get("map_path")
+    map_abs = os.path.abspath(map_path) if map_path else None
+    for given, path in ((target_path, target_abs), (map_path, map_abs)):
+        if path and not os.path.isfile(path):
+            raise MocapError(f"{given}: cannot read: no such file")
+    planned = plan(in_dir, out_dir, extra_inputs=[p for p in (target_abs, map_abs) if p])
     out_root = Path(os.path.realpath(out_dir))
     distributed = scheduler is not None or client is not None
     if workers is None:
         workers = os.cpu_count() or 1
     if n_jobs is None:  # a worker is one core: --workers N (or N Dask worker threads) uses N cores
         n_jobs = 1
-    options = {**retarget_options, "target_path": target_abs, "n_jobs": n_jobs}
+    options = {**retarget_options, "target_path": target_abs, "map_path": map_abs, "n_jobs": n_jobs}
     for key in ("scales", "bone_scales", "extra_options"):
         if options.get(key) is not None:
             options[key] = dict(options[key])

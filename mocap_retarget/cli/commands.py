@@ -130,7 +130,15 @@ def _target_options(r: argparse.ArgumentParser) -> None:
                    help="scale a body-part group: spine, legs, arms, head, hips, shoulders, all (repeatable)")
     g.add_argument("--scale-bone", action="append", type=_key_value, default=[], metavar="JOINT=FACTOR",
                    help="scale the bone that ends at JOINT (repeatable)")
-    g.add_argument("--target", metavar="T.bvh", help="take bone offsets from another file with the same joints")
+    g.add_argument("--target", metavar="T.bvh",
+                   help="a file with the source's joints (its bones are taken), or another character's rig: "
+                        "other names, joint counts, rest pose or up axis (the output takes its hierarchy; joints "
+                        "matched automatically, see `map`)")
+    g.add_argument("--map", dest="map_path", metavar="MAP.json",
+                   help="with a rig --target: a joint map (as `map --json` prints) whose pairs override and extend "
+                        "the automatic ones")
+    g.add_argument("--target-up", default=None, metavar="AXIS",
+                   help="with a rig --target: its up axis (x, y, z, -y...); found from its motion or rest pose")
 
 
 def _solve_options(r: argparse.ArgumentParser) -> None:
@@ -219,7 +227,7 @@ def cmd_retarget(args: argparse.Namespace) -> int:
     from .heap import heap_kept
     from .jobs import run_retarget
 
-    inputs = [args.source] + ([args.target] if args.target else [])
+    inputs = [args.source] + [x for x in (args.target, args.map_path) if x]
     _check_output(args.output, inputs, "output")
     for extra, what in ((args.report, "report"), (args.plot, "plot"), (args.progress_file, "progress file")):
         if extra:
@@ -230,7 +238,7 @@ def cmd_retarget(args: argparse.Namespace) -> int:
             target_path=args.target, mode=args.mode, method=args.method, solver=args.solver, tol=args.tol,
             max_iter=args.max_iter, start=args.start, n_jobs=args.jobs, up=args.up, report_path=args.report,
             plot_path=args.plot, quiet=args.quiet, command=["mocap-retarget"] + sys.argv[1:],
-            extra_options=_quality_options(args), stage=stage)
+            extra_options=_quality_options(args), stage=stage, map_path=args.map_path, target_up=args.target_up)
     if not args.quiet:
         s = summary["summary"]
         sys.stderr.write(
@@ -309,9 +317,9 @@ def cmd_batch(args: argparse.Namespace) -> int:
         rep = Path(args.report).resolve()
         if Path(args.in_dir).resolve() in rep.parents:
             raise UsageError(f"{args.report}: the batch never writes inside IN_DIR {args.in_dir}")
-        _check_output(args.report, [args.target] if args.target else [], "report")
+        _check_output(args.report, [x for x in (args.target, args.map_path) if x], "report")
     res = run_batch(args.in_dir, args.out_dir, scales=dict(args.scale), bone_scales=dict(args.scale_bone),
-                    target_path=args.target, mode=args.mode, method=args.method, solver=args.solver,
+                    target_path=args.target, map_path=args.map_path, target_up=args.target_up, mode=args.mode, method=args.method, solver=args.solver,
                     tol=args.tol, max_iter=args.max_iter, start=args.start, up=args.up, n_jobs=args.jobs,
                     extra_options=_quality_options(args), workers=args.workers, scheduler=args.scheduler, force=args.force, report_path=args.report,
                     quiet=args.quiet, command=["mocap-retarget"] + sys.argv[1:])

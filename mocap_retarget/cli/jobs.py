@@ -33,8 +33,13 @@ def run_retarget(source_path: str, output_path: str, *, scales: dict[str, str] |
                  up: str | None = None, report_path: str | None = None, plot_path: str | None = None,
                  quiet: bool = True, command: list[str] | None = None, precision: int = 6,
                  extra_options: dict[str, Any] | None = None,
-                 stage: Callable[[str, float], None] | None = None) -> dict[str, Any]:
+                 stage: Callable[[str, float], None] | None = None, map_path: str | None = None,
+                 target_up: str | None = None) -> dict[str, Any]:
     """Retarget one file; returns the report (also written to ``report_path`` if given).
+
+    ``target_path`` is a file with the source's joints (its bones are taken) or another
+    character's rig (its hierarchy is the output's; joints matched automatically, ``map_path``'s
+    pairs overriding and extending them; ``target_up`` its up axis when it cannot be told).
 
     ``extra_options`` are further :class:`~mocap_retarget.method.options.RetargetOptions` fields
     (anchor, bone_weight, contact_weight, smooth, foot_lock, foot_strength...). ``stage``, when
@@ -50,9 +55,10 @@ def run_retarget(source_path: str, output_path: str, *, scales: dict[str, str] |
     from ..files import atomic_write_bytes, atomic_write_text
     from ..measures.report import dumps, evaluate, make_report
     from ..method.analysis import analyse
+    from ..method.mapping import find_map
     from ..method.options import RetargetOptions
     from ..method.pipeline import retarget
-    from ..method.target import make_target
+    from ..method.target import make_target, same_tree
 
     t0 = time.perf_counter()
     at("read", 0.0)
@@ -61,8 +67,18 @@ def run_retarget(source_path: str, output_path: str, *, scales: dict[str, str] |
     options = RetargetOptions(mode=mode, method=method, solver=solver, tol=tol, max_iter=max_iter,
                               start=start, n_jobs=n_jobs, up=up, **(extra_options or {}))
     info = analyse(motion, up=up)
+    joint_map = None
+    if other is not None and (map_path or not same_tree(motion.skeleton, other.skeleton)):
+        if scales or bone_scales:
+            raise TargetError(f"{target_path}: --scale and --scale-bone change the source's own skeleton; with "
+                              "another character's rig as --target, its bones are the rig's")
+        # another character's rig: its errors name the files themselves
+        joint_map = find_map(motion, other, map_path, source_label=str(source_path), rig_label=str(target_path))
+    elif map_path:
+        raise TargetError(f"{map_path}: --map needs --target RIG.bvh (the rig the map pairs the source with)")
     try:
-        target = make_target(motion, scales=scales, bone_scales=bone_scales, target=other, analysis=info)
+        target = make_target(motion, scales=scales, bone_scales=bone_scales, target=other, analysis=info,
+                             joint_map=joint_map, target_up=target_up)
     except TargetError as exc:  # name the file at fault: the --target file, else the source
         blamed = target_path if isinstance(exc, SkeletonMismatchError) else source_path
         raise type(exc)(f"{blamed}: {exc}") from None
@@ -92,8 +108,11 @@ def run_retarget(source_path: str, output_path: str, *, scales: dict[str, str] |
     report = make_report(motion, written, result, command=command, input_path=str(source_path),
                          output_path=str(output_path), options={**options.__dict__, "scales": scales or {},
                                                                 "bone_scales": bone_scales or {},
-                                                                "target": target_path},
+                                                                "target": target_path, "map": map_path,
+                                                                "target_up": target_up},
                          seconds=seconds, warnings=warnings, metrics=metrics)
+    if joint_map is not None:
+        report["joint_map"] = joint_map.to_json()
     if report_path:
         atomic_write_text(report_path, dumps(report))
     if plot_path:
@@ -106,9 +125,20 @@ def run_retarget(source_path: str, output_path: str, *, scales: dict[str, str] |
 
 def check_target(motion, target, info) -> list[str]:
     """Warnings about results that may not be meaningful."""
+    from ..method.targets import RigTarget
+
     warnings = []
     if motion.n_frames == 0:
         warnings.append("the clip has 0 frames: the output holds the target skeleton only")
+    if isinstance(target, RigTarget):
+        jm = target.joint_map
+        if jm.unmatched_target:
+            warnings.append(f"{len(jm.unmatched_target)} rig joint(s) the source lacks follow the fit: "
+                            + ", ".join(jm.unmatched_target[:8]) + (" ..." if len(jm.unmatched_target) > 8 else ""))
+        if jm.unmatched_source:
+            warnings.append(f"{len(jm.unmatched_source)} source joint(s) the rig lacks are left out: "
+                            + ", ".join(jm.unmatched_source[:8]) + (" ..." if len(jm.unmatched_source) > 8 else ""))
+        return warnings
     src_len = np.linalg.norm(info.offsets, axis=1)
     tgt_len = np.linalg.norm(target.offsets, axis=1)
     scale = float(src_len.max()) if src_len.size else 0.0

@@ -36,10 +36,11 @@ from pathlib import Path
 import numpy as np
 
 from ..bvh import read_bvh
-from ..core.body import axis_vector
+from ..core.body import axis_vector, foot_joints
 from ..core.filters import gaussian_smooth
 from ..core.motion import Motion
-from ..errors import MocapError, SkeletonMismatchError
+from ..core.skeleton import Skeleton
+from ..errors import MapError, MocapError
 from ..files import atomic_path
 from ..method import distances
 from ..method.analysis import analyse, bone_lengths
@@ -70,28 +71,38 @@ GRID_COLOUR = "0.82"
 
 
 # ------------------------------------------------------------------------------ inputs
-def baseline_for(src: Motion, out: Motion, analysis=None) -> Motion | None:
-    """The baseline shown beside the result: rotation copy of ``src`` onto ``out``'s skeleton.
+def baseline_for(src: Motion, out: Motion, analysis=None) -> tuple[Motion | None, dict[str, str]]:
+    """Rotation copy of ``src`` on ``out``'s skeleton (the baseline panel), and the joint names.
 
     Parameters
     ----------
     src, out : Motion
         The source clip and the retargeted one.
     analysis : SourceAnalysis, optional
-        :func:`~mocap_retarget.retarget.analyse` of ``src`` (with the up axis to use).
+        :func:`~mocap_retarget.method.analysis.analyse` of ``src`` (with the up axis to use).
 
     Returns
     -------
-    Motion or None
-        Rotation copy, with ``src``'s joints and frames; None when ``out`` has other joints or
-        another tree than ``src`` (a copy across skeletons needs the cross-skeleton mapping).
+    copy : Motion or None
+        Rotation copy on ``out``'s skeleton (the source's own tree rescaled, or another rig through
+        the joint map found automatically), with ``src``'s frames; None when no map can be found.
+    names : dict of str to str
+        ``out``'s joint for each source joint it stands for (empty: the same names): the map's
+        pairs, and each source foot joint's on the rig's foot.
     """
     info = analysis or analyse(src)
     try:
         target = make_target(src, target=out, analysis=info)
-    except SkeletonMismatchError:
-        return None
-    return rotation_copy(src, target, info).motion
+    except MapError:
+        return None, {}
+    res = rotation_copy(src, target, info)
+    if isinstance(target, Skeleton):
+        return res.motion, {}
+    names = dict(target.joint_map.pairs)
+    feet = foot_joints(src.skeleton, info.parts)
+    for j, k in res.side.foot_joint_map(feet).items():
+        names.setdefault(src.skeleton.names[j], out.skeleton.names[k])
+    return res.motion, names
 
 
 def preview_frames(n_frames: int, frame_rate: float, start: int = 0, end: int | None = None,
@@ -279,8 +290,9 @@ class SourceMarks:
 
 
 def _make_panel(title: str, colour: str, motion: Motion, frames: np.ndarray, up: np.ndarray,
-                marks: SourceMarks) -> Panel:
-    """A panel of ``motion`` on the clip frames ``frames`` (N,), with the source's marks."""
+                marks: SourceMarks, names: dict[str, str] | None = None) -> Panel:
+    """A panel of ``motion`` on the clip frames ``frames`` (N,), with the source's marks on the
+    joints ``names`` gives for the source's (default: the same names)."""
     sk = motion.skeleton
     J = sk.n_joints
     pos_all = motion.positions()
@@ -290,7 +302,7 @@ def _make_panel(title: str, colour: str, motion: Motion, frames: np.ndarray, up:
             else np.zeros((frames.size, 0, 3)))
     bones = [(sk.parents[j], j) for j in range(J) if sk.parents[j] >= 0]
     bones += [(j, J + k) for k, j in enumerate(end_joints)]
-    m = _name_map(marks.names, sk.names)
+    m = _name_map([names.get(n, "") for n in marks.names] if names else marks.names, sk.names)
     feet = [f for f in ([int(m[j]) for j in foot if m[j] >= 0] for foot in marks.feet) if f]
     planted = np.zeros((frames.size, J), dtype=bool)
     for k, foot in enumerate(marks.feet):
@@ -301,7 +313,8 @@ def _make_panel(title: str, colour: str, motion: Motion, frames: np.ndarray, up:
     h = pos_all @ up
     floor = floor_level(pos_all, feet, up) if feet else float(np.percentile(h.min(axis=1), 2))
     size = float(np.percentile(np.ptp(pos_all, axis=1).max(axis=1), 95))  # a posture's typical extent
-    pelvis = sk.names.index(marks.pelvis) if marks.pelvis in sk.names else 0
+    pelvis_name = names.get(marks.pelvis, marks.pelvis) if names else marks.pelvis
+    pelvis = sk.names.index(pelvis_name) if pelvis_name in sk.names else 0
     path = pos_all[:, pelvis] - np.outer(h[:, pelvis], up)
     path = gaussian_smooth(path, CAMERA_SMOOTH * motion.frame_rate)
     return Panel(title, colour, pos_all[frames], ends, np.array(bones, dtype=np.int64).reshape(-1, 2),
@@ -634,16 +647,16 @@ def build_preview(src: Motion, out: Motion, *, start: int = 0, end: int | None =
     pelvis = info.parts.pelvis if info.parts.pelvis is not None else 0
     front = facing(src_pos, feet, pelvis, upv)
     marks = SourceMarks(sk.names, feet, plant[frames], contacts, held[frames], sk.names[pelvis])
-    baseline = baseline_for(src, out, info)
+    baseline, rename = baseline_for(src, out, info)
     titles = [Path(n).name for n in names]
-    shown = [(f"source: {titles[0]}", COLOURS["source"], src)]
+    shown = [(f"source: {titles[0]}", COLOURS["source"], src, None)]
     note = ""
     if baseline is not None:
-        shown.append(("rotation copy (baseline)", COLOURS["copy"], baseline))
+        shown.append(("rotation copy (baseline)", COLOURS["copy"], baseline, rename))
     else:
-        note = f"rotation copy not shown: {titles[1]} has other joints than {titles[0]}"
-    shown.append((f"result: {titles[1]}", COLOURS["result"], out))
-    panels = [_make_panel(title, colour, motion, frames, upv, marks) for title, colour, motion in shown]
+        note = f"rotation copy not shown: no joint map between {titles[0]} and {titles[1]} was found"
+    shown.append((f"result: {titles[1]}", COLOURS["result"], out, rename))
+    panels = [_make_panel(title, colour, motion, frames, upv, marks, ren) for title, colour, motion, ren in shown]
     for p in panels:
         p.grid = grid_spacing(p.size, panels[0].size)
     cameras = [make_camera(p, view, front, upv) for p in panels]

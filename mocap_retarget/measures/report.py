@@ -15,7 +15,6 @@ from ..core.body import foot_joints, leg_length, toe_joints
 from ..core.motion import Motion
 from ..method import contacts
 from ..method.analysis import bone_lengths
-from ..method.problem import distance_problem
 from . import metrics as mt
 from .metrics import bone_error, pair_metrics, summarize
 
@@ -28,30 +27,34 @@ CLIP_KEYS = ("foot_skating", "contact_skating", "contact_error", "jitter", "floo
 def evaluate(source: Motion, output: Motion, result) -> dict[str, np.ndarray]:
     """Per-frame metrics of ``output`` (as written and read back) against ``source``.
 
+    Distances, contacts and feet are compared over the joints the source and the target share
+    (all of them on the source's own skeleton; the joint map's pairs on another rig); bones and
+    jitter over the output's own.
+
     Parameters
     ----------
     source : Motion
     output : Motion
         The retargeted clip, ideally re-read from the file written.
     result : RetargetResult
-        What :func:`~mocap_retarget.method.pipeline.retarget` returned (target, analysis, problem).
+        What :func:`~mocap_retarget.method.pipeline.retarget` returned (its target side, analysis
+        and problem).
 
     Returns
     -------
     dict of str to ndarray, shape (F,)
-        ``bone_error``, ``distance_error``, ``stress``, ``iterations``, ``converged``.
+        ``bone_error``, ``distance_error``, ``stress``, ``iterations``, ``converged`` and the
+        motion-quality measures of :func:`motion_quality`.
     """
-    info = result.analysis
-    target = result.target
-    problem = result.problem if result.problem is not None else distance_problem(info, target)
-    pm = problem.points
+    side = result.side
+    problem = result.problem if result.problem is not None else side.problem()
     out_pos = output.positions()
     src_pos = source.positions()
-    tgt_len = bone_lengths(info, target.offsets)
-    pairs = pair_metrics(pm.to_points(out_pos), pm.to_points(src_pos), problem.ratio, problem.pi,
+    tgt_len = bone_lengths(side.info, side.skeleton.offsets)
+    pairs = pair_metrics(problem.target_points(out_pos), problem.source_points(src_pos), problem.ratio, problem.pi,
                          problem.tau1, problem.tau2, problem.counts)
     metrics = {
-        "bone_error": bone_error(out_pos, source.skeleton.parents, tgt_len, info.bones),
+        "bone_error": bone_error(out_pos, output.skeleton.parents, tgt_len, side.info.bones),
         "distance_error": pairs["distance_error"],
         "iterations": np.asarray(result.iterations, dtype=np.int64),
         "converged": np.asarray(result.converged, dtype=bool),
@@ -60,49 +63,51 @@ def evaluate(source: Motion, output: Motion, result) -> dict[str, np.ndarray]:
         metrics["stress"] = pairs["stress"]
     else:
         metrics["stress"] = np.asarray(result.stress, dtype=np.float64)
-    metrics.update(motion_quality(source, src_pos, out_pos, result, problem, pairs))
+    metrics.update(motion_quality(source, src_pos, out_pos, result, pairs))
     return metrics
 
 
-def motion_quality(source: Motion, src_pos: np.ndarray, out_pos: np.ndarray, result, problem,
-                   pairs: dict | None = None) -> dict:
+def motion_quality(source: Motion, src_pos: np.ndarray, out_pos: np.ndarray, result, pairs: dict) -> dict:
     """Foot skating, contact skating, toe catch-up, jitter, floor penetration and contact error
-    (see :mod:`.metrics`).
+    (see :mod:`.metrics`), on the legs the source and the target share.
 
     Per-frame arrays under their names, clip values under ``clip_<name>``; the source's own
     contact skating (source leg lengths per second) under ``source_contact_skating``; the worst
     catch-up and its frame under ``worst_toe_catch_up`` and ``worst_toe_catch_up_frame``.
+    ``pairs`` is :func:`~.metrics.pair_metrics` of the output (its contact errors).
     """
-    info = result.analysis
-    sk = source.skeleton
-    up = info.parts.up
+    info, side = result.analysis, result.side
+    sk, tsk, tinfo = source.skeleton, side.skeleton, side.info
+    up, up_t = info.parts.up, tinfo.parts.up
     feet = foot_joints(sk, info.parts)
+    legs = side.leg_pairs()  # (source leg, target leg)
+    ks = [k for k, _ in legs]
+    feet_t_all = foot_joints(tsk, tinfo.parts)
+    feet_t = [feet_t_all[kk] for _, kk in legs]
+    to_target = side.foot_joint_map(feet)
     leg_src = leg_length(sk, info.parts, info.offsets, info.bones)
-    leg_tgt = leg_length(sk, info.parts, result.target.offsets, info.bones)
+    leg_tgt = leg_length(tsk, tinfo.parts, tsk.offsets, tinfo.bones)
     floor_src = contacts.floor_level(src_pos, feet, up)
     plant, lowest = contacts.planted(src_pos, feet, up, leg_src, source.frame_time, floor_src)
+    lowest_t = np.vectorize(to_target.__getitem__, otypes=[np.int64])(lowest[:, ks]) if ks else lowest[:, ks]
     out: dict = {}
-    out["foot_skating"], out["clip_foot_skating"] = mt.foot_skating(out_pos, plant, lowest, up, leg_tgt,
+    out["foot_skating"], out["clip_foot_skating"] = mt.foot_skating(out_pos, plant[:, ks], lowest_t, up_t, leg_tgt,
                                                                     source.frame_time)
     out["jitter"], out["clip_jitter"] = mt.jitter(out_pos, leg_tgt, source.frame_time)
     out["floor_penetration"], out["clip_floor_penetration"] = mt.floor_penetration(
-        out_pos, feet, up, result.leg_ratio * floor_src, leg_tgt)
-    if pairs is None:
-        pm = problem.points
-        out["contact_error"], out["clip_contact_error"], out["contacts"] = mt.contact_error(
-            pm.to_points(out_pos), pm.to_points(src_pos), problem.tau1, problem.tau2, problem.counts)
-    else:
-        out["contact_error"], out["clip_contact_error"], out["contacts"] = (
-            pairs["contact_error"], pairs["clip_contact_error"], pairs["contacts"])
+        out_pos, feet_t, up_t, result.leg_ratio * floor_src, leg_tgt)
+    out["contact_error"], out["clip_contact_error"], out["contacts"] = (
+        pairs["contact_error"], pairs["clip_contact_error"], pairs["contacts"])
     out["planted_fraction"] = float(plant.mean()) if plant.size else 0.0
-    # toe contacts as papers measure them (from the source alone, not the lock's own mask)
-    toes = toe_joints(feet)
+    # toe contacts as papers measure them (from the source alone, not the lock's own mask), made by
+    # the source joint each target toe stands for (the source's toe; its ankle on a rig without toes)
+    toes, toes_t = side.toe_sources(feet), toe_joints(feet_t)
     in_contact = mt.toe_contacts(src_pos, toes, up, leg_src, source.frame_time)
     out["contact_skating"], out["clip_contact_skating"] = mt.contact_skating(
-        out_pos, in_contact, toes, up, leg_tgt, source.frame_time)
+        out_pos, in_contact, toes_t, up_t, leg_tgt, source.frame_time)
     _, out["source_contact_skating"] = mt.contact_skating(src_pos, in_contact, toes, up, leg_src, source.frame_time)
     out["toe_catch_up"], out["worst_toe_catch_up"], out["worst_toe_catch_up_frame"] = mt.toe_catch_up(
-        out_pos, src_pos, in_contact, toes, up, leg_tgt, leg_src, source.frame_time)
+        out_pos, src_pos, in_contact, toes, up, leg_tgt, leg_src, source.frame_time, out_toes=toes_t, out_up=up_t)
     out["contact_fraction"] = float(in_contact.mean()) if in_contact.size else 0.0
     return out
 

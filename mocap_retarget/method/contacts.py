@@ -31,7 +31,7 @@ from dataclasses import dataclass
 import numpy as np
 
 __all__ = ["PLANT_HEIGHT", "PLANT_SPEED", "heights", "floor_level", "planted", "runs", "frame_speeds", "hysteresis",
-           "clean_runs", "detect_contacts", "hold_strength", "FootContacts", "foot_contacts"]
+           "clean_runs", "detect_contacts", "hold_strength", "FootContacts", "toe_guide", "foot_contacts"]
 
 #: a source foot is planted while its lowest joint is within PLANT_HEIGHT leg lengths of the
 #: clip's floor and moves slower than PLANT_SPEED leg lengths per second
@@ -237,11 +237,11 @@ class FootContacts:
     hold: np.ndarray
 
 
-def foot_contacts(positions: np.ndarray, feet: list[list[int]], toes: list[int], up: np.ndarray, leg: float,
-                  frame_time: float, floor: float, ratio: float) -> FootContacts:
-    """:class:`FootContacts` of a source clip (positions (F, J, 3), leg length ``leg``) for a
-    target whose legs are ``ratio`` times as long."""
-    contacts = detect_contacts(positions, toes, up, leg, frame_time)
+def toe_guide(positions: np.ndarray, toes: list[int], up: np.ndarray, leg: float, frame_time: float,
+              ratio: float) -> tuple[np.ndarray, np.ndarray]:
+    """The path a target's toes follow: the source joints ``toes`` (K) scaled by ``ratio``,
+    shape (F, K, 3), and how firmly each of their steps is held (:func:`hold_strength` of the
+    source joint's horizontal speed), shape (F - 1, K)."""
     guide = ratio * positions[:, toes]
     F, K = positions.shape[0], len(toes)
     hold = np.zeros((max(F - 1, 0), K))
@@ -249,4 +249,13 @@ def foot_contacts(positions: np.ndarray, feet: list[list[int]], toes: list[int],
         d = np.diff(positions[:, toes], axis=0)
         d = d - (d @ up)[..., None] * up
         hold = hold_strength(np.linalg.norm(d, axis=-1) / frame_time, leg)
+    return guide, hold
+
+
+def foot_contacts(positions: np.ndarray, feet: list[list[int]], toes: list[int], up: np.ndarray, leg: float,
+                  frame_time: float, floor: float, ratio: float) -> FootContacts:
+    """:class:`FootContacts` of a source clip (positions (F, J, 3), leg length ``leg``) for a
+    target whose legs are ``ratio`` times as long."""
+    contacts = detect_contacts(positions, toes, up, leg, frame_time)
+    guide, hold = toe_guide(positions, toes, up, leg, frame_time, ratio)
     return FootContacts(feet, toes, contacts, floor, up, guide, hold)

@@ -37,6 +37,7 @@ __all__ = [
     "priorities",
     "target_distances",
     "build_problem",
+    "build_mapped_problem",
 ]
 
 
@@ -369,6 +370,12 @@ class DistanceProblem:
         distances of a frame are ``delta = ratio * ||x_u - x_v||`` of the source.
     pi : (n, n) float64  priorities (0 on the diagonal, for unreachable and
         zero-weight pairs)
+    source_joints, target_joints : (K,) int64 or None
+        On two skeletons with other trees (:func:`build_mapped_problem`), the joints
+        the points stand for on each side (None: the same joints, every one).
+    fixed : (n, n) float64 or None
+        Target distances the target skeleton holds rigid whatever the source does
+        (NaN elsewhere; :func:`build_mapped_problem`).
     """
 
     points: PointModel
@@ -377,10 +384,29 @@ class DistanceProblem:
     tau2: np.ndarray
     ratio: np.ndarray
     pi: np.ndarray
+    source_joints: np.ndarray | None = None
+    target_joints: np.ndarray | None = None
+    fixed: np.ndarray | None = None
 
     @property
     def n_points(self) -> int:
         return self.points.n_points
+
+    def source_points(self, X: np.ndarray) -> np.ndarray:
+        """Source joint positions (..., J_src, 3) -> point positions (..., n, 3)."""
+        return self.points.to_points(X if self.source_joints is None else X[..., self.source_joints, :])
+
+    def target_points(self, X: np.ndarray) -> np.ndarray:
+        """Target joint positions (..., J_tgt, 3) -> point positions (..., n, 3)."""
+        return self.points.to_points(X if self.target_joints is None else X[..., self.target_joints, :])
+
+    def target_point_of(self, n_target_joints: int) -> np.ndarray:
+        """Point of each target joint, shape (J_tgt,) (-1 for a joint the source does not share)."""
+        if self.target_joints is None:
+            return self.points.joint_point
+        out = np.full(n_target_joints, -1, dtype=np.int64)
+        out[self.target_joints] = self.points.joint_point
+        return out
 
     def target_distances(self, src_points: np.ndarray) -> np.ndarray:
         """``delta`` (F, n, n) for source point positions (F, n, 3) or (n, 3)."""
@@ -420,3 +446,143 @@ def build_problem(parents, src_bone_lengths, tgt_bone_lengths, tol: float | None
     ratio = np.where(ok, tau2 / np.where(tau1 > 0, tau1, 1.0), 0.0)
     pi = np.where(ok, priorities(counts, counts_b), 0.0)
     return DistanceProblem(points=pm, counts=counts, tau1=tau1, tau2=tau2, ratio=ratio, pi=pi)
+
+
+def build_mapped_problem(src_parents, src_bone_lengths, tgt_parents, tgt_bone_lengths, src_index, tgt_index,
+                         tol: float | None = None, tgt_offsets=None, src_poses=None, tgt_poses=None) -> DistanceProblem:
+    """The distance problem of two skeletons with other trees, on the joints they share.
+
+    The K shared joints are the pairs ``(src_index[k], tgt_index[k])``. Path lengths are each
+    skeleton's own: ``tau1`` between two pairs' source joints on the source tree, ``tau2``
+    between their target joints on the target tree, so a chain of three spine joints in one and
+    one in the other still compares the whole chain. ``|P_uv|`` (priorities, bones) is counted on
+    the tree the target's induces on the shared joints (each pair's parent is the pair of its
+    nearest shared ancestor). Pairs joined by a zero-length path in the target are merged into
+    one point; a pair whose path from its shared parent has zero length in the source only is
+    left out (the source does not say where that bone points: the target's fit places it); pairs
+    in different trees of either forest get no priority.
+
+    Parameters
+    ----------
+    src_parents, tgt_parents : (J_src,), (J_tgt,) int arrays
+        The two trees (-1 roots; links that move over time cut, as in :func:`build_problem`).
+    src_bone_lengths, tgt_bone_lengths : (J_src,), (J_tgt,) float arrays
+    src_index, tgt_index : (K,) int arrays
+        The shared joints, in any order.
+    tol : float, optional
+        Zero-length tolerance (see :func:`merge_points`).
+    tgt_offsets : (J_tgt, 3) float array, optional
+        The target's offsets: pairs it holds rigid (a bone; two bones from one joint) get its own
+        distance as a fixed target (:attr:`DistanceProblem.fixed`), since no posture of the target
+        changes it whatever the source's shape there (another rig's pelvis is its own triangle).
+    src_poses, tgt_poses : (P, J_src, 3), (P, J_tgt, 3) float arrays, optional
+        Frames of the source and the same frames of its rotation copy on the target (the target
+        posed as the source, bone by bone). With them each pair's ratio is the median over those
+        frames of the ratio of its two distances, rather than the ratio of the path lengths: the
+        same where the paths are straight, and right where one skeleton's path bends where the
+        other's does not (a Biovision collar rising from a low chest joint, a CMU one starting at
+        its chest). Only frames where the pair is well apart in the source count (normalized
+        distance above 0.25, so contacts keep the path ratio and stay contacts), and only pairs
+        apart in a fifth of them or more take it.
+
+    Returns
+    -------
+    DistanceProblem
+        On the shared joints, in the target's file order (``source_joints``, ``target_joints``:
+        the pairs' joint indices, so :meth:`DistanceProblem.source_points` and
+        :meth:`DistanceProblem.target_points` take whole postures of either skeleton).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from mocap_retarget.method.distances import build_mapped_problem
+    >>> # a 3-joint chain (root, mid, tip) onto a 2-joint one, tips paired: the whole chain is one bone
+    >>> p = build_mapped_problem([-1, 0, 1], [0, 1, 1], [-1, 0], [0, 3], [0, 2], [0, 1])
+    >>> float(p.tau1[0, 1]), float(p.tau2[0, 1]), float(p.ratio[0, 1])
+    (2.0, 3.0, 1.5)
+    """
+    sp, tp = _check_parents(src_parents), _check_parents(tgt_parents)
+    si = np.asarray(src_index, dtype=np.int64).reshape(-1)
+    ti = np.asarray(tgt_index, dtype=np.int64).reshape(-1)
+    if si.shape != ti.shape or np.unique(ti).size != ti.size or np.unique(si).size != si.size:
+        raise ValueError("src_index and tgt_index must pair distinct joints one to one")
+    order = np.argsort(ti, kind="stable")  # target file order: parents come first
+    si, ti = si[order], ti[order]
+    tau_s_all = path_weights(sp, src_bone_lengths)
+    tau_t_all = path_weights(tp, tgt_bone_lengths)
+    reach_s, reach_t = reachable(sp), reachable(tp)
+    if tol is None:
+        tol = _default_tol(src_bone_lengths, tgt_bone_lengths)
+    while True:
+        tau_s, tau_t = tau_s_all[np.ix_(si, si)], tau_t_all[np.ix_(ti, ti)]
+        reach = reach_s[np.ix_(si, si)] & reach_t[np.ix_(ti, ti)]
+        parents = _induced_parents(tp, ti, reach)
+        idx = np.arange(ti.size)
+        has = parents >= 0
+        edge_s = np.where(has, tau_s[idx, np.maximum(parents, 0)], 0.0)
+        edge_t = np.where(has, tau_t[idx, np.maximum(parents, 0)], 0.0)
+        # a pair where the source's two joints coincide but the target's do not (CMU's collar
+        # starts where its chest is, a Biovision collar is a bone): the source says nothing of
+        # that bone's direction, so the pair is left out and the target places it by the fit
+        lost = has & (edge_s <= tol) & (edge_t > tol)
+        if not lost.any():
+            break
+        si, ti = si[~lost], ti[~lost]
+    pm = merge_points(parents, edge_s, edge_t, tol=tol)
+    tau1, tau2 = pm.point_matrix(tau_s), pm.point_matrix(tau_t)
+    counts = tree_paths(pm.point_parents)
+    ok = (tau1 > 0) & (tau2 > 0) & (counts >= 2) & pm.point_matrix(reach)
+    ratio = np.where(ok, tau2 / np.where(tau1 > 0, tau1, 1.0), 0.0)
+    if src_poses is not None and tgt_poses is not None:
+        ds = pairwise_distances(np.asarray(src_poses, dtype=np.float64)[:, si[pm.point_joint]])
+        dt = pairwise_distances(np.asarray(tgt_poses, dtype=np.float64)[:, ti[pm.point_joint]])
+        apart = ok & (ds > 0.25 * tau1)  # (P, n, n): frames where the pair is well apart
+        r = np.where(apart, dt / np.where(apart, ds, 1.0), np.nan)
+        enough = apart.mean(axis=0) >= 0.2
+        ratio = ratio.copy()
+        ratio[enough] = np.nanmedian(r[:, enough], axis=0)
+    pi = np.where(ok, priorities(counts), 0.0)
+    fixed = _rigid_distances(tp, tgt_bone_lengths, ti[pm.point_joint], tgt_offsets)
+    fixed[~ok] = np.nan
+    return DistanceProblem(points=pm, counts=counts, tau1=tau1, tau2=tau2, ratio=ratio, pi=pi,
+                           source_joints=si, target_joints=ti, fixed=fixed)
+
+
+def _induced_parents(tgt_parents: np.ndarray, tgt_index: np.ndarray, reach: np.ndarray) -> np.ndarray:
+    """The tree the target's induces on the shared joints ``tgt_index`` (K,) (sorted): each pair's
+    parent is the pair of its nearest shared ancestor (-1 if none, or not reachable in both)."""
+    pair_of = np.full(tgt_parents.size, -1, dtype=np.int64)
+    pair_of[tgt_index] = np.arange(tgt_index.size)
+    parents = np.full(tgt_index.size, -1, dtype=np.int64)
+    for k, j in enumerate(tgt_index):
+        a = tgt_parents[j]
+        while a >= 0 and pair_of[a] < 0:
+            a = tgt_parents[a]
+        if a >= 0 and reach[k, pair_of[a]]:
+            parents[k] = pair_of[a]
+    return parents
+
+
+def _rigid_distances(parents: np.ndarray, bone_lengths, joints: np.ndarray, offsets) -> np.ndarray:
+    """(n, n) distances the tree holds rigid between ``joints`` (n,): a bone's length, two bones
+    from one joint (siblings: ``|offset_u - offset_v|``); NaN for the others (and without
+    ``offsets``)."""
+    n = joints.size
+    out = np.full((n, n), np.nan)
+    if offsets is None:
+        return out
+    off = np.asarray(offsets, dtype=np.float64).reshape(-1, 3)
+    bl = np.abs(np.asarray(bone_lengths, dtype=np.float64))
+    for a in range(n):
+        u = joints[a]
+        for b in range(a + 1, n):
+            v = joints[b]
+            if parents[v] == u or parents[u] == v:
+                d = bl[v] if parents[v] == u else bl[u]
+            elif parents[u] >= 0 and parents[u] == parents[v]:
+                d = float(np.linalg.norm(off[u] - off[v]))
+            else:
+                continue
+            out[a, b] = out[b, a] = d
+    return out
+

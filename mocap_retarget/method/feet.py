@@ -131,7 +131,7 @@ def body_shift(positions: np.ndarray, plant: FootContacts, *, strength: float, b
     return shift
 
 
-def planted_anchors(copy_positions: np.ndarray, plant: FootContacts, points, *, anchor: float, foot_weight: float,
+def planted_anchors(copy_positions: np.ndarray, plant: FootContacts, problem, *, anchor: float, foot_weight: float,
                     strength: float, blend_frames: float) -> tuple[np.ndarray, np.ndarray]:
     """Anchor postures and weights for the solve: rotation copy, with the feet in contact held.
 
@@ -142,10 +142,11 @@ def planted_anchors(copy_positions: np.ndarray, plant: FootContacts, points, *, 
     Parameters
     ----------
     copy_positions : ndarray, shape (F, J, 3)
-        Rotation copy's postures (walking on held feet: :func:`body_shift`).
+        Rotation copy's postures on the target (walking on held feet: :func:`body_shift`).
     plant : FootContacts
-    points : PointModel
-        The distance problem's points.
+        On the target's feet.
+    problem : DistanceProblem
+        Its points (the target's joints it shares with the source).
     anchor : float
         Anchor weight of every other point.
     strength : float
@@ -161,12 +162,14 @@ def planted_anchors(copy_positions: np.ndarray, plant: FootContacts, points, *, 
     corr, weight = hold_corrections(copy_positions, plant.contacts, plant.toes, plant.up, blend_frames, plant.guide,
                                     plant.hold, with_weights=True)
     anchors = copy_positions.copy()
-    mu = np.full((copy_positions.shape[0], points.n_points), anchor)
+    mu = np.full((copy_positions.shape[0], problem.n_points), anchor)
+    point_of = problem.target_point_of(copy_positions.shape[1])
     for k, joints in enumerate(plant.feet):
         anchors[:, joints] += strength * corr[:, k, None, :]
-        pts = np.unique(points.joint_point[joints])
+        pts = np.unique(point_of[joints])
+        pts = pts[pts >= 0]  # a foot joint the source lacks has no point
         mu[:, pts] = np.maximum(mu[:, pts], strength * foot_weight * weight[:, k, None])
-    return np.ascontiguousarray(points.to_points(anchors)), mu
+    return np.ascontiguousarray(problem.target_points(anchors)), mu
 
 
 def hold_feet(fitted: Fitted, reference: Motion, info: SourceAnalysis, plant: FootContacts, ratio: float, *,
@@ -213,7 +216,8 @@ def hold_feet(fitted: Fitted, reference: Motion, info: SourceAnalysis, plant: Fo
     # 2. what is left (double support, legs that disagree): two-bone IK on each leg
     corr = hold_corrections(pos, plant.contacts, toes_k, up, blend / frame_time, plant.guide, plant.hold)
     lengths = bone_lengths(info, sk.offsets)[keep]
-    legs_k = [[int(sub[j]) for j in chain] for chain in info.parts.leg_chains]
+    legs = [next(c for c in info.parts.leg_chains if foot[0] in c) for foot in plant.feet]  # in the feet's order
+    legs_k = [[int(sub[j]) for j in chain] for chain in legs]
     fitted.local = lock_feet(parents_k, local_k, trans_k, legs_k, lengths, strength * corr, ratio * plant.floor, up,
                              foot_k, lift=strength, positions=pos)
     return shift

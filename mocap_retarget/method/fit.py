@@ -58,7 +58,7 @@ class Fitted:
 
 
 def fit_target(reference: Motion, info: SourceAnalysis, solved: np.ndarray, *, mode: str, keep_legs: bool,
-               n_jobs: int = 1) -> Fitted:
+               targets: np.ndarray | None = None, n_jobs: int = 1) -> Fitted:
     """Fit the target skeleton's rotations to the solved positions.
 
     Parameters
@@ -75,6 +75,10 @@ def fit_target(reference: Motion, info: SourceAnalysis, solved: np.ndarray, *, m
         The output's channel layout.
     keep_legs : bool
         Keep the legs' rotations for the foot stage.
+    targets : ndarray, shape (J,), bool, optional
+        The joints bones are pointed at (default: every joint). A joint that is no target (a
+        rig's eye, twist leaf or floor root the source lacks) is carried by its parent's fitted
+        rotation, its own rotation kept from the reference.
     n_jobs : int
         Threads running the frame blocks (the results do not depend on it).
 
@@ -88,6 +92,8 @@ def fit_target(reference: Motion, info: SourceAnalysis, solved: np.ndarray, *, m
     moving_links = [j for j in np.flatnonzero(info.moving) if sk.parents[j] >= 0]
     moved = _moving_translations(reference, solved, trans, moving_links)
     children = fit_children(sk.parents, sk.offsets, moved, varying=info.moving)
+    if targets is not None:
+        children = _followed(children, targets)
     keep = _kept_joints(sk, info, moving_links, keep_legs, mode)
     sub, parents_k = sub_tree(sk.parents, keep)
     others = [j for j in range(J) if sub[j] < 0]
@@ -109,6 +115,16 @@ def fit_target(reference: Motion, info: SourceAnalysis, solved: np.ndarray, *, m
         p = sk.parents[j]
         trans[:, j] = np.einsum("fba,fb->fa", world_rotation(parents_k, local_k, sub[p]), solved[:, j] - solved[:, p])
     return Fitted(out_sk, values, keep, sub, parents_k, local_k, trans, moving_links)
+
+
+def _followed(children: tuple[list[list[int]], list[list[float]]], targets: np.ndarray):
+    """:func:`~mocap_retarget.core.kinematics.fit_children`'s lists with only the target joints."""
+    kids, weights = [], []
+    for ks, ws in zip(*children):
+        kept = [(c, w) for c, w in zip(ks, ws) if targets[c]]
+        kids.append([c for c, _ in kept])
+        weights.append([w for _, w in kept])
+    return kids, weights
 
 
 def output_skeleton(target: Skeleton, mode: str) -> Skeleton:

@@ -35,15 +35,15 @@ import numpy as np
 from .. import _jit
 from ..core.motion import Motion
 from ..core.skeleton import Skeleton
-from .analysis import SourceAnalysis, analyse, leg_ratio
+from .analysis import SourceAnalysis, analyse
 from .channels import channel_values
 from .distances import DistanceProblem
-from .feet import body_shift, hold_feet, lock_strength, planted_feet
+from .feet import body_shift, hold_feet, planted_feet
 from .fit import body_joint, fit_target
 from .options import RetargetOptions
 from .placement import place
-from .problem import distance_problem, solve, solve_input
-from .reference import copy_motion, reference_postures
+from .problem import solve, solve_input
+from .targets import target_side
 
 __all__ = ["RetargetResult", "retarget", "rotation_copy"]
 
@@ -66,7 +66,11 @@ class RetargetResult:
     leg_ratio : float
         Target / source leg length.
     analysis : SourceAnalysis
+        The source's.
     target : Skeleton
+        The output's skeleton.
+    side : SameSkeleton or OtherRig
+        The target's side (:mod:`.targets`): its analysis, the joints the two share, the copy.
     """
 
     motion: Motion
@@ -78,6 +82,7 @@ class RetargetResult:
     leg_ratio: float = 1.0
     analysis: SourceAnalysis | None = None
     target: Skeleton | None = None
+    side: object = None
 
 
 def retarget(motion: Motion, target: Skeleton, mode: str | None = None,
@@ -125,53 +130,56 @@ def retarget(motion: Motion, target: Skeleton, mode: str | None = None,
     F = motion.n_frames
     # 1. analyse the source: real bones, moving links, body parts
     info = analysis or analyse(motion, up=opts.up)
-    ratio = leg_ratio(motion, info, target)
-    # 3. rotation copy on the target: the baseline, and the fit's reference rotations
-    copy = copy_motion(motion, info, target, ratio)
+    # 3. rotation copy on the target: the baseline, and the fit's reference rotations (the
+    #    target's side: the source's skeleton rescaled, or another rig through a joint map)
+    side = target_side(motion, info, target)
     if opts.method == "copy":
         if progress:
             progress(F)
-        return RetargetResult(copy, np.zeros(F, dtype=np.int64), np.zeros(F), np.ones(F, dtype=bool),
-                              leg_ratio=ratio, analysis=info, target=target)
+        return RetargetResult(side.copy, np.zeros(F, dtype=np.int64), np.zeros(F), np.ones(F, dtype=bool),
+                              leg_ratio=side.ratio, analysis=info, target=side.skeleton, side=side)
     jobs = int(opts.n_jobs) if opts.n_jobs is not None else _jit.default_jobs(F)
     # 2. the distance problem of the two skeletons
-    problem = distance_problem(info, target)
-    strength = lock_strength(info, target, F, foot_lock=opts.foot_lock, foot_strength=opts.foot_strength)
+    problem = side.problem()
+    strength = side.lock_strength(problem, F, foot_lock=opts.foot_lock, foot_strength=opts.foot_strength)
     # 3-5. reference postures (FK of source and copy), planted feet, the weighted problem solved
-    solution, planted = _solve(motion, info, target, problem, ratio, strength, opts, jobs, clock, t0)
+    solution, planted = _solve(motion, side, problem, strength, opts, jobs, clock, t0)
     if progress:
         progress(F)
     with _timed(clock, "place"):  # 6. placed on rotation copy, the correction low-passed
-        solved = place(solution, problem.points, anchored=opts.anchor > 0,
-                       smooth_frames=opts.smooth / motion.frame_time, n_jobs=jobs)
+        solved = side.joints(place(solution, anchored=opts.anchor > 0, smooth_frames=opts.smooth / motion.frame_time,
+                                   n_jobs=jobs), problem)
     with _timed(clock, "fit"):
         # 7. rotations fitted on the target skeleton
-        fitted = fit_target(copy, info, solved, mode=opts.mode, keep_legs=planted is not None, n_jobs=jobs)
+        fitted = fit_target(side.copy, side.info, solved, mode=opts.mode, keep_legs=planted is not None,
+                            targets=side.fit_targets, n_jobs=jobs)
         # 8. feet: the body shifted and the legs turned so the planted feet stand still
         shift = None
         if planted is not None:
-            shift = hold_feet(fitted, copy, info, planted, ratio, strength=strength, blend=opts.foot_blend,
-                              root_smooth=opts.root_smooth)
+            shift = hold_feet(fitted, side.copy, side.info, planted, side.ratio, strength=strength,
+                              blend=opts.foot_blend, root_smooth=opts.root_smooth)
         # 9. channel values
-        out = channel_values(fitted, copy, solved, mode=opts.mode, body=body_joint(info), shift=shift, n_jobs=jobs)
-    return RetargetResult(out, solution.iterations, solution.stress, solution.converged, clock, problem, ratio,
-                          info, target)
+        out = channel_values(fitted, side.copy, solved, mode=opts.mode, body=body_joint(side.info), shift=shift,
+                             n_jobs=jobs)
+    return RetargetResult(out, solution.iterations, solution.stress, solution.converged, clock, problem, side.ratio,
+                          info, side.skeleton, side)
 
 
-def _solve(motion, info, target, problem, ratio, strength, opts, jobs, clock, t0):
+def _solve(motion, side, problem, strength, opts, jobs, clock, t0):
     """Stages 3-5: reference postures, planted feet, the weighted problem solved.
 
-    Returns the :class:`~.problem.Solution` and the source's :class:`~.contacts.FootContacts`
-    (None when the feet are not held); the (F, J, 3) postures and the solve's input are freed on
-    return.
+    Returns the :class:`~.problem.Solution` and the :class:`~.contacts.FootContacts` on the
+    target's feet (None when the feet are not held); the (F, J, 3) postures and the solve's input
+    are freed on return.
     """
-    postures = reference_postures(motion, info, target, ratio, n_jobs=jobs)
+    postures = side.postures(motion, n_jobs=jobs)
     clock["fk"] = time.perf_counter() - t0
     planted = None
     if strength > 0:
-        planted = planted_feet(motion, info, postures.source, ratio)
+        planted = side.feet(planted_feet(motion, side.source_info, postures.source, side.ratio), motion,
+                            postures.source)
         # the reference (and so the solution) walks on feet that stand still
-        postures.copy[:, motion.skeleton.subtree(body_joint(info))] += body_shift(
+        postures.copy[:, side.skeleton.subtree(body_joint(side.info))] += body_shift(
             postures.copy, planted, strength=strength, blend_frames=opts.foot_blend / motion.frame_time,
             smooth_frames=opts.root_smooth / motion.frame_time)[:, None, :]
     with _timed(clock, "solve"):

@@ -12,21 +12,17 @@ from __future__ import annotations
 import numpy as np
 
 from ..core.filters import gaussian_smooth
-from .distances import PointModel
 from .problem import Solution
 
 __all__ = ["place"]
 
 
-def place(solution: Solution, points: PointModel, *, anchored: bool, smooth_frames: float,
-          n_jobs: int = 1) -> np.ndarray:
-    """Joint positions of the solved clip, placed and smoothed.
+def place(solution: Solution, *, anchored: bool, smooth_frames: float, n_jobs: int = 1) -> np.ndarray:
+    """The solved clip's points, placed and smoothed.
 
     Parameters
     ----------
     solution : Solution
-    points : PointModel
-        The problem's points (joints merged by zero-length bones).
     anchored : bool
         Whether the solve held the posture near rotation copy (then its orientation is right).
     smooth_frames : float
@@ -36,8 +32,9 @@ def place(solution: Solution, points: PointModel, *, anchored: bool, smooth_fram
 
     Returns
     -------
-    ndarray, shape (F, J, 3)
-        Target joint positions; the points outside the main body are rotation copy's.
+    ndarray, shape (F, n, 3)
+        Placed points; those outside the main body are rotation copy's (the target side turns
+        them into joint positions).
     """
     ref = solution.reference
     body = solution.body
@@ -49,7 +46,7 @@ def place(solution: Solution, points: PointModel, *, anchored: bool, smooth_fram
     pts[:, body] = main + (ref[:, centre:centre + 1] - main[:, :1])
     if smooth_frames > 0 and ref.shape[0] > 2:
         pts = ref + gaussian_smooth(pts - ref, smooth_frames, n_jobs=n_jobs)
-    return points.to_joints(pts)
+    return pts
 
 
 def _kabsch_about(points: np.ndarray, reference: np.ndarray, centre: int) -> np.ndarray:

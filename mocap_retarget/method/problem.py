@@ -20,7 +20,11 @@ from .contacts import FootContacts
 from .feet import planted_anchors
 from .reference import Postures
 
-__all__ = ["distance_problem", "SolveInput", "solve_input", "Solution", "solve"]
+__all__ = ["distance_problem", "SolveInput", "solve_input", "Solution", "solve", "RIGID_WEIGHT"]
+
+#: on another character's rig, the pairs it holds rigid (bones, two bones from one joint) weigh
+#: this many times a bone: no posture of the rig changes them
+RIGID_WEIGHT = 4.0
 
 
 def distance_problem(info: SourceAnalysis, target: Skeleton) -> distances.DistanceProblem:
@@ -64,6 +68,8 @@ class SolveInput:
         Weight mu of the anchors.
     contact_weight, inv_tau : ndarray, shape (m, m), or None
         Extra priority of pairs held in contact, and 1 / tau1 to tell contacts.
+    fixed : ndarray, shape (m, m), or None
+        Target distances the target holds rigid (NaN elsewhere; another character's rig).
     body : ndarray, shape (n,), bool
         The points of the main body among all n (the others follow rotation copy).
     reference : ndarray, shape (F, n, 3)
@@ -80,6 +86,7 @@ class SolveInput:
     inv_tau: np.ndarray | None
     body: np.ndarray
     reference: np.ndarray
+    fixed: np.ndarray | None = None
 
 
 def solve_input(problem: distances.DistanceProblem, postures: Postures, planted: FootContacts | None, *,
@@ -116,16 +123,20 @@ def solve_input(problem: distances.DistanceProblem, postures: Postures, planted:
         above a moving link, as Bandai's ``joint_Root``) share no weighted pair with it.
     """
     pm = problem.points
-    src_pts = np.ascontiguousarray(pm.to_points(postures.source))
-    copy_pts = np.ascontiguousarray(pm.to_points(postures.copy))
+    src_pts = np.ascontiguousarray(problem.source_points(postures.source))
+    copy_pts = np.ascontiguousarray(problem.target_points(postures.copy))
     W = problem.pi.copy()
     if bone_weight != 1.0:
         W[problem.counts == 2] *= bone_weight
+    if problem.fixed is not None:  # what the target holds rigid weighs as a bone
+        rigid = np.isfinite(problem.fixed) & (problem.counts != 2)
+        W[rigid] *= RIGID_WEIGHT * bone_weight
+        W[np.isfinite(problem.fixed) & (problem.counts == 2)] *= RIGID_WEIGHT
     anchors, mu = None, None
     if anchor > 0:
         anchors, mu = copy_pts, anchor
         if planted is not None and foot_weight > 0:
-            anchors, mu = planted_anchors(postures.copy, planted, pm, anchor=anchor, foot_weight=foot_weight,
+            anchors, mu = planted_anchors(postures.copy, planted, problem, anchor=anchor, foot_weight=foot_weight,
                                           strength=foot_strength, blend_frames=foot_blend_frames)
         mode = "warm_start" if start == "warm" else "start"
     else:
@@ -136,18 +147,20 @@ def solve_input(problem: distances.DistanceProblem, postures: Postures, planted:
         inv_tau = np.divide(1.0, problem.tau1, out=np.zeros_like(problem.tau1), where=problem.tau1 > 0)
     comp = _components(pm.point_parents)
     body = comp == (np.bincount(comp).argmax() if comp.size else 0)
-    ratio = problem.ratio
+    ratio, fixed = problem.ratio, problem.fixed
     if not body.all():
         keep = np.flatnonzero(body)
         pair = np.ix_(keep, keep)
         src_pts, W, ratio = np.ascontiguousarray(src_pts[:, keep]), W[pair], ratio[pair]
+        if fixed is not None:
+            fixed = fixed[pair]
         if cw is not None:
             cw, inv_tau = cw[pair], inv_tau[pair]
         if anchors is not None:
             anchors = np.ascontiguousarray(anchors[:, keep])
         if isinstance(mu, np.ndarray):
             mu = np.ascontiguousarray(mu[:, keep])
-    return SolveInput(src_pts, ratio, W, mode, anchors, mu, cw, inv_tau, body, copy_pts)
+    return SolveInput(src_pts, ratio, W, mode, anchors, mu, cw, inv_tau, body, copy_pts, fixed)
 
 
 @dataclass
@@ -197,7 +210,8 @@ def solve(setup: SolveInput, *, method: str = "spectral", tol: float = 1e-5, max
     """
     sol = solver.solve_sequence(setup.source, setup.ratio, setup.weights, tol=tol, max_iter=max_iter, method=method,
                                 n_jobs=n_jobs, start=setup.anchors, anchor_weight=setup.anchor_weight,
-                                mode=setup.mode, contact_weight=setup.contact_weight, inv_tau=setup.inv_tau)
+                                mode=setup.mode, contact_weight=setup.contact_weight, inv_tau=setup.inv_tau,
+                                fixed=setup.fixed)
     return Solution(sol.X, setup.body, setup.reference, sol.iterations, sol.stress, sol.converged)
 
 

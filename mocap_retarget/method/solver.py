@@ -729,6 +729,7 @@ def solve_sequence(
     inv_tau: np.ndarray | None = None,
     contact_range: tuple[float, float] = (0.1, 0.2),
     anchor_weight: np.ndarray | float | None = None,
+    fixed: np.ndarray | None = None,
 ) -> SolveResult:
     """Solve the retargeting distance problem for every frame.
 
@@ -788,6 +789,10 @@ def solve_sequence(
         Adds 1/2 sum_i mu_i ||x_i - start[f]_i||^2 to the objective: each point is
         held near its starting posture (e.g. rotation copy, with planted feet held
         still) where no distance asks otherwise. Requires ``start``.
+    fixed : (n, n) float array, optional
+        Target distances that do not follow the source, NaN where they do: pairs the
+        target skeleton holds rigid (a bone, or two bones from one joint, of another
+        character's rig), whose distance no posture changes.
     align : bool
         Rotate every solved posture about its centroid onto ``start[f]`` (or
         ``src[f]``) with :func:`align_rotation` afterwards (stress unchanged).
@@ -839,7 +844,15 @@ def solve_sequence(
             raise ValueError("anchor_weight must be finite and >= 0")
         if mu.any() and not has_start:
             raise ValueError("anchor_weight needs start (the anchor postures)")
-    out = _run(src, pu, pv, w, rp, np.zeros((1, pu.size)), False, start, has_start, MODES[mode],
+    dlf, use_dlf = np.zeros((1, pu.size)), False
+    if fixed is not None:  # per-frame target distances, with the fixed ones in place
+        fx = np.asarray(fixed, dtype=np.float64)[pu, pv]
+        rigid = np.isfinite(fx)
+        if rigid.any():
+            dlf = rp * np.sqrt(((src[:, pu] - src[:, pv]) ** 2).sum(axis=-1))
+            dlf[:, rigid] = fx[rigid]
+            dlf, use_dlf = np.ascontiguousarray(dlf), True
+    out = _run(src, pu, pv, w, rp, dlf, use_dlf, start, has_start, MODES[mode],
                float(blend), METHODS[method], bool(fallback), float(tol), int(max_iter), fb_max,
                int(max(memory, 1)), int(max(lbfgs_m, 1)), n_jobs, int(max(overlap, 0)),
                (wc, itau, c_lo, c_hi, mu))

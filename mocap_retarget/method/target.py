@@ -14,10 +14,25 @@ import numpy as np
 from ..core.body import GROUP_NAMES
 from ..core.motion import Motion
 from ..core.skeleton import Skeleton
-from ..errors import SkeletonMismatchError, TargetError
+from ..errors import TargetError
 from .analysis import SourceAnalysis, analyse
+from .mapping import JointMap, find_map
+from .targets import RigTarget
 
-__all__ = ["make_target"]
+__all__ = ["make_target", "same_tree"]
+
+
+def same_tree(a: Skeleton, b: Skeleton) -> bool:
+    """Whether two skeletons have the same joint names and the same parent for each."""
+    if set(a.names) != set(b.names) or len(a.names) != len(b.names):
+        return False
+    for j, name in enumerate(a.names):
+        k = b.index(name)
+        pa = a.names[a.parents[j]] if a.parents[j] >= 0 else None
+        pb = b.names[b.parents[k]] if b.parents[k] >= 0 else None
+        if pa != pb:
+            return False
+    return True
 
 
 def _check_factor(label: str, value) -> float:
@@ -32,8 +47,9 @@ def _check_factor(label: str, value) -> float:
 
 def make_target(motion: Motion, scales: dict[str, float] | None = None,
                 bone_scales: dict[str, float] | None = None, target: Motion | Skeleton | None = None,
-                analysis: SourceAnalysis | None = None) -> Skeleton:
-    """The target skeleton: the source's, with other bone lengths.
+                analysis: SourceAnalysis | None = None, *, joint_map: JointMap | dict | str | None = None,
+                target_up: str | None = None) -> Skeleton | RigTarget:
+    """The target: the source's skeleton with other bone lengths, or another character's rig.
 
     Parameters
     ----------
@@ -45,19 +61,29 @@ def make_target(motion: Motion, scales: dict[str, float] | None = None,
     bone_scales : dict of str to float
         Factor per bone, named by the joint the bone ends at.
     target : Motion or Skeleton, optional
-        Take every offset from another file's skeleton with the same joint names and tree.
+        Another file's skeleton. With the source's joint names and tree, every offset is taken
+        from it (a :class:`Skeleton` is returned); with other names, joint counts or tree (another
+        character's rig), the joints are matched automatically (:func:`~.mapping.find_map`) and a
+        :class:`~.targets.RigTarget` is returned: the output then has the rig's hierarchy exactly.
+        A rig's frames, if any, only tell its up axis.
     analysis : SourceAnalysis, optional
         Reuse an earlier :func:`analyse` of ``motion``.
+    joint_map : JointMap, dict or str, optional
+        For a rig: the map to use (a :class:`~.mapping.JointMap`), or a user's map (its JSON
+        object or file, whose pairs override and extend the automatic ones). Given with a target
+        of the source's own tree, the rig path is taken all the same.
+    target_up : str, optional
+        For a rig: its up axis ('y', 'z', '-y'...), found from it when omitted.
 
     Returns
     -------
-    Skeleton
+    Skeleton or RigTarget
         Source joint names, tree and channels, with the target's offsets (as the target's
-        motion realises them) and End Sites.
+        motion realises them) and End Sites; or the rig and the joint map.
 
     Raises
     ------
-    TargetError, SkeletonMismatchError
+    TargetError, SkeletonMismatchError, MapError
         A factor that is not a positive number, a group the skeleton lacks, an unknown joint, a
         ``target`` with other joints.
 
@@ -80,23 +106,14 @@ def make_target(motion: Motion, scales: dict[str, float] | None = None,
     end_sites = {k: v.copy() for k, v in sk.end_sites.items()}
     if target is not None:
         tsk = target.skeleton if isinstance(target, Motion) else target
-        only_src = sorted(set(sk.names) - set(tsk.names))
-        only_tgt = sorted(set(tsk.names) - set(sk.names))
-        if only_src or only_tgt:
-            parts = []
-            if only_src:
-                parts.append("only in source: " + ", ".join(only_src[:12]) + (" ..." if len(only_src) > 12 else ""))
-            if only_tgt:
-                parts.append("only in target: " + ", ".join(only_tgt[:12]) + (" ..." if len(only_tgt) > 12 else ""))
-            raise SkeletonMismatchError("target skeleton's joints differ from the source's (" + "; ".join(parts) + ")")
+        if joint_map is not None or not same_tree(sk, tsk):
+            if scales or bone_scales:
+                raise TargetError("--scale and --scale-bone change the source's own skeleton: with another "
+                                  "character's rig as the target, its bones are the rig's")
+            rig = target if isinstance(target, Motion) else Motion(tsk, np.zeros((0, tsk.n_channels)), motion.frame_time)
+            jm = joint_map if isinstance(joint_map, JointMap) else find_map(motion, rig, joint_map)
+            return RigTarget(rig, jm, target_up)
         order = [tsk.index(n) for n in sk.names]
-        tparent = [tsk.parents[k] for k in order]
-        for j, (n, tp) in enumerate(zip(sk.names, tparent)):
-            src_parent = sk.names[sk.parents[j]] if sk.parents[j] >= 0 else None
-            tgt_parent = tsk.names[tp] if tp >= 0 else None
-            if src_parent != tgt_parent:
-                raise SkeletonMismatchError(
-                    f"joint {n!r} has parent {src_parent!r} in the source but {tgt_parent!r} in the target")
         toff = target.realised_offsets() if isinstance(target, Motion) else tsk.offsets
         toff = toff[order]
         keep = info.moving  # roots and moving links: their offsets are not bones

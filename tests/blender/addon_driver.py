@@ -10,6 +10,7 @@ CASES.json is a list of cases, each a dict:
     deselect    optional: no active object
     env         optional environment variables set for the case (then restored)
     frames      BVH frames whose bone heads are dumped
+    export_rig  optional: write the rig armature as the add-on exports it for --target, to this path
 
 OUT.json holds ``registered`` (the operator and its File > Import entry exist after enabling),
 ``unregistered`` (both gone after disabling, at the end), the add-on's ``bl_info`` and, per
@@ -104,6 +105,8 @@ def run_case(case):
             out["error"] = str(exc)
         added = [ob for ob in bpy.data.objects if ob.name not in before and ob.type == "ARMATURE"]
         out["armatures"] = [dump_armature(ob, case.get("frames", [0])) for ob in added]
+        if case.get("export_rig") and case.get("rig"):  # the rig file the operator gave the command
+            sys.modules[MODULE].export_rig(bpy.context, rig, case["export_rig"])
         return out
     finally:
         for k, v in old_env.items():

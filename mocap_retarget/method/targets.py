@@ -1,0 +1,281 @@
+"""The target's side of the pipeline: the source's own skeleton rescaled, or another character's rig.
+
+The pipeline (:mod:`.pipeline`) is the same list of stages for both; what differs between them is
+handed to it by a target side, which provides those stages:
+
+=====================  ====================================  ==================================
+stage                  :class:`SameSkeleton`                 :class:`OtherRig`
+=====================  ====================================  ==================================
+rotation copy (3)      the source's channels on the target   :func:`~.rig.rig_copy` through the
+                       (:func:`~.reference.copy_motion`)     joint map, rest poses aligned
+distance problem (2)   every joint (:func:`~.problem.        the joints the two share
+                       distance_problem`)                    (:func:`~.distances.build_mapped_problem`)
+reference postures     FK of source and copy together        FK of the source; the copy's own
+feet (4)               the source's feet                     the rig's feet of the same legs
+placement (6)          points to joints                      shared joints solved, the rig's
+                                                             own joints placed by the fit
+=====================  ====================================  ==================================
+
+Both give the fit, feet and channel stages the same things: rotation copy's clip on the target
+skeleton (:attr:`copy`) and the target skeleton's analysis (:attr:`info`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..core.body import foot_joints, leg_length, toe_joints
+from ..core.motion import Motion
+from ..core.skeleton import Skeleton
+from . import distances
+from .analysis import SourceAnalysis, analyse, bone_lengths, leg_ratio
+from .contacts import FootContacts, foot_contacts
+from .feet import cleanup_strength, lock_strength
+from .mapping import JointMap
+from .problem import distance_problem
+from .reference import Postures, copy_motion, reference_postures
+from .mapping import _View
+from .rig import _kinds, rig_copy
+
+__all__ = ["RigTarget", "SameSkeleton", "OtherRig", "target_side"]
+
+
+@dataclass
+class RigTarget:
+    """Another character's skeleton as a target (:func:`~.target.make_target` with a ``target``
+    whose joints or tree differ from the source's).
+
+    Attributes
+    ----------
+    rig : Motion
+        The rig's file: its hierarchy and rest pose are used, its frames (if any) only to tell its
+        up axis.
+    joint_map : JointMap
+        Source joint -> rig joint (:func:`~.mapping.find_map`, a user's map applied).
+    up : str or None
+        The rig's up axis ('y', 'z', '-y'...) when given; else found from the rig.
+    """
+
+    rig: Motion
+    joint_map: JointMap
+    up: str | None = None
+
+    @property
+    def skeleton(self) -> Skeleton:
+        return self.rig.skeleton
+
+
+class SameSkeleton:
+    """A target with the source's joints and tree, other bone lengths (:func:`~.target.make_target`).
+
+    Attributes
+    ----------
+    skeleton : Skeleton
+    copy : Motion
+        Rotation copy on ``skeleton``: the source's rotation channels, moving links scaled.
+    info : SourceAnalysis
+        The source's (the target has its bones, moving links and body parts).
+    ratio : float
+        Target / source leg length.
+    G : ndarray, shape (3, 3)
+        Source world -> target world: the identity.
+    """
+
+    kind = "same"
+
+    def __init__(self, motion: Motion, info: SourceAnalysis, target: Skeleton):
+        self.skeleton = target
+        self.info = self.source_info = info
+        self.ratio = leg_ratio(motion, info, target)
+        self.copy = copy_motion(motion, info, target, self.ratio)
+        self.G = np.eye(3)
+
+    def problem(self) -> distances.DistanceProblem:
+        return distance_problem(self.info, self.skeleton)
+
+    def postures(self, motion: Motion, n_jobs: int = 1) -> Postures:
+        return reference_postures(motion, self.info, self.skeleton, self.ratio, n_jobs=n_jobs)
+
+    def lock_strength(self, problem, n_frames: int, *, foot_lock: bool, foot_strength: float) -> float:
+        return lock_strength(self.info, self.skeleton, n_frames, foot_lock=foot_lock, foot_strength=foot_strength)
+
+    def feet(self, planted: FootContacts, motion: Motion, source_positions: np.ndarray) -> FootContacts:
+        return planted
+
+    def joints(self, points: np.ndarray, problem: distances.DistanceProblem) -> np.ndarray:
+        """Placed point positions (F, n, 3) -> target joint positions (F, J, 3)."""
+        return problem.points.to_joints(points)
+
+    #: joints the fit points bones at (None: every joint)
+    fit_targets = None
+
+    def leg_pairs(self) -> list[tuple[int, int]]:
+        """(source leg, target leg) indices of the legs the two share."""
+        return [(k, k) for k in range(len(self.info.parts.leg_chains))]
+
+    def foot_joint_map(self, source_feet: list[list[int]]) -> dict[int, int]:
+        """Target joint of each source foot joint."""
+        return {j: j for foot in source_feet for j in foot}
+
+    def toe_sources(self, source_feet: list[list[int]]) -> list[int]:
+        """For each shared leg, the source joint the target's toe is compared with: the source's toe."""
+        return [int(f[-1]) for f in source_feet]
+
+
+class OtherRig:
+    """Another character's rig: other joint names, counts, tree, rest pose or up axis.
+
+    Attributes
+    ----------
+    skeleton : Skeleton
+        The rig's, exactly (names, tree, OFFSETs, CHANNELS, End Sites).
+    copy : Motion
+        :func:`~.rig.rig_copy`'s clip on the rig (the rest-aligned rotation copy).
+    rig_copy : RigCopy
+        With the joint map, G, the alignments and the copy's positions (F, J_rig, 3).
+    info : SourceAnalysis
+        The rig's bones, moving links (the joint carrying the translation) and body parts, from
+        the copy's motion, on the rig's up axis.
+    ratio : float
+        Rig / source leg length (hip to ankle).
+    G : ndarray, shape (3, 3)
+        Source world -> rig world.
+    """
+
+    kind = "rig"
+
+    def __init__(self, motion: Motion, info: SourceAnalysis, target: RigTarget):
+        rc = rig_copy(motion, target.rig, target.joint_map, source_up=_axis_name(info.parts.up), rig_up=target.up)
+        self.rig_copy = rc
+        self.source_parents = motion.skeleton.parents
+        self.skeleton = target.skeleton
+        self.joint_map = target.joint_map
+        self.copy = rc.motion
+        self.ratio = rc.leg_ratio
+        self.G = rc.G
+        self.source_info = info
+        self.info = analyse(rc.motion, up=_axis_name(rc.rig_up))
+        s, t = info, self.info
+        idx = _sample(motion.n_frames)  # frames whose poses tell each pair's ratio
+        self._problem = distances.build_mapped_problem(
+            np.where(s.bones, self.source_parents, -1), bone_lengths(s, s.offsets),
+            np.where(t.bones, self.skeleton.parents, -1), bone_lengths(t, self.skeleton.offsets),
+            self.joint_map.source_index, self.joint_map.rig_index, tgt_offsets=self.skeleton.offsets,
+            src_poses=Motion(motion.skeleton, motion.values[idx], motion.frame_time).positions(),
+            tgt_poses=rc.positions[idx])
+        # the rig's joints outside the problem (its own, and pairs the source cannot place): a
+        # chain joint between two solved ones takes their corrections in proportion; any other
+        # keeps its parent's correction and is no target of the fit (its rotation stays the
+        # copy's: eyes, twist leaves, a floor root)
+        solved = np.full(self.skeleton.n_joints, -1, dtype=np.int64)
+        solved[self._problem.target_joints] = self._problem.source_joints
+        self._kinds, above, below, frac = _kinds(_View.of(target.rig), solved)
+        self._chains = {j: (above[j], below[j], float(frac[j])) for j, k in enumerate(self._kinds) if k == "chain"}
+        self.fit_targets = np.array([k != "follow" for k in self._kinds])
+
+    def problem(self) -> distances.DistanceProblem:
+        """On the pairs of the joint map the source can place (:func:`~.distances.build_mapped_problem`)."""
+        return self._problem
+
+    def postures(self, motion: Motion, n_jobs: int = 1) -> Postures:
+        """FK of the source, and the copy's positions on the rig (the same array as
+        ``rig_copy.positions``: the feet stage's shift of the reference moves both)."""
+        return Postures(motion.positions(), self.rig_copy.positions)
+
+    def lock_strength(self, problem, n_frames: int, *, foot_lock: bool, foot_strength: float) -> float:
+        """As for the same skeleton, with the lengths of the shared skeleton's bones (the paths
+        between a shared joint and its shared parent): a rig that is the source renamed (or
+        uniformly scaled) asks for no clean-up."""
+        if not foot_lock or not self.info.parts.leg_chains or not self.source_info.parts.leg_chains or n_frames < 2:
+            return 0.0
+        bones = problem.counts == 2
+        return foot_strength * cleanup_strength(problem.tau1[bones], problem.tau2[bones])
+
+    def leg_pairs(self) -> list[tuple[int, int]]:
+        """(source leg, rig leg) indices: the rig leg holding the joints paired with the source leg's."""
+        to_rig = dict(zip(self.joint_map.source_index.tolist(), self.joint_map.rig_index.tolist()))
+        rig_legs = self.info.parts.leg_chains
+        out = []
+        for k, chain in enumerate(self.source_info.parts.leg_chains):
+            mapped = [to_rig[j] for j in chain if j in to_rig]
+            for kk, rchain in enumerate(rig_legs):
+                if mapped and set(mapped) & set(rchain):
+                    out.append((k, kk))
+                    break
+        return out
+
+    def foot_joint_map(self, source_feet: list[list[int]]) -> dict[int, int]:
+        """Rig joint of each source foot joint: its pair, else the rig leg's toe."""
+        to_rig = dict(zip(self.joint_map.source_index.tolist(), self.joint_map.rig_index.tolist()))
+        rig_toes = toe_joints(foot_joints(self.skeleton, self.info.parts))
+        out = {}
+        for k, kk in self.leg_pairs():
+            for j in source_feet[k]:
+                out[j] = to_rig.get(j, rig_toes[kk])
+        return out
+
+    def toe_sources(self, source_feet: list[list[int]]) -> list[int]:
+        """For each shared leg, the source joint the rig's toe is compared with: the one paired with
+        it (a rig without toes has its ankle paired), else the source's toe."""
+        to_source = dict(zip(self.joint_map.rig_index.tolist(), self.joint_map.source_index.tolist()))
+        rig_toes = toe_joints(foot_joints(self.skeleton, self.info.parts))
+        return [to_source.get(rig_toes[kk], int(source_feet[k][-1])) for k, kk in self.leg_pairs()]
+
+    def feet(self, planted: FootContacts, motion: Motion, source_positions: np.ndarray) -> FootContacts:
+        """The source's foot contacts on the rig's feet of the same legs, in the rig's world, made by
+        the source joints the rig's toes stand for (:meth:`toe_sources`: the source's toes, or its
+        ankles on a rig without toes), which also give the path the rig's toes follow."""
+        rig_feet = foot_joints(self.skeleton, self.info.parts)
+        feet = [rig_feet[kk] for _, kk in self.leg_pairs()]
+        s = self.source_info
+        leg = leg_length(motion.skeleton, s.parts, s.offsets, s.bones)
+        fc = foot_contacts(source_positions, feet, self.toe_sources(planted.feet), s.parts.up, leg, motion.frame_time,
+                           planted.floor, self.ratio)
+        return FootContacts(feet, toe_joints(feet), fc.contacts, fc.floor, self.info.parts.up, fc.guide @ self.G.T,
+                            fc.hold)
+
+    def joints(self, points: np.ndarray, problem: distances.DistanceProblem) -> np.ndarray:
+        """Placed point positions (F, n, 3) -> rig joint positions (F, J_rig, 3).
+
+        The shared joints take their solved positions; the rig's own joints move with them:
+        a chain joint by the corrections (solved minus copy) of the shared joints above and below
+        it, in proportion to where it lies between them; any other by its parent's correction.
+        """
+        copy_positions = self.rig_copy.positions  # the reference of the solve (feet held)
+        pairs = problem.points.to_joints(points)  # (F, K, 3)
+        ti = problem.target_joints
+        corr_pairs = pairs - copy_positions[:, ti]
+        F, J = copy_positions.shape[:2]
+        corr = np.zeros((F, J, 3))
+        corr[:, ti] = corr_pairs
+        parents = self.skeleton.parents
+        for j in range(J):
+            kind = self._kinds[j]
+            if kind == "chain":
+                a, b, f = self._chains[j]
+                corr[:, j] = (1.0 - f) * corr[:, a] + f * corr[:, b]
+            elif kind == "follow" and parents[j] >= 0:
+                corr[:, j] = corr[:, parents[j]]
+        out = copy_positions + corr
+        out[:, ti] = pairs
+        return out
+
+
+def _sample(n_frames: int, count: int = 200) -> np.ndarray:
+    """Up to ``count`` frame indices spread evenly over a clip, shape (P,)."""
+    return np.unique(np.linspace(0, max(n_frames - 1, 0), min(count, n_frames)).astype(np.int64))
+
+
+def _axis_name(v: np.ndarray) -> str:
+    """'y', '-z'... of a signed coordinate axis (3,)."""
+    k = int(np.argmax(np.abs(v)))
+    return ("-" if v[k] < 0 else "") + "xyz"[k]
+
+
+def target_side(motion: Motion, info: SourceAnalysis, target: Skeleton | RigTarget):
+    """The side object for a target: :class:`SameSkeleton` or :class:`OtherRig`."""
+    if isinstance(target, RigTarget):
+        return OtherRig(motion, info, target)
+    return SameSkeleton(motion, info, target)
