@@ -1,8 +1,7 @@
-"""Shared fixtures: the real BVH files of ../shared/bvh (skipped with a reason where absent)."""
+"""Shared fixtures: the real BVH files (tests/data/, else ../shared/bvh; skipped with the reason where absent)."""
 
 from __future__ import annotations
 
-import os
 import sys
 from pathlib import Path
 
@@ -13,24 +12,26 @@ ROOT = TESTS.parent
 if str(TESTS) not in sys.path:
     sys.path.insert(0, str(TESTS))
 
-SHARED_BVH = Path(os.environ.get("MOCAP_SHARED_BVH") or ROOT.parent / "shared" / "bvh")
-SHARED_FILES = sorted(p.name for p in SHARED_BVH.glob("*.bvh")) if SHARED_BVH.is_dir() else []
+from real_files import DATA, NOT_COPIED, absent_reason, real_names, real_path  # noqa: E402, F401 (re-exported)
+
+#: the real files on disk (tests/data/ and the shared folder)
+PRESENT_FILES = real_names()
+#: every real file: those present, and those kept out of the repository (skipped where absent)
+REAL_FILES = sorted(set(PRESENT_FILES) | set(NOT_COPIED))
 WALKS = ["cmu_02_01_walk.bvh", "cmu_12_01_walk.bvh", "pymo_av_8walk_xyz.bvh"]
 
-
 def shared(name: str) -> Path:
-    """Path of a shared BVH file; skips the test when ../shared/bvh does not have it."""
-    path = SHARED_BVH / name
-    if not path.is_file():
-        pytest.skip(f"shared BVH file {path} is absent (set MOCAP_SHARED_BVH to the folder of the real files)")
+    """Path of a real BVH file (tests/data/, else the shared folder); skips the test when absent."""
+    path = real_path(name)
+    if path is None:
+        pytest.skip(absent_reason(name))
     return path
 
 
-@pytest.fixture(params=SHARED_FILES or ["<none>"])
+@pytest.fixture(params=REAL_FILES)
 def shared_file(request) -> Path:
-    if request.param == "<none>":
-        pytest.skip(f"no shared BVH files in {SHARED_BVH} (set MOCAP_SHARED_BVH)")
-    return SHARED_BVH / request.param
+    """Each real BVH file in turn (a file kept out of the repository skips where absent)."""
+    return shared(request.param)
 
 
 def bvhio_positions(path, frames=None):

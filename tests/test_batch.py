@@ -17,7 +17,7 @@ import time
 from pathlib import Path
 
 import pytest
-from conftest import SHARED_FILES, shared
+from conftest import PRESENT_FILES, shared
 
 from mocap_retarget.cli import commands as cli
 from mocap_retarget.cli.batch import LOG_NAME, find_inputs
@@ -48,9 +48,7 @@ def _cut(text: str, n: int) -> str:
 
 
 def _names() -> list[str]:
-    if not SHARED_FILES:
-        shared("cmu_02_01_walk.bvh")  # skips with the reason
-    return [n for n in SHARED_FILES if n != NO_LEGS]
+    return [n for n in PRESENT_FILES if n != NO_LEGS]
 
 
 def make_database(root: Path, copies: int = 1) -> dict[str, str]:

@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from blender_support import blender, find_blender, requires_blender
-from conftest import ROOT, SHARED_BVH
+from conftest import DATA, ROOT
 
 from mocap_retarget.bvh import read_bvh
 from mocap_retarget.cli.addon_zip import ADDON_MODULE, build_addon_zip
@@ -31,7 +31,7 @@ DRIVER = ROOT / "tests" / "blender" / "addon_driver.py"
 WALK = ROOT / "data" / "table1_walk.bvh"
 TALL = ROOT / "data" / "table1_tall_target.bvh"  # the walk's joints, other proportions
 OTHER = ROOT / "tests" / "fixtures" / "colon_names.bvh"  # other joint names (mixamorig:...)
-CMU = SHARED_BVH / "cmu_02_01_walk.bvh"
+CMU = DATA / "cmu_02_01_walk.bvh"  # a real file (tests/data/)
 EXE = Path(sys.executable).parent / "mocap-retarget"
 REL_TOL = 1e-4  # of the skeleton's height
 
@@ -54,7 +54,8 @@ def run(tmp_path_factory):
     broken.write_text(WALK.read_text()[:2500])
     refs = {"walk": (tmp / "walk_ref.bvh", [WALK, "--scale", "legs=1.3", "--scale", "arms=0.9",
                                               "--scale-bone", "LeftElbow=1.5"]),
-            "tall": (tmp / "tall_ref.bvh", [WALK, "--target", TALL])}
+            "tall": (tmp / "tall_ref.bvh", [WALK, "--target", TALL]),
+            "cmu": (tmp / "cmu_ref.bvh", [CMU, "--scale", "spine=1.2", "--mode", "positions"])}
     cases = [
         {"name": "scales", "operator": {"filepath": str(WALK), "scales": "legs=1.3, arms=0.9 LeftElbow=1.5"},
          "frames": [0, 120, 359]},
@@ -71,11 +72,9 @@ def run(tmp_path_factory):
         {"name": "bad command", "env": {"MOCAP_RETARGET_EXE": str(tmp / "no-such-command")},
          "operator": {"filepath": str(WALK)}},
         {"name": "job", "source": str(WALK), "scales": "legs=1.3"},
+        {"name": "real cmu positions", "operator": {"filepath": str(CMU), "scales": "spine=1.2", "mode": "positions"},
+         "frames": [0, 171, 342]},
     ]
-    if CMU.is_file():
-        refs["cmu"] = (tmp / "cmu_ref.bvh", [CMU, "--scale", "spine=1.2", "--mode", "positions"])
-        cases.append({"name": "shared cmu positions", "frames": [0, 171, 342],
-                      "operator": {"filepath": str(CMU), "scales": "spine=1.2", "mode": "positions"}})
     for out, args in refs.values():
         cli("retarget", *args, "-o", out, "--quiet")
     (tmp / "cases.json").write_text(json.dumps(cases))
@@ -147,10 +146,8 @@ def test_scales_give_the_commands_result(run):
     assert ratio("Chest2", "Chest") == pytest.approx(1.0, rel=1e-4)
 
 
-def test_shared_file_in_positions_mode(run):
-    if "cmu" not in run[1]:
-        pytest.skip(f"shared BVH file {CMU} is absent (set MOCAP_SHARED_BVH)")
-    c = case(run, "shared cmu positions")
+def test_real_file_in_positions_mode(run):
+    c = case(run, "real cmu positions")
     assert c["result"] == ["FINISHED"], c["error"]
     heads_match_fk(c["armatures"][0], run[1]["cmu"], [0, 171, 342])
 

@@ -1,14 +1,13 @@
 """Check the Blender harness (tests/blender_support.py + tests/blender/blender_dump.py).
 
 Blender's bone heads are compared with an independent oracle, bvhio's forward kinematics
-(``readAsHierarchy`` + ``loadPose`` + ``PositionWorld``), on the shared real BVH files, and the
+(``readAsHierarchy`` + ``loadPose`` + ``PositionWorld``), on the real BVH files, and the
 importer's frame mapping and its handling of position channels are pinned down on tiny
 synthetic files.
 """
 
 from __future__ import annotations
 
-import os
 import re
 import sys
 from pathlib import Path
@@ -25,19 +24,16 @@ from blender_support import (  # noqa: E402
     blender_positions,
     requires_blender,
 )
-from conftest import bvhio_positions  # noqa: E402
+from conftest import bvhio_positions, shared  # noqa: E402
 
 bvhio = pytest.importorskip("bvhio")
 
 pytestmark = [blender, requires_blender]
 
-SHARED_BVH = Path(
-    os.environ.get("MOCAP_SHARED_BVH") or Path(__file__).resolve().parents[1].parent / "shared" / "bvh"
-)
 MAX_FRAMES = 100  # bvhio reads every keyframe: keep long clips short
 REL_TOL = 1e-4  # max |blender - bvhio| <= REL_TOL * skeleton height
 
-SHARED_FILES = [
+REAL_CASES = [
     # required
     "cmu_02_01_walk.bvh",  # CRLF, zero offsets
     "bvhio_biovision_example.bvh",  # blank lines in the hierarchy, tabs
@@ -93,17 +89,12 @@ def frame_lines(path: Path) -> int:
 
 @pytest.fixture(scope="module")
 def shared_case(tmp_path_factory):
-    """Run Blender once per shared file (cached for the module)."""
+    """Run Blender once per real file (cached for the module)."""
     cache: dict[str, tuple[Path, dict]] = {}
 
     def get(name: str):
         if name not in cache:
-            if not SHARED_BVH.is_dir():
-                pytest.skip(f"shared BVH directory not found: {SHARED_BVH} (set MOCAP_SHARED_BVH)")
-            src = SHARED_BVH / name
-            if not src.is_file():
-                pytest.skip(f"shared BVH file not found: {src}")
-            path = truncated_copy(src, tmp_path_factory.mktemp("bvh"), MAX_FRAMES)
+            path = truncated_copy(shared(name), tmp_path_factory.mktemp("bvh"), MAX_FRAMES)
             cache[name] = (path, blender_dump(path))
         return cache[name]
 
@@ -111,7 +102,7 @@ def shared_case(tmp_path_factory):
 
 
 # --------------------------------------------------------------------------- shared files
-@pytest.mark.parametrize("name", SHARED_FILES)
+@pytest.mark.parametrize("name", REAL_CASES)
 def test_blender_heads_match_bvhio(name, shared_case):
     path, dump = shared_case(name)
     b_names = [str(n) for n in dump["names"]]
@@ -130,7 +121,7 @@ def test_blender_heads_match_bvhio(name, shared_case):
     assert err <= REL_TOL * height, f"{name}: max |blender - bvhio| = {err:.3g}, height {height:.4g}"
 
 
-@pytest.mark.parametrize("name", SHARED_FILES[:4])
+@pytest.mark.parametrize("name", REAL_CASES[:4])
 def test_blender_frame_mapping(name, shared_case):
     """BVH frame 0 is Blender frame 1; the scene's extra frame is at the end and repeats the last."""
     path, dump = shared_case(name)

@@ -46,11 +46,14 @@ def test_round_trip(shared_file, tmp_path):
     assert (tmp_path / "rt2.bvh").read_bytes() == out.read_bytes()
 
 
-def test_layouts_of_real_files():
+def test_layout_of_bandai():
     bandai = read_bvh(shared("bandai_bow_old_001.bvh"))
     assert all(len(c) == 6 for c in bandai.skeleton.channels)
     moving = bandai.moving_links()
     assert moving[bandai.skeleton.index("Hips")] and moving.sum() == 2  # the root and Hips
+
+
+def test_layouts_of_real_files():
     rot_first = read_bvh(shared("SYNTHETIC_pybvh_rotation_first_root.bvh"))
     assert rot_first.skeleton.channels[0][:3] == ("Zrotation", "Xrotation", "Yrotation")
     mixed = read_bvh(shared("pybvh_test3_60j_mixed_orders.bvh"))

@@ -1,6 +1,6 @@
 """Output checked by real clients (issue #4): Blender, bvhio and pybvh read what we write.
 
-A matrix of retarget runs (rotations and positions modes; four shared sources cut to 60 frames,
+A matrix of retarget runs (rotations and positions modes; four real sources cut to 60 frames,
 two fixtures; group scales, a bone scale, ``--target``, rotation copy, and a retarget of a
 retarget) is written once per session. Then:
 
@@ -24,7 +24,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from blender_support import blender, blender_positions, requires_blender
-from conftest import SHARED_BVH, TESTS, bvhio_positions
+from conftest import TESTS, absent_reason, bvhio_positions, real_path
 
 from mocap_retarget.bvh import read_bvh
 from mocap_retarget.cli.jobs import run_retarget
@@ -69,33 +69,45 @@ def cut_frames(src: Path, dst: Path, n: int) -> Path:
 
 
 @pytest.fixture(scope="session")
-def outputs(tmp_path_factory) -> dict[str, Path]:
-    """Run the whole matrix once (through the same function the command line calls)."""
-    if not SHARED_BVH.is_dir():
-        pytest.skip(f"no shared BVH files in {SHARED_BVH} (set MOCAP_SHARED_BVH)")
+def outputs(tmp_path_factory) -> dict[str, Path | str]:
+    """Run the whole matrix once (through the same function the command line calls): each run's
+    output, or why it could not run (a real file kept out of the repository is absent)."""
     work = tmp_path_factory.mktemp("clients")
-    out: dict[str, Path] = {}
+    out: dict[str, Path | str] = {}
 
-    def source(spec: str) -> Path:
+    def source(spec: str) -> Path | str:
         if spec.startswith("out:"):
             return out[spec[4:]]
         if spec.startswith("fixture:"):
             return TESTS / "fixtures" / spec[8:]
-        path = SHARED_BVH / spec
-        if not path.is_file():
-            pytest.skip(f"shared BVH file {path} is absent")
+        path = real_path(spec)
+        if path is None:
+            return absent_reason(spec)
         cut = work / f"src_{spec}"
         return cut if cut.is_file() else cut_frames(path, cut, N_FRAMES)
 
     for name, (src, opts) in RUNS.items():
         opts = dict(opts)
+        inputs = [source(src)] + ([source(opts["target_path"])] if opts.get("target_path") else [])
+        absent = [x for x in inputs if isinstance(x, str)]
+        if absent:
+            out[name] = absent[0]
+            continue
         if opts.get("target_path"):
-            opts["target_path"] = str(source(opts["target_path"]))
+            opts["target_path"] = str(inputs[1])
         dst = work / f"{name}.bvh"
-        report = run_retarget(str(source(src)), str(dst), **opts)
-        assert report["frames"] == read_bvh(source(src)).n_frames
+        report = run_retarget(str(inputs[0]), str(dst), **opts)
+        assert report["frames"] == read_bvh(inputs[0]).n_frames
         out[name] = dst
     return out
+
+
+def output(outputs: dict[str, Path | str], name: str) -> Path:
+    """The output of run ``name``; skips the test with the reason when the run could not run."""
+    got = outputs[name]
+    if isinstance(got, str):
+        pytest.skip(got)
+    return got
 
 
 def _height(motion) -> float:
@@ -125,7 +137,8 @@ def blender_imports(outputs) -> dict:
     from concurrent.futures import ThreadPoolExecutor
 
     with ThreadPoolExecutor(max_workers=2) as pool:
-        futures = {name: pool.submit(blender_positions, path) for name, path in outputs.items()}
+        futures = {name: pool.submit(blender_positions, path) for name, path in outputs.items()
+                   if isinstance(path, Path)}
         return {name: f.result() for name, f in futures.items()}
 
 
@@ -133,14 +146,16 @@ def blender_imports(outputs) -> dict:
 @requires_blender
 @pytest.mark.parametrize("name", list(RUNS))
 def test_blender_imports_every_output(name, outputs, blender_imports):
+    path = output(outputs, name)
     names, heads = blender_imports[name]
-    _compare("blender", name, names, heads, outputs[name], BLENDER_REL_TOL)
+    _compare("blender", name, names, heads, path, BLENDER_REL_TOL)
 
 
 @pytest.mark.parametrize("name", list(RUNS))
 def test_bvhio_reads_every_output(name, outputs):
-    names, heads = bvhio_positions(outputs[name])
-    _compare("bvhio", name, names, heads, outputs[name], ORACLE_REL_TOL)
+    path = output(outputs, name)
+    names, heads = bvhio_positions(path)
+    _compare("bvhio", name, names, heads, path, ORACLE_REL_TOL)
 
 
 def _pybvh_supports(motion) -> bool:
@@ -151,7 +166,7 @@ def _pybvh_supports(motion) -> bool:
 @pytest.mark.parametrize("name", list(RUNS))
 def test_pybvh_reads_every_output(name, outputs):
     pybvh = pytest.importorskip("pybvh")
-    path = outputs[name]
+    path = output(outputs, name)
     motion = read_bvh(path)
     if not _pybvh_supports(motion):
         with pytest.raises(Exception):  # pybvh's documented limitation, not ours: nothing to compare
@@ -166,12 +181,12 @@ def test_pybvh_reads_every_output(name, outputs):
 def test_retarget_of_a_retarget_is_consistent(outputs):
     """Feeding an output back with scale 1 changes (nearly) nothing, and the runs that took an
     output as their source kept its joints and frames."""
-    again = outputs["again_rot"]
-    first = read_bvh(outputs["cmu_legs130_rot"])
+    again = output(outputs, "again_rot")
+    first = read_bvh(output(outputs, "cmu_legs130_rot"))
     second = read_bvh(again)
     assert second.skeleton.names == first.skeleton.names and second.n_frames == first.n_frames
     tmp = again.with_name("identity.bvh")
-    run_retarget(str(outputs["cmu_legs130_rot"]), str(tmp))
+    run_retarget(str(output(outputs, "cmu_legs130_rot")), str(tmp))
     same = read_bvh(tmp)
     h = _height(first)
     assert np.abs(same.positions() - first.positions()).max() < 0.02 * h

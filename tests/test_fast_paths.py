@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from conftest import SHARED_BVH
+from conftest import shared
 
 from mocap_retarget.bvh import _fastio, format_values, parse_bvh, read_bvh
 from mocap_retarget.bvh import reader as bvh
@@ -168,10 +168,7 @@ def test_formatter_declines_huge_values():
 
 @pytest.mark.parametrize("name", ["cmu_02_01_walk.bvh", "pybvh_test3_60j_mixed_orders.bvh", "bandai_bow_old_001.bvh"])
 def test_kinematics_kernels_match_numpy(name, monkeypatch):
-    path = SHARED_BVH / name
-    if not path.is_file():
-        pytest.skip(f"{path} is absent")
-    motion = read_bvh(path)
+    motion = read_bvh(shared(name))
     sk = motion.skeleton
     monkeypatch.setattr(kinematics, "_compiled", lambda n: None)
     r0 = motion.local_rotations()
@@ -195,10 +192,7 @@ def test_lean_reader_takes_frames_straight_from_the_bytes(variant, monkeypatch):
     """The frame lines are parsed from the file's bytes (no line list), with the values of the
     line-by-line path; LF/CRLF ends, blank lines and trailing blanks stay on the lean path, CR-only
     files go line by line."""
-    path = SHARED_BVH / "cmu_02_01_walk.bvh"
-    if not path.is_file():
-        pytest.skip(f"{path} not found")
-    raw = path.read_bytes().replace(b"\r\n", b"\n")
+    raw = shared("cmu_02_01_walk.bvh").read_bytes().replace(b"\r\n", b"\n")
     head, body = raw.split(b"Frame Time:", 1)
     t_line, frames = body.split(b"\n", 1)
     edit = {"as is": lambda b: b, "crlf": lambda b: b.replace(b"\n", b"\r\n"),

@@ -18,7 +18,7 @@ from contextlib import contextmanager
 
 import numpy as np
 import pytest
-from conftest import SHARED_BVH, TESTS
+from conftest import NOT_COPIED, TESTS, real_path
 
 from mocap_retarget.bvh import parse_bvh
 from mocap_retarget.errors import BVHError
@@ -78,8 +78,8 @@ def _cut_frames(data: bytes, n: int) -> bytes:
 def _sources() -> list[tuple[str, bytes]]:
     out = []
     for name in SHARED_SOURCES:
-        p = SHARED_BVH / name
-        if p.is_file():
+        p = real_path(name)
+        if p is not None:
             out.append((name, _cut_frames(p.read_bytes(), N_FRAMES_KEPT)))
     for name in FIXTURE_SOURCES:
         out.append((name, _cut_frames((TESTS / "fixtures" / name).read_bytes(), N_FRAMES_KEPT)))
@@ -191,12 +191,12 @@ def test_mutations(index: int):
 
 
 def test_enough_cases():
-    """The suite runs at least 1000 fuzz cases (given the shared files)."""
-    missing = [n for n in SHARED_SOURCES if not (SHARED_BVH / n).is_file()]
-    if missing:
-        pytest.skip(f"shared BVH files absent from {SHARED_BVH} ({', '.join(missing)}): fewer fuzz sources "
-                    "(set MOCAP_SHARED_BVH to the folder of the real files)")
-    assert len(SOURCES) * CASES_PER_SOURCE >= 1000, len(SOURCES)
+    """The suite runs at least 1000 fuzz cases, without the files kept out of the repository too;
+    every real source but those is there (tests/data/)."""
+    names = [name for name, _ in SOURCES]
+    assert [n for n in SHARED_SOURCES if n not in names and n not in NOT_COPIED] == []
+    copied = len([n for n in names if n not in NOT_COPIED])
+    assert copied * CASES_PER_SOURCE >= 1000, copied
 
 
 hypothesis = pytest.importorskip("hypothesis")

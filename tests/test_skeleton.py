@@ -44,10 +44,10 @@ def test_groups(name):
         assert sorted(got) == sorted(joints), group
 
 
-def test_up_axis_detected_from_motion():
-    assert np.allclose(analyse(read_bvh(shared("pybvh_test3_60j_mixed_orders.bvh"))).parts.up, [0, 0, 1])
-    assert np.allclose(analyse(read_bvh(shared("bandai_bow_old_001.bvh"))).parts.up, [0, 1, 0])
-    assert np.allclose(analyse(read_bvh(shared("cmu_02_01_walk.bvh"))).parts.up, [0, 1, 0])
+@pytest.mark.parametrize("name, up", [("pybvh_test3_60j_mixed_orders.bvh", [0, 0, 1]),
+                                      ("bandai_bow_old_001.bvh", [0, 1, 0]), ("cmu_02_01_walk.bvh", [0, 1, 0])])
+def test_up_axis_detected_from_motion(name, up):
+    assert np.allclose(analyse(read_bvh(shared(name))).parts.up, up)
 
 
 def test_scaling_targets():

@@ -50,6 +50,9 @@ def test_analyse_finds_bones_moving_links_and_parts():
     assert info.moving.tolist() == [True] + [False] * (cmu.skeleton.n_joints - 1)
     assert np.array_equal(info.bones, ~info.moving)
     assert len(info.parts.leg_chains) == 2 and np.allclose(info.parts.up, [0, 1, 0])
+
+
+def test_analyse_finds_the_link_that_carries_the_body():
     bandai = _cut(shared("bandai_bow_old_001.bvh"), 50)
     bi = analyse(bandai)
     moving = [bandai.skeleton.names[j] for j in np.flatnonzero(bi.moving)]
