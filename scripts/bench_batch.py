@@ -1,4 +1,4 @@
-"""Batch throughput: 200 clips (the shared BVH files repeated, whole: 4 to 2752 frames) with 1
+"""Batch throughput: 200 clips (the real BVH files repeated, whole: 4 to 2752 frames) with 1
 and 2 local workers and through a 2-worker Dask ``LocalCluster`` (its workers set up as README's
 cluster recipe says, the profiler off; and, for comparison, with Dask's default configuration).
 
@@ -28,11 +28,12 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
-SHARED = Path(os.environ.get("MOCAP_SHARED_BVH") or ROOT.parent / "shared" / "bvh")
 SCALE = ["--scale", "legs=1.3"]
 SKIP = {"SYNTHETIC_pybvh_rotation_first_root.bvh"}  # 3 joints: no legs group to scale
 if str(ROOT) not in sys.path:  # the LocalCluster's workers (spawned from here) import mocap_retarget
     sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "tests"))
+from real_files import DATA, SHARED_BVH, real_names, real_path  # noqa: E402  (tests/data/, then the shared folder)
 
 
 def _cut(text: str, n: int) -> str:
@@ -44,12 +45,12 @@ def _cut(text: str, n: int) -> str:
 
 
 def make_clips(root: Path, n_clips: int, frames: int | None) -> int:
-    """``n_clips`` copies of the shared files (cut to ``frames`` frames when given) in 10 folders;
+    """``n_clips`` copies of the real files (cut to ``frames`` frames when given) in 10 folders;
     returns the total frame count."""
-    names = sorted(p.name for p in SHARED.glob("*.bvh") if p.name not in SKIP)
+    names = [n for n in real_names() if n not in SKIP]
     if not names:
-        raise SystemExit(f"no shared BVH files in {SHARED} (set MOCAP_SHARED_BVH)")
-    texts = {n: (SHARED / n).read_bytes().decode() for n in names}
+        raise SystemExit(f"no real BVH files in {DATA} or {SHARED_BVH} (set MOCAP_SHARED_BVH)")
+    texts = {n: real_path(n).read_bytes().decode() for n in names}
     if frames:
         texts = {n: _cut(t, frames) for n, t in texts.items()}
     total = 0

@@ -2,8 +2,8 @@
 
     python scripts/bench_preview.py [--width 960] [--view persp] [--repeat 1] [--mp4]
 
-The clip: the shared CMU 01_01 jumps (120 fps) taken every 4th frame, 600 frames at 30 fps, so
-that the GIF (at most 50 fps) shows all 600; without ../shared/bvh, the sample walk at 30 fps
+The clip: the real CMU 01_01 jumps (120 fps) taken every 4th frame, 600 frames at 30 fps, so
+that the GIF (at most 50 fps) shows all 600 (tests/data/); without it, the sample walk at 30 fps
 repeated to 600 frames. It is retargeted with ``--scale legs=1.3`` (not timed), then each row is
 one fresh ``mocap-retarget preview`` process timed from start to exit (interpreter start,
 imports, reading both files, rotation copy, projection, drawing, encoding, the rename).
@@ -13,7 +13,6 @@ imports, reading both files, rotation copy, projection, drawing, encoding, the r
 from __future__ import annotations
 
 import argparse
-import os
 import shutil
 import subprocess
 import sys
@@ -22,19 +21,18 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
-SHARED = Path(os.environ.get("MOCAP_SHARED_BVH") or ROOT.parent / "shared" / "bvh")
+sys.path.insert(0, str(ROOT / "tests"))
+from real_files import real_path  # noqa: E402  (tests/data/, then the shared folder)
 FRAMES = 600
 
 
 def make_clip(path: Path) -> str:
     """Write the 600-frame, 30 fps clip to ``path``; returns where it comes from."""
     import numpy as np
-    from mocap_retarget.motion import Motion
+    from mocap_retarget import Motion, read_bvh, write_bvh
 
-    from mocap_retarget.bvh import read_bvh, write_bvh
-
-    cmu = SHARED / "cmu_01_01_jumps_long.bvh"
-    if cmu.is_file():
+    cmu = real_path("cmu_01_01_jumps_long.bvh")
+    if cmu is not None:
         m = read_bvh(cmu)
         values, step, origin = m.values[::4][:FRAMES], 4, f"{cmu.name}, every 4th frame"
     else:

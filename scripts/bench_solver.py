@@ -57,7 +57,8 @@ def rotation_copy(pos: np.ndarray, parents: np.ndarray, scale: np.ndarray) -> np
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--bvh", default="/work/shared/bvh/cmu_02_01_walk.bvh")
+    ap.add_argument("--bvh", default=os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "tests", "data",
+                                                  "cmu_02_01_walk.bvh"))
     ap.add_argument("--tol", type=float, default=1e-6)
     ap.add_argument("--repeat", type=int, default=2, help="clip repeats (forward/backward) for the serial runs")
     ap.add_argument("--par-frames", type=int, default=4000)

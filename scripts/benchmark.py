@@ -2,8 +2,8 @@
 
     python scripts/benchmark.py [--quick] [--reps N] [--md out/benchmark.md] [--json out/benchmark.json]
 
-Measures, in one run on this machine and on the same files (``../shared/bvh`` or
-``$MOCAP_SHARED_BVH``), with several repetitions (median and min-max spread):
+Measures, in one run on this machine and on the same files (``tests/data/``, then ``../shared/bvh``
+or ``$MOCAP_SHARED_BVH``), with several repetitions (median and min-max spread):
 
 * reading ``cmu_01_01_jumps_long.bvh`` (2752 frames): ``read_bvh`` against ``pybvh.read_bvh_file``
   and ``bvhio.readAsBvh``; writing it: ``write_bvh`` against pybvh's and bvhio's writers;
@@ -36,12 +36,13 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
-SHARED = Path(os.environ.get("MOCAP_SHARED_BVH") or ROOT.parent / "shared" / "bvh")
 CLIP = "cmu_01_01_jumps_long.bvh"
 JOINT_FILES = {22: "bandai_bow_old_001.bvh", 31: CLIP, 60: "pybvh_test3_60j_mixed_orders.bvh"}
 LEGS = {"legs": 1.3}
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "tests"))
+from real_files import absent_reason, real_path  # noqa: E402  (tests/data/, then the shared folder)
 
 
 # ------------------------------------------------------------------------------------ helpers
@@ -268,7 +269,7 @@ def measure_io(reps: int) -> dict:
     from mocap_retarget.bvh import read_bvh, write_bvh
     from mocap_retarget.method import solver as _solver  # noqa: F401 - as in a retarget run: numba loaded
 
-    path = str(SHARED / CLIP)
+    path = str(real_path(CLIP))
     out = {}
     out["read_ours"] = timeit(lambda: read_bvh(path), reps, warmup=2)
     out["read_pybvh"] = timeit(lambda: pybvh.read_bvh_file(path), reps)
@@ -287,7 +288,7 @@ def measure_io(reps: int) -> dict:
 
 
 def measure_process(reps: int, work: Path) -> dict:
-    src = SHARED / CLIP
+    src = real_path(CLIP)
     script = work / "pybvh_copy.py"
     script.write_text(PYBVH_SCRIPT)
     ours = [sys.executable, "-m", "mocap_retarget", "retarget", str(src), "-o", str(work / "p_ours.bvh"),
@@ -455,8 +456,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--json", default=None, help="also write the raw measurements as JSON")
     ap.add_argument("--no-batch", action="store_true", help="skip scripts/bench_batch.py's rows")
     args = ap.parse_args(argv)
-    if not (SHARED / CLIP).is_file():
-        print(f"benchmark: {SHARED / CLIP} not found (set MOCAP_SHARED_BVH)", file=sys.stderr)
+    if real_path(CLIP) is None:
+        print(f"benchmark: {absent_reason(CLIP)}", file=sys.stderr)
         return 1
     quick = args.quick
     reps = args.reps or (3 if quick else 7)
@@ -471,17 +472,17 @@ def main(argv: list[str] | None = None) -> int:
         log = lambda msg: print(f"[{time.perf_counter() - t_start:6.1f} s] {msg}", file=sys.stderr)  # noqa: E731
         log("reading and writing")
         R["io"] = measure_io(reps)
-        small = tile_bvh(SHARED / CLIP, work / "tiled_small.bvh", n_small)
+        small = tile_bvh(real_path(CLIP), work / "tiled_small.bvh", n_small)
         log(f"full retarget, {n_small} frames")
         R["full"] = child(["retarget", str(small), "spectral", str(big_reps), str(work / "o.bvh")])
         R["full_pybvh"] = child(["pybvh", str(small), str(big_reps), str(work / "p.bvh")])
-        R["full_pybvh_clip"] = child(["pybvh", str(SHARED / CLIP), str(reps), str(work / "p.bvh")])
+        R["full_pybvh_clip"] = child(["pybvh", str(real_path(CLIP)), str(reps), str(work / "p.bvh")])
         log("whole processes")
         R["process"] = measure_process(reps, work)
         log("scaling")
         sc = {"frames_small": R["full"]}
-        sc["rss_clip"] = child(["retarget", str(SHARED / CLIP), "spectral", "1", str(work / "o.bvh")])
-        big = tile_bvh(SHARED / CLIP, work / "tiled_big.bvh", n_big)
+        sc["rss_clip"] = child(["retarget", str(real_path(CLIP)), "spectral", "1", str(work / "o.bvh")])
+        big = tile_bvh(real_path(CLIP), work / "tiled_big.bvh", n_big)
         sc["frames_big"] = child(["retarget", str(big), "spectral", str(big_reps), str(work / "o.bvh")])
         log("library path (no heap_kept)")
         sc["lib_small"] = child(["retarget", str(small), "spectral", str(big_reps), str(work / "o.bvh"), "lib"])
@@ -492,7 +493,10 @@ def main(argv: list[str] | None = None) -> int:
             if J == 31 and n_joint == n_small:
                 sc["joints"][str(J)] = R["full"]
                 continue
-            f = tile_bvh(SHARED / name, work / f"j{J}.bvh", n_joint)
+            if real_path(name) is None:
+                log(f"{J} joints skipped: {absent_reason(name)}")
+                continue
+            f = tile_bvh(real_path(name), work / f"j{J}.bvh", n_joint)
             sc["joints"][str(J)] = child(["retarget", str(f), "spectral", str(big_reps), str(work / "o.bvh")])
         R["scaling"] = sc
         log("solvers")

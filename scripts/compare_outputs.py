@@ -1,7 +1,7 @@
 """Byte-for-byte check of the command line's outputs across a matrix of runs (issue #7).
 
 Runs ``python -m mocap_retarget`` (so it works on any layout of the package) over a matrix:
-every real file of ``../shared/bvh`` and of ``data/`` and ``tests/fixtures/``, both modes, both
+every real file (``tests/data/``, ``../shared/bvh``), of ``data/`` and ``tests/fixtures/``, both modes, both
 methods, several scale groups, ``--target``, short and long clips, ``--jobs 1`` and the default,
 and one ``batch`` run. For each run it records the SHA-256 of the BVH written and of the report's
 measured content (``per_frame`` and ``summary`` without the wall-clock keys).
@@ -21,7 +21,6 @@ from __future__ import annotations
 import argparse
 import hashlib
 import json
-import os
 import subprocess
 import sys
 import tempfile
@@ -30,7 +29,8 @@ from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-SHARED = Path(os.environ.get("MOCAP_SHARED_BVH") or ROOT.parent / "shared" / "bvh")
+sys.path.insert(0, str(ROOT / "tests"))
+from real_files import real_names, real_path  # noqa: E402  (tests/data/, then the shared folder)
 LONG = "cmu_01_01_jumps_long.bvh"
 #: report keys that hold wall-clock times (not part of the result)
 TIMED = {"solve_seconds", "total_seconds", "frames_per_second"}
@@ -38,7 +38,7 @@ SCALES = [["legs=1.3"], ["spine=1.6", "arms=0.85"], ["all=1.1"], ["legs=0.8", "h
 
 
 def _inputs() -> list[Path]:
-    files = sorted(SHARED.glob("*.bvh")) if SHARED.is_dir() else []
+    files = [real_path(name) for name in real_names()]
     files += sorted((ROOT / "data").glob("*.bvh"))
     files += sorted((ROOT / "tests" / "fixtures").glob("*.bvh"))
     return files
@@ -58,8 +58,8 @@ def repeated(src: Path, times: int, dst: Path) -> Path:
 def cases(quick: bool, work: Path) -> list[tuple[str, list[str]]]:
     """(name, arguments after ``retarget SRC -o OUT``) of every run; SRC is the first argument."""
     out: list[tuple[str, list[str]]] = []
-    if not quick and (SHARED / LONG).is_file():
-        longer = repeated(SHARED / LONG, 10, work / "long_x10.bvh")
+    if not quick and real_path(LONG) is not None:
+        longer = repeated(real_path(LONG), 10, work / "long_x10.bvh")
         for mode in ("rotations", "positions"):
             for jobs in ([], ["--jobs", "1"]):
                 out.append((f"{LONG} x10 {mode} legs=1.3 {' '.join(jobs)}",
@@ -77,16 +77,16 @@ def cases(quick: bool, work: Path) -> list[tuple[str, list[str]]]:
                     out.append((name, args))
                     if src.name == LONG and method == "distance":
                         out.append((name + " --jobs 1", args + ["--jobs", "1"]))
-    pairs = [("table1_walk.bvh", "table1_tall_target.bvh", ROOT / "data"),
-             ("cmu_02_01_walk.bvh", "cmu_12_01_walk.bvh", SHARED),
-             ("cmu_12_01_walk.bvh", "cmu_01_01_jumps_long.bvh", SHARED)]
-    for a, b, folder in pairs:
-        if not (folder / a).is_file() or not (folder / b).is_file():
+    pairs = [(ROOT / "data" / "table1_walk.bvh", ROOT / "data" / "table1_tall_target.bvh"),
+             (real_path("cmu_02_01_walk.bvh"), real_path("cmu_12_01_walk.bvh")),
+             (real_path("cmu_12_01_walk.bvh"), real_path(LONG))]
+    for a, b in pairs:
+        if a is None or b is None or not a.is_file() or not b.is_file():
             continue
         for mode in ("rotations", "positions"):
             for method in ("distance", "copy"):
-                out.append((f"{a} --target {b} {mode} {method}",
-                            [str(folder / a), "--target", str(folder / b), "--mode", mode, "--method", method]))
+                out.append((f"{a.name} --target {b.name} {mode} {method}",
+                            [str(a), "--target", str(b), "--mode", mode, "--method", method]))
     # options of the quality parts and solvers, on one short walk
     walk = ROOT / "data" / "table1_walk.bvh"
     for extra in (["--anchor", "0", "--bone-weight", "1", "--contact-weight", "0", "--smooth", "0", "--no-foot-lock"],
@@ -126,8 +126,8 @@ def run_batch(work: Path) -> dict:
     for name in ("table1_walk.bvh",):
         (db / name).write_bytes((ROOT / "data" / name).read_bytes())
     for name in ("cmu_02_01_walk.bvh", "bvhio_biovision_example.bvh", "xsens_style_test2_yxz.bvh"):
-        if (SHARED / name).is_file():
-            (db / "a" / name).write_bytes((SHARED / name).read_bytes())
+        if real_path(name) is not None:
+            (db / "a" / name).write_bytes(real_path(name).read_bytes())
     r = subprocess.run([sys.executable, "-m", "mocap_retarget", "batch", str(db), str(dst), "--scale", "legs=1.3",
                         "--workers", "2", "--quiet"], capture_output=True, cwd=ROOT)
     res = {"exit": r.returncode}

@@ -2,12 +2,12 @@
 """Write the sample data of the repository: a Table I skeleton walking, and a taller target.
 
 Why
-    The real BVH files used by the tests (``../shared/bvh``) are third-party test inputs and are
-    not copied into the repository. The repository still needs a small clip that anyone can run
-    the command line on, whose skeleton is the one of the paper (Mucherino et al. 2017, Table I)
-    and whose motion is clean (no foot skating, no floor penetration), so that what a retargeting
-    does to the feet can be seen. This script makes it, deterministically (no randomness): every
-    run writes the same bytes.
+    The real BVH files used by the tests (``tests/data/``) are third-party test inputs, not sample
+    data (and one of them stays out of the repository). The repository still needs a small clip
+    that anyone can run the command line on, whose skeleton is the one of the paper (Mucherino et
+    al. 2017, Table I) and whose motion is clean (no foot skating, no floor penetration), so that
+    what a retargeting does to the feet can be seen. This script makes it, deterministically (no
+    randomness): every run writes the same bytes.
 
 What
     ``data/table1_walk.bvh``

@@ -1,6 +1,6 @@
 """Quality of the distance method against rotation copy, on real clips (issue #3's table).
 
-For every walking clip of ../shared/bvh (cmu_02_01_walk, cmu_12_01_walk, pymo_av_8walk_xyz) and
+For every real walking clip (tests/data/: cmu_02_01_walk, cmu_12_01_walk, pymo_av_8walk_xyz) and
 every scenario of the paper's Table II, plus cmu_02_01_walk retargeted onto cmu_12_01_walk's
 skeleton, it retargets with the default options (rotations mode) and with ``--method copy``,
 measures both outputs as written (the BVH text is parsed back), and checks the bars:
@@ -32,7 +32,8 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
-SHARED = Path(os.environ.get("MOCAP_SHARED_BVH") or ROOT.parent / "shared" / "bvh")
+sys.path.insert(0, str(ROOT / "tests"))
+from real_files import absent_reason, real_path  # noqa: E402  (tests/data/, then the shared folder)
 
 WALKS = ["cmu_02_01_walk.bvh", "cmu_12_01_walk.bvh", "pymo_av_8walk_xyz.bvh"]
 BOW = "bandai_bow_old_001.bvh"
@@ -52,10 +53,10 @@ def measure(clip: str, kind: str, value) -> dict:
     from mocap_retarget.method.pipeline import retarget
     from mocap_retarget.method.target import make_target
 
-    motion = read_bvh(SHARED / clip)
+    motion = read_bvh(real_path(clip))
     info = analyse(motion)
     if kind == "target":
-        target = make_target(motion, target=read_bvh(SHARED / value), analysis=info)
+        target = make_target(motion, target=read_bvh(real_path(value)), analysis=info)
         label = f"--target {Path(value).stem}"
     else:
         target = make_target(motion, {kind: 1 + value / 100}, analysis=info)
@@ -100,9 +101,9 @@ def main(argv=None) -> int:
     ap.add_argument("--jobs", type=int, default=os.cpu_count() or 1)
     ap.add_argument("--quick", action="store_true", help="one scenario per group")
     args = ap.parse_args(argv)
-    missing = [c for c in WALKS + [BOW] if not (SHARED / c).is_file()]
+    missing = [c for c in WALKS + [BOW] if real_path(c) is None]
     if missing:
-        print(f"quality: shared BVH files missing in {SHARED}: {', '.join(missing)}", file=sys.stderr)
+        print("quality: " + "; ".join(absent_reason(c) for c in missing), file=sys.stderr)
         return 2
     table2 = TABLE2 if not args.quick else [("spine", 60), ("legs", 30), ("arms", -15)]
     jobs = [(c, k, v) for c in WALKS for k, v in table2] + [TARGET_ROW]
