@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 import subprocess
 import sys
 import textwrap
@@ -52,10 +53,8 @@ def _aot_dir(tmp_path_factory) -> Path | None:
     if r.stdout.strip() == "aot":
         return ROOT
     d = tmp_path_factory.mktemp("aot")
-    pkg = d / "mocap_retarget"
-    pkg.mkdir()
-    for f in (ROOT / "mocap_retarget").glob("*.py"):
-        (pkg / f.name).write_bytes(f.read_bytes())
+    pkg = d / "mocap_retarget"  # the package's sources, subpackages included (no build products)
+    shutil.copytree(ROOT / "mocap_retarget", pkg, ignore=shutil.ignore_patterns("__pycache__", "*.so", "*.nb[ic]"))
     r = subprocess.run([sys.executable, "-m", "mocap_retarget._aot_build", str(pkg)], capture_output=True, text=True,
                        env=dict(env, PYTHONPATH=str(d), MOCAP_RETARGET_JIT="1"), cwd=d, timeout=900)
     if r.returncode != 0:
