@@ -36,6 +36,11 @@ def run_retarget(source_path: str, output_path: str, *, scales: dict[str, str] |
                  stage: Callable[[str, float], None] | None = None) -> dict[str, Any]:
     """Retarget one file; returns the report (also written to ``report_path`` if given).
 
+    With ``report_path`` or ``plot_path`` (and the distance method), the report also holds
+    rotation copy's measures on the same target (``"baseline"``, see
+    :func:`~mocap_retarget.measures.report.copy_baseline`); without them (the batch runner) it
+    is not computed.
+
     ``extra_options`` are further :class:`~mocap_retarget.method.options.RetargetOptions` fields
     (anchor, bone_weight, contact_weight, smooth, foot_lock, foot_strength...). ``stage``, when
     given, is called as each stage starts with its name and a rough fraction of the run done:
@@ -48,7 +53,7 @@ def run_retarget(source_path: str, output_path: str, *, scales: dict[str, str] |
     from ..bvh import format_bvh_bytes, parse_bvh, read_bvh
     from ..errors import SkeletonMismatchError, TargetError
     from ..files import atomic_write_bytes, atomic_write_text
-    from ..measures.report import dumps, evaluate, make_report
+    from ..measures.report import copy_baseline, dumps, evaluate, make_report
     from ..method.analysis import analyse
     from ..method.options import RetargetOptions
     from ..method.pipeline import retarget
@@ -89,11 +94,14 @@ def run_retarget(source_path: str, output_path: str, *, scales: dict[str, str] |
         warnings.append(f"{n_bad} frame(s) did not converge within {max_iter} iterations (see per_frame.converged)")
     atomic_write_bytes(output_path, [data])
     seconds = time.perf_counter() - t0
+    baseline = None
+    if method == "distance" and (report_path or plot_path):  # only a report or plot shows it
+        baseline = copy_baseline(motion, result, precision, n_jobs)
     report = make_report(motion, written, result, command=command, input_path=str(source_path),
                          output_path=str(output_path), options={**options.__dict__, "scales": scales or {},
                                                                 "bone_scales": bone_scales or {},
                                                                 "target": target_path},
-                         seconds=seconds, warnings=warnings, metrics=metrics)
+                         seconds=seconds, warnings=warnings, metrics=metrics, baseline=baseline)
     if report_path:
         atomic_write_text(report_path, dumps(report))
     if plot_path:

@@ -6,15 +6,18 @@ import functools
 import json
 import platform
 import sys
+import time
 from typing import Any
 
 import numpy as np
 
 from .. import __version__
+from ..bvh import format_bvh_bytes, parse_bvh
 from ..core.body import foot_joints, leg_length
 from ..core.motion import Motion
 from ..method import contacts
 from ..method.analysis import bone_lengths
+from ..method.pipeline import rotation_copy
 from ..method.problem import distance_problem
 from . import metrics as mt
 from .metrics import bone_error, pair_metrics, summarize
@@ -23,6 +26,10 @@ PER_FRAME_KEYS = ("stress", "bone_error", "distance_error", "iterations", "foot_
                   "contact_error", "jitter", "floor_penetration")
 #: clip-level values (means over planted feet / contacts / frames, max penetration)
 CLIP_KEYS = ("foot_skating", "contact_error", "jitter", "floor_penetration")
+#: per-frame arrays of the solve itself (rotation copy solves nothing)
+SOLVE_KEYS = ("stress", "iterations")
+#: per-frame arrays measured on the written clip alone: what the baseline is compared on
+MEASURED_KEYS = tuple(k for k in PER_FRAME_KEYS if k not in SOLVE_KEYS)
 
 
 def evaluate(source: Motion, output: Motion, result) -> dict[str, np.ndarray]:
@@ -124,19 +131,29 @@ def _clean(values: np.ndarray) -> list:
     return [float(x) for x in v]
 
 
+def _summary(m: dict, keys: tuple[str, ...]) -> dict[str, Any]:
+    """Median, mean and max of each per-frame array of ``keys``, the clip values, contacts and
+    planted fraction."""
+    summary: dict[str, Any] = {k: summarize(m[k]) for k in keys}
+    for k in CLIP_KEYS:
+        if k in summary:
+            summary[k]["clip"] = float(m.get("clip_" + k, 0.0))
+    summary["contacts"] = int(m.get("contacts", 0))
+    summary["planted_fraction"] = float(m.get("planted_fraction", 0.0))
+    return summary
+
+
 def make_report(source: Motion, output: Motion, result, *, command: list[str] | None = None,
                 input_path: str | None = None, output_path: str | None = None,
                 options: dict[str, Any] | None = None, seconds: float | None = None,
-                warnings: list[str] | None = None, metrics: dict[str, np.ndarray] | None = None) -> dict:
-    """The report as a JSON-ready dict (no NaN, no inf)."""
+                warnings: list[str] | None = None, metrics: dict[str, np.ndarray] | None = None,
+                baseline: dict | None = None) -> dict:
+    """The report as a JSON-ready dict (no NaN, no inf); ``baseline`` (from
+    :func:`copy_baseline`) is stored under ``"baseline"`` when given."""
     m = metrics if metrics is not None else evaluate(source, output, result)
     F = source.n_frames
     solve_s = float(result.seconds.get("solve", 0.0))
-    summary: dict[str, Any] = {k: summarize(m[k]) for k in PER_FRAME_KEYS}
-    for k in CLIP_KEYS:
-        summary[k]["clip"] = float(m.get("clip_" + k, 0.0))
-    summary["contacts"] = int(m.get("contacts", 0))
-    summary["planted_fraction"] = float(m.get("planted_fraction", 0.0))
+    summary = _summary(m, PER_FRAME_KEYS)
     summary["frames"] = F
     summary["unconverged_frames"] = int((~m["converged"]).sum())
     summary["solve_seconds"] = solve_s
@@ -159,7 +176,39 @@ def make_report(source: Motion, output: Motion, result, *, command: list[str] | 
         "per_frame": {k: _clean(m[k]) for k in (*PER_FRAME_KEYS, "converged")},
         "warnings": list(warnings or []),
     }
+    if baseline is not None:
+        report["baseline"] = baseline
     return report
+
+
+def copy_baseline(source: Motion, result, precision: int = 6, n_jobs: int | None = None) -> dict:
+    """Rotation copy onto ``result``'s target, measured as ``--method copy``'s output would be.
+
+    The copy is formatted as BVH text and parsed back (as the written output is) and goes through
+    :func:`evaluate`; only the arrays measured on the clip are kept (:data:`MEASURED_KEYS`).
+
+    Parameters
+    ----------
+    source : Motion
+        The source clip (F frames).
+    result : RetargetResult
+        The method's result (its target and analysis are reused).
+    precision, n_jobs
+        As for :func:`~mocap_retarget.bvh.writer.format_bvh_bytes`.
+
+    Returns
+    -------
+    dict
+        JSON-ready: ``method`` ("copy"), ``summary`` (as the report's, for those arrays),
+        ``per_frame`` (each array (F,)) and ``seconds`` (the time this took).
+    """
+    t0 = time.perf_counter()
+    copy = rotation_copy(source, result.target, analysis=result.analysis)
+    data = format_bvh_bytes(copy.motion, precision, n_jobs=n_jobs)
+    written = parse_bvh(data, "<rotation copy>", check_with_bvhio=False)
+    m = evaluate(source, written, copy)
+    return {"method": "copy", "summary": _summary(m, MEASURED_KEYS),
+            "per_frame": {k: _clean(m[k]) for k in MEASURED_KEYS}, "seconds": time.perf_counter() - t0}
 
 
 def dumps(report: dict) -> str:
