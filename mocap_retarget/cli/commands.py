@@ -48,7 +48,7 @@ def build_parser() -> argparse.ArgumentParser:
     _target_options(r)
     _solve_options(r)
     r.add_argument("--report", metavar="R.json", help="write per-frame errors and a summary as JSON")
-    r.add_argument("--plot", metavar="P.png", help="draw the per-frame error curves")
+    r.add_argument("--plot", metavar="P.png", help="draw the per-frame error curves, against rotation copy's")
     r.add_argument("--quiet", action="store_true", help="no progress bar, no summary line")
     r.add_argument("--progress-file", metavar="FILE",
                    help="write a line 'STAGE FRACTION' to FILE as each stage starts (read 0, solve 0.1, fit 0.6, "
@@ -265,6 +265,10 @@ def cmd_plot(args: argparse.Namespace) -> int:
         raise MocapError(f"{args.report}" + (f":{line}" if line else "") + f": not a JSON report ({exc})") from None
     if not isinstance(report, dict) or not isinstance(report.get("per_frame"), dict):
         raise MocapError(f"{args.report}: not a mocap-retarget report (no 'per_frame')")
+    base = report.get("baseline")
+    if base is not None and not (isinstance(base, dict) and isinstance(base.get("per_frame"), dict)
+                                 and isinstance(base.get("summary"), dict)):
+        raise MocapError(f"{args.report}: not a mocap-retarget report ('baseline' has no 'per_frame' and 'summary')")
     _check_output(args.output, [args.report], "plot")
     plot_report(report, args.output)
     return EXIT_OK
