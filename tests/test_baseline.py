@@ -12,7 +12,13 @@ from conftest import ROOT, shared
 
 from mocap_retarget.cli import commands as cli
 from mocap_retarget.cli.jobs import run_retarget
-from mocap_retarget.measures.plot import CURVES, RATIO_STAT, report_figure
+from mocap_retarget.measures.plot import (
+    CURVES,
+    NEGLIGIBLE,
+    RATIO_STAT,
+    method_ratio,
+    report_figure,
+)
 from mocap_retarget.measures.report import CLIP_KEYS, MEASURED_KEYS, SOLVE_KEYS
 
 WALK = "cmu_02_01_walk.bvh"
@@ -82,10 +88,12 @@ def test_figure_has_the_ratio_panel_and_both_curves(reports):
         assert base["summary"][key][RATIO_STAT] == pytest.approx(c)
         end = bar.get_x() + bar.get_width()
         assert bar.get_x() == 1.0
-        if c > 0 and m > 0:
+        if min(m, c) >= NEGLIGIBLE:
             assert end == pytest.approx(np.clip(m / c, 1e-3, 1e3), rel=1e-9), key
-        elif c == 0 and m == 0:
+        elif max(m, c) < NEGLIGIBLE:  # rounding on both sides: equal
             assert end == 1.0, key
+        else:  # one side is 0: the edge of the panel
+            assert end == (1e-3 if m < c else 1e3), key
     assert 1.0 in [line.get_xdata()[0] for line in ratio_ax.lines]  # the 1.0 mark
     # every curve: the method's, and copy's over it (dashed, lighter) where copy has one
     for (key, _, _), ax in zip(curves, curve_axes):
@@ -138,3 +146,9 @@ def test_plot_leaves_pyplot_alone(reports, tmp_path):
             "assert dict(dict.items(matplotlib.rcParams)) == rc, 'rcParams changed'; print('ok')")
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, cwd=ROOT)
     assert r.returncode == 0 and r.stdout.strip() == "ok", r.stderr
+
+
+def test_method_ratio():
+    assert method_ratio(0.02, 0.04) == 0.5 and method_ratio(0.06, 0.03) == 2.0
+    assert method_ratio(2.3e-13, 0.0) == 1.0 and method_ratio(0.0, 0.0) == 1.0  # rounding: equal
+    assert method_ratio(1e-3, 0.0) == np.inf and method_ratio(1e-12, 1e-3) == 0.0

@@ -38,6 +38,9 @@ METHOD_STYLE = {"lw": 0.9, "color": "C0"}
 COPY_STYLE = {"lw": 0.9, "color": "0.45", "ls": "--", "alpha": 0.8}
 RATIO_STAT = "mean"  # the summary statistic the ratio panel divides
 RATIO_LIMITS = (1e-3, 1e3)  # the ratio panel's x range (log scale); ratios beyond are drawn at the edge
+#: values below this count as 0 in a ratio: rounding, not error (the metrics are relative or in leg
+#: lengths; an exact bone length measures ~1e-15 and a foot on the floor ~1e-13 below it)
+NEGLIGIBLE = 1e-9
 
 
 def plot_report(report: dict, path: str | os.PathLike, title: str | None = None) -> None:
@@ -148,23 +151,29 @@ def _draw_curves(ax, lines: list[tuple[str, np.ndarray, dict]], frame_time: floa
     ax.legend(loc="best", fontsize=7, framealpha=0.7)
 
 
+def method_ratio(ours: float, theirs: float) -> float:
+    """Method / copy, values below :data:`NEGLIGIBLE` counted as 0 (0/0 is 1, x/0 is inf)."""
+    ours, theirs = (v if v >= NEGLIGIBLE else 0.0 for v in (ours, theirs))
+    if theirs > 0:
+        return ours / theirs
+    return 1.0 if ours == 0 else float("inf")
+
+
 def _draw_ratios(ax, rows: list[tuple[str, float, float]]) -> None:
     """Horizontal bars from 1 to each metric's method / copy ratio (log scale).
 
-    A ratio of 0/0 is drawn as 1 ("both 0"); x/0 and 0/x at the edge of :data:`RATIO_LIMITS`.
+    Values below :data:`NEGLIGIBLE` count as 0: 0/0 is drawn as 1 ("both 0"), x/0 and 0/x at
+    the edges of :data:`RATIO_LIMITS`.
     """
     lo, hi = RATIO_LIMITS
     y = np.arange(len(rows))[::-1]
     for yi, (key, ours, theirs) in zip(y, rows):
-        if theirs > 0:
-            ratio = ours / theirs
-        else:
-            ratio = 1.0 if ours <= 0 else np.inf
+        ratio = method_ratio(ours, theirs)
         shown = float(np.clip(ratio, lo, hi))
         colour = "tab:green" if ratio < 1 else "tab:red" if ratio > 1 else "0.6"
         ax.barh(yi, shown - 1.0, left=1.0, height=0.6, color=colour, alpha=0.8)
-        if ours <= 0 and theirs <= 0:
-            text = "both 0"
+        if max(ours, theirs) < NEGLIGIBLE:
+            text = f"both 0 (< {NEGLIGIBLE:g}: {ours:.3g} vs {theirs:.3g})"
         else:
             text = f"{ratio:.3g}" if np.isfinite(ratio) else "copy 0"
             text += f"  ({ours:.3g} vs {theirs:.3g})"
