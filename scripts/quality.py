@@ -1,6 +1,6 @@
 """Quality of the distance method against rotation copy, on real clips (issues #3 and #13).
 
-For every walking clip of ../shared/bvh (cmu_02_01_walk, cmu_12_01_walk, pymo_av_8walk_xyz,
+For every real walking clip (tests/data/, then ../shared/bvh: cmu_02_01_walk, cmu_12_01_walk, pymo_av_8walk_xyz,
 bvhtoolbox_walk01_exp3), of each ``--extra`` folder, and every scenario of the paper's Table II,
 plus cmu_02_01_walk retargeted onto cmu_12_01_walk's skeleton, it retargets with the default
 options (rotations mode) and with ``--method copy``, measures both outputs as written (the BVH
@@ -38,7 +38,8 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
-SHARED = Path(os.environ.get("MOCAP_SHARED_BVH") or ROOT.parent / "shared" / "bvh")
+sys.path.insert(0, str(ROOT / "tests"))
+from real_files import absent_reason, real_path  # noqa: E402  (tests/data/, then the shared folder)
 
 WALKS = ["cmu_02_01_walk.bvh", "cmu_12_01_walk.bvh", "pymo_av_8walk_xyz.bvh", "bvhtoolbox_walk01_exp3.bvh"]
 BOW = "bandai_bow_old_001.bvh"
@@ -50,7 +51,7 @@ METRICS = ("bone", "distance", "skating", "contact_skating", "catch_up", "jitter
 
 
 def measure(clip: str, kind: str, value) -> dict:
-    """Metrics of the method and of rotation copy for one clip (a path, or a name in SHARED) and
+    """Metrics of the method and of rotation copy for one clip (a path, or a real file's name) and
     scenario."""
     from mocap_retarget.bvh import format_bvh, parse_bvh, read_bvh
     from mocap_retarget.measures.report import evaluate
@@ -59,11 +60,11 @@ def measure(clip: str, kind: str, value) -> dict:
     from mocap_retarget.method.pipeline import retarget
     from mocap_retarget.method.target import make_target
 
-    path = Path(clip) if Path(clip).is_absolute() else SHARED / clip
+    path = Path(clip) if Path(clip).is_absolute() else real_path(clip)
     motion = read_bvh(path)
     info = analyse(motion)
     if kind == "target":
-        target = make_target(motion, target=read_bvh(SHARED / value), analysis=info)
+        target = make_target(motion, target=read_bvh(real_path(value)), analysis=info)
         label = f"--target {Path(value).stem}"
     else:
         target = make_target(motion, {kind: 1 + value / 100}, analysis=info)
@@ -121,9 +122,9 @@ def main(argv=None) -> int:
     ap.add_argument("--extra", action="append", default=[], metavar="DIR",
                     help="a folder of more walks (every *.bvh under it), measured like the shared ones")
     args = ap.parse_args(argv)
-    missing = [c for c in WALKS + [BOW] if not (SHARED / c).is_file()]
+    missing = [c for c in WALKS + [BOW] if real_path(c) is None]
     if missing:
-        print(f"quality: shared BVH files missing in {SHARED}: {', '.join(missing)}", file=sys.stderr)
+        print("quality: " + "; ".join(absent_reason(c) for c in missing), file=sys.stderr)
         return 2
     extra = []
     for folder in args.extra:

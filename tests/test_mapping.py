@@ -16,7 +16,7 @@ import sys
 
 import pytest
 import rig_support as rs
-from conftest import SHARED_BVH, shared
+from conftest import Cache, shared
 
 from mocap_retarget.bvh import read_bvh
 from mocap_retarget.errors import MapError
@@ -76,14 +76,12 @@ FILES = sorted(ROLES)
 
 @pytest.fixture(scope="module")
 def clips():
-    if not SHARED_BVH.is_dir():
-        pytest.skip(f"no shared BVH files in {SHARED_BVH} (set MOCAP_SHARED_BVH)")
-    return {name: read_bvh(shared(name)) for name in FILES}
+    return Cache(lambda name: read_bvh(shared(name)))
 
 
 @pytest.fixture(scope="module")
 def maps(clips):
-    return {(a, b): find_map(clips[a], clips[b]) for a, b in itertools.permutations(FILES, 2)}
+    return Cache(lambda pair: find_map(clips[pair[0]], clips[pair[1]]))
 
 
 # ------------------------------------------------------------------------------ names
@@ -171,9 +169,10 @@ def test_every_pair_keeps_sides_and_chain_order(a, b, maps, clips):
                 assert rsk.index(r1) in rsk.path_to_root(rsk.index(r2)), f"{s1} above {s2}, {r1} not above {r2}"
 
 
-def test_sides_come_from_geometry_on_every_shared_file(clips):
+@pytest.mark.parametrize("name", FILES)
+def test_sides_come_from_geometry_on_every_shared_file(name, clips):
     """Feet and knees tell forward on every shared file, and the sides found are those the names say."""
-    for name, clip in clips.items():
+    for clip in (clips[name],):
         body = find_body(clip)
         assert not body.missing, name
         limbs = list(body.legs.values()) + list(body.arms.values())

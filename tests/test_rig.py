@@ -20,7 +20,7 @@ import numpy as np
 import pytest
 import rig_support as rs
 from blender_support import blender, blender_positions, requires_blender
-from conftest import SHARED_BVH, bvhio_positions, shared
+from conftest import Cache, bvhio_positions, shared
 
 from mocap_retarget.bvh import format_bvh, parse_bvh, read_bvh, write_bvh
 from mocap_retarget.core.kinematics import (
@@ -411,9 +411,7 @@ PAIRS = [("cmu_02_01_walk.bvh", "bandai_bow_old_001.bvh"), ("bandai_bow_old_001.
 
 @pytest.fixture(scope="module")
 def copies():
-    if not SHARED_BVH.is_dir():
-        pytest.skip(f"no shared BVH files in {SHARED_BVH} (set MOCAP_SHARED_BVH)")
-    return {(a, b): rotation_copy(_clip(a, 60), read_bvh(shared(b))) for a, b in PAIRS}
+    return Cache(lambda pair: rotation_copy(_clip(pair[0], 60), read_bvh(shared(pair[1]))))
 
 
 @pytest.mark.parametrize("pair", PAIRS)

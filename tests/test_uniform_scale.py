@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from conftest import SHARED_BVH, SHARED_FILES, TESTS
+from conftest import REAL_FILES, TESTS, shared
 
 from mocap_retarget.bvh import format_bvh, parse_bvh, read_bvh
 from mocap_retarget.core.body import leg_length
@@ -26,12 +26,13 @@ SCALE = 1.1
 
 
 def _clips():
-    out = [p for p in sorted(FIXTURES.glob("*.bvh")) if p.name not in ("zero_frames.bvh", "single_joint.bvh")]
-    return out + [SHARED_BVH / n for n in SHARED_FILES]
+    out = [p.name for p in sorted(FIXTURES.glob("*.bvh")) if p.name not in ("zero_frames.bvh", "single_joint.bvh")]
+    return out + list(REAL_FILES)
 
 
-@pytest.mark.parametrize("path", _clips(), ids=lambda p: p.name)
-def test_uniform_scale_gives_the_scaled_clip(path):
+@pytest.mark.parametrize("name", _clips())
+def test_uniform_scale_gives_the_scaled_clip(name):
+    path = FIXTURES / name if (FIXTURES / name).is_file() else shared(name)
     m = read_bvh(path)
     m.values = m.values[:150]
     info = analyse(m)
