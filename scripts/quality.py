@@ -18,6 +18,13 @@ text is parsed back), and checks the bars:
 8. on bandai_bow_old_001 (hands together on the belly), arms and spine scenarios:
    contact error <= 0.5 x rotation copy's + 0.005
 
+and, onto other characters' rigs (issue #12: every walk onto every other humanoid real file as
+``--target``, joints matched automatically; measured over the joints the two share, rotation copy
+being the rest-aligned copy through the same map), the project's bars for that case: bones exact,
+median distance error below rotation copy's, contact skating <= 0.5 x copy's and never above the
+source's own, catch-up as above, jitter <= 1.25 x copy's, penetration no worse than copy's (to
+1e-6 leg lengths, the written precision).
+
 Usage: ``python scripts/quality.py [--out out] [--jobs 2] [--quick] [--extra DIR ...]``. Prints
 the table, marks every missed bar with ``MISS``, writes ``quality.md`` and ``quality.csv`` into
 ``--out``, and exits with 1 if any bar is missed. ``--extra DIR`` adds every ``*.bvh`` under DIR
@@ -47,6 +54,9 @@ TABLE2 = ([("spine", f) for f in (-20, -10, 10, 20, 30, 40, 60)]
           + [("legs", f) for f in (-20, -15, -10, 10, 15, 20, 30)]
           + [("arms", f) for f in (-15, -10, -5, 5, 10, 15, 20)])
 TARGET_ROW = ("cmu_02_01_walk.bvh", "target", "cmu_12_01_walk.bvh")
+#: other characters' rigs (other names, joint counts, rest poses, up axes) the walks go onto
+RIGS = ["bandai_bow_old_001.bvh", "xsens_style_test2_yxz.bvh", "pybvh_test3_60j_mixed_orders.bvh",
+        "bvhio_biovision_example.bvh", "cmu_02_01_walk.bvh", "pymo_av_8walk_xyz.bvh", "bvhtoolbox_walk01_exp3.bvh"]
 METRICS = ("bone", "distance", "skating", "contact_skating", "catch_up", "jitter", "penetration", "contact")
 
 
@@ -63,9 +73,11 @@ def measure(clip: str, kind: str, value) -> dict:
     path = Path(clip) if Path(clip).is_absolute() else real_path(clip)
     motion = read_bvh(path)
     info = analyse(motion)
-    if kind == "target":
+    if kind in ("target", "rig"):
         target = make_target(motion, target=read_bvh(real_path(value)), analysis=info)
-        label = f"--target {Path(value).stem}"
+        label = f"--target {Path(value).stem}" + (" (rig)" if kind == "rig" else "")
+        if kind == "rig" and not hasattr(target, "joint_map"):
+            return None  # the source's own tree: not another character's rig
     else:
         target = make_target(motion, {kind: 1 + value / 100}, analysis=info)
         label = f"{kind} {value:+d}%"
@@ -99,6 +111,16 @@ def bars(row: dict, bow: bool) -> dict[str, bool]:
     ok = {"bone": row["method_bone"] <= 1e-6}
     if bow:
         ok["contact"] = row["method_contact"] <= 0.5 * row["copy_contact"] + 0.005
+        return ok
+    if row["scenario"].endswith("(rig)"):
+        ok["distance"] = row["method_distance"] < row["copy_distance"]
+        ok["contact_skating"] = (row["method_contact_skating"] <= 0.5 * row["copy_contact_skating"] + eps
+                                 and row["method_contact_skating"] <= row["source_contact_skating"] + eps)
+        ok["catch_up"] = row["method_catch_up"] <= CATCH_UP_MARGIN
+        ok["jitter"] = row["method_jitter"] <= 1.25 * row["copy_jitter"] + eps
+        # to the written precision: 6 decimals of a rig's units are ~1e-8 of its leg, and a
+        # 3.8e-9 leg "penetration" against copy's 0 is the file's rounding, not a foot in the floor
+        ok["penetration"] = row["method_penetration"] <= row["copy_penetration"] + 1e-6
         return ok
     ok["distance"] = row["method_distance"] <= 0.8 * row["copy_distance"] + eps
     ok["skating"] = row["method_skating"] <= 0.8 * row["copy_skating"] + eps
@@ -136,9 +158,10 @@ def main(argv=None) -> int:
     table2 = TABLE2 if not args.quick else [("spine", 60), ("legs", 30), ("arms", -15)]
     jobs = [(c, k, v) for c in WALKS + extra for k, v in table2] + [TARGET_ROW]
     jobs += [(BOW, k, v) for k, v in table2 if k in ("arms", "spine")]
+    jobs += [(c, "rig", r) for c in WALKS + extra for r in RIGS if Path(c).name != r and real_path(r) is not None]
     t0 = time.perf_counter()
     with ProcessPoolExecutor(max_workers=max(1, args.jobs)) as ex:
-        rows = list(ex.map(measure, *zip(*jobs)))
+        rows = [r for r in ex.map(measure, *zip(*jobs)) if r is not None]
     wall = time.perf_counter() - t0
 
     header = ["clip", "scenario", "bone error", "distance (method / copy = ratio)",
@@ -172,16 +195,22 @@ def main(argv=None) -> int:
     md = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
     md += ["| " + " | ".join(c) + " |" for c in lines]
     walk_rows = [r for r in rows if r["clip"] != Path(BOW).stem]
-    ratios = {m: [r[f"method_{m}"] / r[f"copy_{m}"] for r in walk_rows if r[f"copy_{m}"] > 0]
+    rig_rows = [r for r in walk_rows if r["scenario"].endswith("(rig)")]
+    own_rows = [r for r in walk_rows if r not in rig_rows]
+    ratios = {m: [r[f"method_{m}"] / r[f"copy_{m}"] for r in own_rows if r[f"copy_{m}"] > 0]
               for m in ("distance", "skating", "contact_skating", "jitter")}
+    rig_ratios = {m: [r[f"method_{m}"] / r[f"copy_{m}"] for r in rig_rows if r[f"copy_{m}"] > 0]
+                  for m in ("distance", "contact_skating", "jitter")}
     to_source = [r["method_contact_skating"] / r["source_contact_skating"] for r in walk_rows
                  if r["source_contact_skating"] > 0]
     worst_catch = max(walk_rows, key=lambda r: r["method_catch_up"]) if walk_rows else None
     bow_contact = [(r["method_contact"], 0.5 * r["copy_contact"] + 0.005) for r in rows if r["clip"] == Path(BOW).stem]
     summary = [
         f"{len(rows)} rows, {n_bars} bars checked, {n_miss} missed; {wall:.1f} s wall with {args.jobs} processes.",
-        "Worst ratios to rotation copy over the walk rows: " + ", ".join(
+        "Worst ratios to rotation copy over the walk rows (the walk's own skeleton): " + ", ".join(
             f"{m.replace('_', ' ')} {max(v):.2f}" for m, v in ratios.items() if v) + ".",
+        (f"Onto other characters' rigs ({len(rig_rows)} rows): worst ratios to rotation copy " + ", ".join(
+            f"{m.replace('_', ' ')} {max(v):.2f}" for m, v in rig_ratios.items() if v) + "." if rig_rows else ""),
         (f"Contact skating over the source's own (scaled): worst {max(to_source):.2f}." if to_source else ""),
         (f"Worst toe catch-up: {worst_catch['method_catch_up']:.3f} leg/s over the source's (scaled) at frame "
          f"{worst_catch['method_catch_up_frame']} of {worst_catch['clip']} {worst_catch['scenario']} (bar 0.05; "

@@ -27,7 +27,7 @@ def _written(res):
 
 def test_defaults_are_all_on():
     d = RetargetOptions()
-    assert (d.anchor, d.bone_weight, d.contact_weight, d.smooth, d.foot_lock) == (0.2, 5.0, 5.0, 0.1, True)
+    assert (d.anchor, d.bone_weight, d.contact_weight, d.smooth, d.foot_lock) == (0.2, 8.0, 5.0, 0.1, True)
 
 
 @pytest.mark.parametrize("name", ["table1_walk.bvh", "bandai_bow_old_001.bvh", "cmu_02_01_walk.bvh"])

@@ -160,8 +160,8 @@ def _solve_options(r: argparse.ArgumentParser) -> None:
     q.add_argument("--anchor", type=float, default=0.2, metavar="W",
                    help="weight holding each joint near the rotation copy where no distance asks otherwise "
                         "(0: off; default 0.2)")
-    q.add_argument("--bone-weight", type=float, default=5.0, metavar="W",
-                   help="priority of bones relative to the paper's (1: the paper; default 5)")
+    q.add_argument("--bone-weight", type=float, default=8.0, metavar="W",
+                   help="priority of bones (and of the pairs the target holds rigid) relative to the paper's (1: the paper; default 8)")
     q.add_argument("--contact-weight", type=float, default=5.0, metavar="W",
                    help="extra priority of pairs the source holds in contact (0: off; default 5)")
     q.add_argument("--smooth", type=float, default=0.1, metavar="SECONDS",

@@ -227,7 +227,8 @@ def contact_skating(positions: np.ndarray, contacts: np.ndarray, toes: list[int]
 
 def toe_catch_up(out_positions: np.ndarray, src_positions: np.ndarray, contacts: np.ndarray, toes: list[int],
                  up: np.ndarray, leg_out: float, leg_src: float, frame_time: float, *,
-                 out_toes: list[int] | None = None, out_up: np.ndarray | None = None) -> tuple[np.ndarray, float, int]:
+                 out_toes: list[int] | None = None, out_up: np.ndarray | None = None,
+                 ratio: float | None = None) -> tuple[np.ndarray, float, int]:
     """How much faster the output toe moves than the source's (scaled), on steps touching a contact.
 
     On every step (f, f+1) where the source toe is in contact in frame f or f+1, the output toe's
@@ -235,7 +236,8 @@ def toe_catch_up(out_positions: np.ndarray, src_positions: np.ndarray, contacts:
     output leg lengths per second. A foot that catches up after a lock moves faster than the
     source's: the check is that this stays below CATCH_UP_MARGIN on every step. ``out_toes`` and
     ``out_up`` are the output's toe joints and up axis where its skeleton is another rig
-    (default: ``toes`` and ``up``).
+    (default: ``toes`` and ``up``), and ``ratio`` the run's leg ratio there (the rig's legs
+    measured hip to ankle, since a rig may lack toes; default ``leg_out / leg_src``).
 
     Returns
     -------
@@ -256,8 +258,9 @@ def toe_catch_up(out_positions: np.ndarray, src_positions: np.ndarray, contacts:
         return per_frame, 0.0, -1
     out_toes = toes if out_toes is None else out_toes
     out_up = up if out_up is None else out_up
-    excess = (horizontal_speeds(out_positions, out_toes, out_up, frame_time) / leg_out
-              - horizontal_speeds(src_positions, toes, up, frame_time) / leg_src)
+    v_src = horizontal_speeds(src_positions, toes, up, frame_time)
+    excess = horizontal_speeds(out_positions, out_toes, out_up, frame_time) / leg_out - (
+        v_src / leg_src if ratio is None else ratio * v_src / leg_out)
     excess = np.where(touch, excess, -np.inf).max(axis=1)
     f = int(np.argmax(excess))
     per_frame[:-1] = np.maximum(excess, 0.0)

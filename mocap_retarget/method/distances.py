@@ -38,6 +38,7 @@ __all__ = [
     "target_distances",
     "build_problem",
     "build_mapped_problem",
+    "rigid_distances",
 ]
 
 
@@ -542,7 +543,7 @@ def build_mapped_problem(src_parents, src_bone_lengths, tgt_parents, tgt_bone_le
         ratio = ratio.copy()
         ratio[enough] = np.nanmedian(r[:, enough], axis=0)
     pi = np.where(ok, priorities(counts), 0.0)
-    fixed = _rigid_distances(tp, tgt_bone_lengths, ti[pm.point_joint], tgt_offsets)
+    fixed = rigid_distances(tp, tgt_bone_lengths, ti[pm.point_joint], tgt_offsets)
     fixed[~ok] = np.nan
     return DistanceProblem(points=pm, counts=counts, tau1=tau1, tau2=tau2, ratio=ratio, pi=pi,
                            source_joints=si, target_joints=ti, fixed=fixed)
@@ -563,10 +564,10 @@ def _induced_parents(tgt_parents: np.ndarray, tgt_index: np.ndarray, reach: np.n
     return parents
 
 
-def _rigid_distances(parents: np.ndarray, bone_lengths, joints: np.ndarray, offsets) -> np.ndarray:
-    """(n, n) distances the tree holds rigid between ``joints`` (n,): a bone's length, two bones
-    from one joint (siblings: ``|offset_u - offset_v|``); NaN for the others (and without
-    ``offsets``)."""
+def rigid_distances(parents: np.ndarray, bone_lengths, joints: np.ndarray, offsets) -> np.ndarray:
+    """Distances a tree holds rigid between ``joints`` (n,), shape (n, n): a bone's length, two
+    bones from one joint (siblings: ``|offset_u - offset_v|``); NaN for the others (and without
+    ``offsets``). ``parents`` (J,) with links that move cut, ``bone_lengths`` (J,), ``offsets`` (J, 3)."""
     n = joints.size
     out = np.full((n, n), np.nan)
     if offsets is None:

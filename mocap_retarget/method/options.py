@@ -48,7 +48,8 @@ class RetargetOptions:
         Extra priority of pairs at least three bones apart while the source holds them in
         contact (normalized distance D < 0.1, fading out by 0.2). 0: off.
     bone_weight : float
-        Priority of bones, times the paper's (bones are exact in the output anyway).
+        Priority of bones, and of the pairs the target holds rigid (two bones from one joint),
+        times the paper's: the solved posture is then one the exact-bone fit can reach.
     smooth : float
         Seconds: Gaussian low-pass of the method's correction of rotation copy (solved minus
         copy positions), which removes jumps between nearby minima. 0: off.
@@ -85,7 +86,7 @@ class RetargetOptions:
     up: str | None = None
     anchor: float = 0.2
     contact_weight: float = 5.0
-    bone_weight: float = 5.0
+    bone_weight: float = 8.0
     smooth: float = 0.1
     foot_lock: bool = True
     foot_blend: float = 0.1

@@ -22,9 +22,9 @@ from .reference import Postures
 
 __all__ = ["distance_problem", "SolveInput", "solve_input", "Solution", "solve", "RIGID_WEIGHT"]
 
-#: on another character's rig, the pairs it holds rigid (bones, two bones from one joint) weigh
-#: this many times a bone: no posture of the rig changes them
-RIGID_WEIGHT = 4.0
+#: the pairs the target holds rigid (bones, two bones from one joint) weigh this many times a
+#: bone: no posture of the target changes them
+RIGID_WEIGHT = 1.0
 
 
 def distance_problem(info: SourceAnalysis, target: Skeleton) -> distances.DistanceProblem:
@@ -42,10 +42,18 @@ def distance_problem(info: SourceAnalysis, target: Skeleton) -> distances.Distan
     Returns
     -------
     DistanceProblem
-        On n points (J joints merged).
+        On n points (J joints merged). Pairs the target holds rigid (a bone; two bones from one
+        joint, as a pelvis's hips) have the target's own distance as a fixed target
+        (``problem.fixed``), so the solved posture is one the exact-bone fit can reach.
     """
     parents = np.where(info.bones, target.parents, -1)
-    return distances.build_problem(parents, bone_lengths(info, info.offsets), bone_lengths(info, target.offsets))
+    tgt_lengths = bone_lengths(info, target.offsets)
+    problem = distances.build_problem(parents, bone_lengths(info, info.offsets), tgt_lengths)
+    # what the target holds rigid (a bone, two bones from one joint) keeps the target's distance
+    fixed = distances.rigid_distances(parents, tgt_lengths, problem.points.point_joint, target.offsets)
+    fixed[problem.pi <= 0] = np.nan
+    problem.fixed = fixed
+    return problem
 
 
 @dataclass
@@ -128,7 +136,7 @@ def solve_input(problem: distances.DistanceProblem, postures: Postures, planted:
     W = problem.pi.copy()
     if bone_weight != 1.0:
         W[problem.counts == 2] *= bone_weight
-    if problem.fixed is not None:  # what the target holds rigid weighs as a bone
+    if problem.fixed is not None:  # what the target holds rigid weighs RIGID_WEIGHT bones
         rigid = np.isfinite(problem.fixed) & (problem.counts != 2)
         W[rigid] *= RIGID_WEIGHT * bone_weight
         W[np.isfinite(problem.fixed) & (problem.counts == 2)] *= RIGID_WEIGHT
@@ -207,12 +215,21 @@ def solve(setup: SolveInput, *, method: str = "spectral", tol: float = 1e-5, max
     Returns
     -------
     Solution
+
+    Notes
+    -----
+    Each frame is solved about its first point (the source's for the distances, the anchors'
+    for the posture) and moved back, so where the clip is in the world (300 units from its
+    origin, or at it) changes no rounding of the solve.
     """
-    sol = solver.solve_sequence(setup.source, setup.ratio, setup.weights, tol=tol, max_iter=max_iter, method=method,
-                                n_jobs=n_jobs, start=setup.anchors, anchor_weight=setup.anchor_weight,
+    src = setup.source - setup.source[:, :1]
+    start, centre = (None, setup.source[:, :1]) if setup.anchors is None else (
+        setup.anchors - setup.anchors[:, :1], setup.anchors[:, :1])
+    sol = solver.solve_sequence(src, setup.ratio, setup.weights, tol=tol, max_iter=max_iter, method=method,
+                                n_jobs=n_jobs, start=start, anchor_weight=setup.anchor_weight,
                                 mode=setup.mode, contact_weight=setup.contact_weight, inv_tau=setup.inv_tau,
                                 fixed=setup.fixed)
-    return Solution(sol.X, setup.body, setup.reference, sol.iterations, sol.stress, sol.converged)
+    return Solution(sol.X + centre, setup.body, setup.reference, sol.iterations, sol.stress, sol.converged)
 
 
 def _components(parents: np.ndarray) -> np.ndarray:

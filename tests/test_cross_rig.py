@@ -1,0 +1,221 @@
+"""The distance method onto another character's rig (issue #12): ``retarget --target RIG`` where
+RIG has other joint names, counts, tree, rest pose or up axis."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from conftest import Cache, ROOT, bvhio_positions, shared
+from mocap_retarget import RetargetOptions, make_target, parse_bvh, read_bvh, retarget
+from mocap_retarget.bvh import format_bvh
+from mocap_retarget.core.body import axis_vector
+from mocap_retarget.core.motion import Motion
+from mocap_retarget.core.skeleton import Skeleton
+from mocap_retarget.measures.report import evaluate
+from mocap_retarget.method.analysis import analyse
+from mocap_retarget.method.rig import rig_copy
+from mocap_retarget.method.targets import RigTarget
+
+WALKS = ["cmu_02_01_walk.bvh", "pymo_av_8walk_xyz.bvh", "bvhtoolbox_walk01_exp3.bvh"]
+RIGS = ["bandai_bow_old_001.bvh", "xsens_style_test2_yxz.bvh", "pybvh_test3_60j_mixed_orders.bvh",
+        "bvhio_biovision_example.bvh"]
+
+
+def _cut(m: Motion, n: int) -> Motion:
+    return m if m.n_frames <= n else Motion(m.skeleton, m.values[:n], m.frame_time)
+
+
+def _height(pos: np.ndarray) -> float:
+    return float(np.ptp(pos[0], axis=0).max())
+
+
+@pytest.fixture(scope="module")
+def clips():
+    return Cache(lambda name: _cut(read_bvh(shared(name)), 400))
+
+
+@pytest.fixture(scope="module")
+def runs(clips):
+    """(source, rig) -> the method's and rotation copy's outputs as written, and their measures."""
+
+    def run(pair):
+        src, rig = clips[pair[0]], read_bvh(shared(pair[1]))
+        info = analyse(src)
+        target = make_target(src, target=rig, analysis=info)
+        out = {}
+        for method in ("distance", "copy"):
+            res = retarget(src, target, analysis=info, options=RetargetOptions(method=method))
+            written = parse_bvh(format_bvh(res.motion), check_with_bvhio=False)
+            out[method] = (res, written, evaluate(src, written, res))
+        return out
+
+    return Cache(run)
+
+
+def _renamed(sk: Skeleton, scale: float = 1.0) -> Skeleton:
+    return Skeleton([f"mixamorig:{n}" for n in sk.names], sk.parents, scale * sk.offsets, sk.channels,
+                    {k: scale * v for k, v in sk.end_sites.items()})
+
+
+# ------------------------------------------------------------------------------ identity
+@pytest.mark.parametrize("scale", [1.0, 2.0])
+def test_the_source_renamed_gives_the_clip_back(scale):
+    """A rig that is the source's skeleton renamed (mixamorig:...), or renamed and twice as big:
+    the clip back (times 2), to rounding."""
+    src = read_bvh(shared("cmu_12_01_walk.bvh"))
+    rig = Motion(_renamed(src.skeleton, scale), np.zeros((0, src.skeleton.n_channels)), src.frame_time)
+    target = make_target(src, target=rig)
+    assert isinstance(target, RigTarget) and len(target.joint_map.pairs) == src.skeleton.n_joints
+    res = retarget(src, target)
+    pos, want = res.motion.positions(), scale * src.positions()
+    assert np.abs(pos - want).max() <= 1e-9 * _height(want)
+
+
+# ------------------------------------------------------------------------------ what is written
+@pytest.mark.parametrize("rig_name", RIGS)
+def test_output_has_the_rigs_hierarchy_bones_and_the_sources_frames(rig_name, runs, clips):
+    src, rig = clips["cmu_02_01_walk.bvh"], read_bvh(shared(rig_name))
+    res, written, m = runs[("cmu_02_01_walk.bvh", rig_name)]["distance"]
+    sk, rsk = written.skeleton, rig.skeleton
+    assert sk.names == rsk.names and np.array_equal(sk.parents, rsk.parents)
+    assert sk.channels == rsk.channels  # in the rig's order, its rotation orders
+    np.testing.assert_allclose(sk.offsets, rsk.offsets, rtol=0, atol=1e-6 * np.abs(rsk.offsets).max())
+    assert sorted(sk.end_sites) == sorted(rsk.end_sites)
+    assert written.n_frames == src.n_frames and written.frame_time == src.frame_time
+    assert m["bone_error"].max() < 1e-6  # the rig's bone lengths, exactly (to the written precision)
+
+
+def test_the_output_is_in_the_rigs_up_axis(runs):
+    """The 60-joint file is Z-up in motion (its rest stands Y-up): a Y-up walk on it is Z-up."""
+    res, written, _ = runs[("cmu_02_01_walk.bvh", "pybvh_test3_60j_mixed_orders.bvh")]["distance"]
+    assert np.allclose(analyse(written).parts.up, [0, 0, 1])
+    assert np.allclose(res.side.G @ [0, 1, 0], [0, 0, 1]) and np.allclose(res.side.G @ [0, 0, 1], [0, -1, 0])
+
+
+def test_target_up_overrides_the_rigs(clips):
+    """A rig file without frames standing Y-up at rest, told it is Z-up: the clip comes out Z-up."""
+    src = clips["pymo_av_8walk_xyz.bvh"]
+    cmu = read_bvh(shared("cmu_02_01_walk.bvh"))
+    rig = Motion(cmu.skeleton, np.zeros((0, cmu.skeleton.n_channels)), cmu.frame_time)
+    plain = retarget(src, make_target(src, target=rig))
+    turned = retarget(src, make_target(src, target=rig, target_up="z"))
+    assert np.allclose(analyse(plain.motion).parts.up, [0, 1, 0])
+    assert np.allclose(analyse(turned.motion).parts.up, [0, 0, 1])
+    assert np.allclose(turned.side.G, [[1, 0, 0], [0, 0, -1], [0, 1, 0]])
+    assert np.allclose(axis_vector("z"), turned.side.info.parts.up)
+
+
+@pytest.mark.parametrize("frames", [0, 1])
+def test_a_rig_of_0_or_1_frames_gives_what_its_whole_clip_gives(frames, clips):
+    """Only the rig's hierarchy and rest pose are used (its frames tell its up axis and help find
+    its sides): a CMU rig with 1 frame gives what its whole clip gives; with none, the joint map
+    comes from its rest pose alone, which may pair a finger the clip's poses leave unpaired, and
+    the rest of the body is the same."""
+    src = clips["pymo_av_8walk_xyz.bvh"]
+    cmu = read_bvh(shared("cmu_12_01_walk.bvh"))
+    whole = retarget(src, make_target(src, target=cmu))
+    part = retarget(src, make_target(src, target=Motion(cmu.skeleton, cmu.values[:frames], cmu.frame_time)))
+    sk = cmu.skeleton
+    hands = {sk.names[c] for w in ("LeftHand", "RightHand") for c in sk.subtree(sk.index(w))[1:]}
+    body = {k: v for k, v in whole.side.joint_map.pairs.items() if v not in hands}
+    assert {k: v for k, v in part.side.joint_map.pairs.items() if v not in hands} == body
+    if frames:
+        assert part.side.joint_map.pairs == whole.side.joint_map.pairs
+    keep = [j for j in range(sk.n_joints) if sk.names[j] not in hands]
+    p, q = part.motion.positions()[:, keep], whole.motion.positions()[:, keep]
+    # with one more pair (a thumb) the problem is another, solved to the same tolerance: 2.5e-5
+    # of the height apart here; with the same pairs, the same solution
+    assert np.abs(p - q).max() <= (1e-6 if part.side.joint_map.pairs == whole.side.joint_map.pairs else 1e-4) * _height(q)
+
+
+# ------------------------------------------------------------------------------ better than the copy
+@pytest.mark.parametrize("walk", WALKS)
+@pytest.mark.parametrize("rig_name", RIGS)
+def test_better_than_rotation_copy_across_rigs(walk, rig_name, runs):
+    """On real walks onto other rigs, measured as written over the joints the two share: distances
+    closer than rotation copy's, contact skating at most half of copy's (and never above the
+    source's own), jitter no worse than a quarter above copy's, the toe never racing the source's."""
+    if walk == rig_name:
+        pytest.skip("the same file")
+    a = runs[(walk, rig_name)]["distance"][2]
+    b = runs[(walk, rig_name)]["copy"][2]
+    assert a["bone_error"].max() < 1e-6
+    assert np.median(a["distance_error"]) < np.median(b["distance_error"])
+    assert a["clip_contact_skating"] <= 0.5 * b["clip_contact_skating"]
+    assert a["clip_contact_skating"] <= a["source_contact_skating"]
+    assert a["clip_jitter"] <= 1.25 * b["clip_jitter"]
+    assert a["worst_toe_catch_up"] <= 0.2
+
+
+def test_copy_through_the_map_is_the_rest_aligned_copy(runs, clips):
+    """``--method copy`` onto a rig is :func:`~mocap_retarget.method.rig.rig_copy`: the baseline."""
+    res = runs[("cmu_02_01_walk.bvh", "bandai_bow_old_001.bvh")]["copy"][0]
+    rc = rig_copy(clips["cmu_02_01_walk.bvh"], read_bvh(shared("bandai_bow_old_001.bvh")))
+    assert np.array_equal(res.motion.values, rc.motion.values)
+
+
+# ------------------------------------------------------------------------------ the command line
+def _cli(*args):
+    return subprocess.run([sys.executable, "-m", "mocap_retarget", *map(str, args)], capture_output=True, text=True,
+                          cwd=ROOT, timeout=300)
+
+
+def test_command_line_onto_another_rig_read_by_bvhio(tmp_path):
+    src, rig = shared("cmu_02_01_walk.bvh"), shared("xsens_style_test2_yxz.bvh")
+    out, rep = tmp_path / "out.bvh", tmp_path / "out.json"
+    r = _cli("retarget", src, "--target", rig, "-o", out, "--report", rep)
+    assert r.returncode == 0, r.stderr
+    report = json.loads(rep.read_text())
+    assert report["joint_map"]["pairs"]["LeftArm"] == "LeftShoulder"  # Xsens' "shoulder" is the upper arm
+    assert "baseline" in report and report["summary"]["bone_error"]["max"] < 1e-6
+    written = read_bvh(out)
+    names, pos = bvhio_positions(out, frames=[0, 100, 300])
+    ours = written.positions()[[0, 100, 300]][:, [written.skeleton.index(n) for n in names]]
+    assert np.abs(ours - pos).max() <= 1e-4 * _height(ours)  # a real client reads what we mean
+
+
+def test_user_map_overrides_the_automatic_one(tmp_path):
+    """A map that leaves a pair out: the report says so, and that rig joint is placed by the fit."""
+    src, rig = shared("cmu_02_01_walk.bvh"), shared("bvhio_biovision_example.bvh")
+    auto = json.loads(_cli("map", src, rig, "--json").stdout)
+    assert auto["pairs"]["LeftForeArm"] == "LeftLowArm"
+    mapfile = tmp_path / "map.json"
+    mapfile.write_text(json.dumps({"pairs": {}, "unmatched_source": ["LeftForeArm"]}))
+    out, rep = tmp_path / "out.bvh", tmp_path / "out.json"
+    r = _cli("retarget", src, "--target", rig, "--map", mapfile, "-o", out, "--report", rep, "--quiet")
+    assert r.returncode == 0, r.stderr
+    jm = json.loads(rep.read_text())["joint_map"]
+    assert "LeftForeArm" not in jm["pairs"] and "LeftForeArm" in jm["unmatched_source"]
+    assert "LeftLowArm" in jm["unmatched_target"]
+    assert json.loads(rep.read_text())["summary"]["bone_error"]["max"] < 1e-6
+
+
+def test_batch_onto_a_rig_with_a_map(tmp_path):
+    """``batch --target RIG --map MAP``: every output on the rig; a rerun skips them; a changed map
+    converts them again."""
+    db, out = tmp_path / "db", tmp_path / "out"
+    (db / "a").mkdir(parents=True)
+    for name, dst in (("cmu_02_01_walk.bvh", db / "walk.bvh"), ("pymo_av_8walk_xyz.bvh", db / "a" / "pymo.bvh")):
+        m = _cut(read_bvh(shared(name)), 60)
+        dst.write_text(format_bvh(m))
+    rig = shared("xsens_style_test2_yxz.bvh")
+    mapfile = tmp_path / "map.json"
+    mapfile.write_text(json.dumps({"pairs": {}}))
+    args = ["batch", db, out, "--target", rig, "--map", mapfile, "--workers", "1", "--quiet"]
+    r = _cli(*args)
+    assert r.returncode == 0, r.stderr
+    names = read_bvh(rig).skeleton.names
+    outputs = sorted(out.rglob("*.bvh"))
+    assert [p.relative_to(out).as_posix() for p in outputs] == ["a/pymo.bvh", "walk.bvh"]
+    assert all(read_bvh(p).skeleton.names == names for p in outputs)
+    stamps = [p.stat().st_mtime_ns for p in outputs]
+    assert _cli(*args).returncode == 0
+    assert [p.stat().st_mtime_ns for p in outputs] == stamps  # up to date: skipped
+    mapfile.write_text(json.dumps({"pairs": {}, "unmatched_source": ["LeftForeArm"]}))
+    assert _cli(*args).returncode == 0
+    assert all(a != p.stat().st_mtime_ns for a, p in zip(stamps, outputs))  # the map changed: converted again
