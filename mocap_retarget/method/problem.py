@@ -168,7 +168,27 @@ def solve_input(problem: distances.DistanceProblem, postures: Postures, planted:
             anchors = np.ascontiguousarray(anchors[:, keep])
         if isinstance(mu, np.ndarray):
             mu = np.ascontiguousarray(mu[:, keep])
+    if fixed is not None:
+        ratio, fixed = _fold_fixed(src_pts, ratio, fixed)
     return SolveInput(src_pts, ratio, W, mode, anchors, mu, cw, inv_tau, body, copy_pts, fixed)
+
+
+def _fold_fixed(src_pts: np.ndarray, ratio: np.ndarray, fixed: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
+    """Fixed target distances of pairs whose source distance is constant too (a bone, or two
+    bones from one joint, in the source as in the target) folded into their ratio (fixed / the
+    source's distance): the solver then needs no per-frame distances (an (F, pairs) array) for
+    them. Returns the ratio (m, m) and what is left fixed (None when nothing is)."""
+    u, v = np.nonzero(np.triu(np.isfinite(fixed), 1))
+    if u.size == 0 or src_pts.shape[0] == 0:
+        return ratio, None
+    d = np.linalg.norm(src_pts[:, u] - src_pts[:, v], axis=-1)  # (F, pairs)
+    scale = max(float(d.max()), 1e-300)
+    still = (np.ptp(d, axis=0) <= 1e-9 * scale) & (d[0] > 1e-9 * scale)
+    ratio, fixed = ratio.copy(), fixed.copy()
+    r = fixed[u[still], v[still]] / d[0, still]
+    ratio[u[still], v[still]] = ratio[v[still], u[still]] = r
+    fixed[u[still], v[still]] = fixed[v[still], u[still]] = np.nan
+    return ratio, (fixed if np.isfinite(fixed).any() else None)
 
 
 @dataclass
