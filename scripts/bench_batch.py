@@ -1,5 +1,5 @@
 """Batch throughput: 200 clips (the real BVH files repeated, whole: 4 to 2752 frames) with 1
-and 2 local workers and through a 2-worker Dask ``LocalCluster`` (its workers set up as README's
+and 2 local workers and through a 2-worker Dask ``LocalCluster`` (its workers set up as docs/batch.md's
 cluster recipe says, the profiler off; and, for comparison, with Dask's default configuration).
 
 Each row is one ``mocap-retarget batch`` command run as a user runs it (a fresh process,
@@ -76,7 +76,7 @@ def _run(db: Path, out: Path, report: Path, extra: list[str]) -> tuple[float, di
 
 
 TARGET = 1.7  # 2-worker throughput over 1-worker
-# The Dask rows: workers set up as README's cluster recipe says (the statistical profiler off:
+# The Dask rows: workers set up as the cluster recipe of docs/batch.md says (the statistical profiler off:
 # it samples every thread of a worker each 10 ms, which costs these CPU-bound tasks 0-5%); and,
 # for comparison, Dask's default worker configuration (not checked against the target).
 README_WORKERS = {"distributed.worker.profile.enabled": False}

@@ -9,7 +9,7 @@ text is parsed back), and checks the bars:
 1. bone error <= 1e-6
 2. median distance error <= 0.8 x rotation copy's
 3. foot skating (planted feet, the lock's old measure) <= 0.8 x rotation copy's
-4. contact skating (toe contacts as papers measure them, see mocap_retarget.metrics.toe_contacts)
+4. contact skating (toe contacts as papers measure them, see mocap_retarget.measures.metrics.toe_contacts)
    <= 0.5 x rotation copy's, and never above the source's own (scaled by the leg ratio)
 5. toe catch-up: on every step touching a source contact, the output toe is at most
    CATCH_UP_MARGIN (0.05) leg lengths/s faster than the source's toe scaled by the leg ratio
