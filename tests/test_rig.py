@@ -479,13 +479,16 @@ def test_round_trip_gives_the_bones_back(there, back):
 # ------------------------------------------------------------------------------ real clients read the output
 @pytest.fixture(scope="module")
 def written(tmp_path_factory, copies):
+    """The copy of each pair written to a file, made when a test asks for it (a pair whose real
+    file is absent skips that test)."""
     work = tmp_path_factory.mktemp("rig_outputs")
-    out = {}
-    for (a, b), rc in copies.items():
-        path = work / f"{a[:-4]}_on_{b}"
-        write_bvh(rc.motion, path)
-        out[(a, b)] = path
-    return out
+
+    def write(pair):
+        path = work / f"{pair[0][:-4]}_on_{pair[1]}"
+        write_bvh(copies[pair].motion, path)
+        return path
+
+    return Cache(write)
 
 
 @pytest.mark.parametrize("pair", PAIRS)
