@@ -28,7 +28,7 @@ _EXPORTS = {
     "Motion": "core.motion", "Skeleton": "core.skeleton",
     "make_target": "method.target", "retarget": "method.pipeline", "RetargetOptions": "method.options",
     "RetargetResult": "method.pipeline",
-    "MocapError": "errors", "BVHError": "errors", "TargetError": "errors", "SkeletonMismatchError": "errors",
+    "MocapError": "errors", "BVHError": "errors", "TargetError": "errors", "MapError": "errors",
 }
 
 __all__ = sorted(_EXPORTS) + ["__version__"]

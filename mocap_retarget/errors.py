@@ -54,10 +54,6 @@ class TargetError(MocapError):
     """A target skeleton that cannot be built: bad scale factor, unknown group or joint."""
 
 
-class SkeletonMismatchError(TargetError):
-    """A target skeleton whose joints do not match the source's."""
-
-
 class MapError(TargetError):
     """A joint correspondence that cannot be found or used: a rig whose legs and arms are not
     found (and no map given), or a user's map file that is not JSON, not of the map's shape,

@@ -39,6 +39,7 @@ ROOT = Path(__file__).resolve().parent.parent
 CLIP = "cmu_01_01_jumps_long.bvh"
 JOINT_FILES = {22: "bandai_bow_old_001.bvh", 31: CLIP, 60: "pybvh_test3_60j_mixed_orders.bvh"}
 LEGS = {"legs": 1.3}
+RIG = "pymo_av_8walk_xyz.bvh"  # another family's rig (PyMO/Bandai-style names, 38 joints) for the cross-skeleton row
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "tests"))
@@ -124,11 +125,13 @@ def peak_rss_mb() -> float:
 
 
 # ------------------------------------------------------------------------------------ children
-def child_retarget(path: str, solver: str, reps: int, out: str, heap: bool = True) -> dict:
+def child_retarget(path: str, solver: str, reps: int, out: str, heap: bool = True, rig: str | None = None) -> dict:
     """Retarget ``path`` (legs=1.3, default options) ``reps`` times; times, iterations, quality, RSS.
 
     ``heap``: each run (read, retarget, write) inside ``heap_kept()``, as the command line and the
-    batch workers convert; else the plain library call, which leaves malloc as it is."""
+    batch workers convert; else the plain library call, which leaves malloc as it is. ``rig``: onto
+    that file's rig (another family's joints, map found automatically) instead of ``legs=1.3``; the
+    rig is read inside each timed run, as ``--target RIG`` does."""
     import contextlib
 
     import numpy as np
@@ -148,7 +151,13 @@ def child_retarget(path: str, solver: str, reps: int, out: str, heap: bool = Tru
     del frames
     opts = RetargetOptions(solver=solver)
     wi = analyse(warm)
-    write_bvh(retarget(warm, make_target(warm, scales=LEGS, analysis=wi), options=opts, analysis=wi).motion, out)
+
+    def target_of(m, info):
+        if rig is None:
+            return make_target(m, scales=LEGS, analysis=info)
+        return make_target(m, target=read_bvh(rig), analysis=info)
+
+    write_bvh(retarget(warm, target_of(warm, wi), options=opts, analysis=wi).motion, out)
     del warm, wi
     rows = []
     res = motion = info = target = None
@@ -160,7 +169,7 @@ def child_retarget(path: str, solver: str, reps: int, out: str, heap: bool = Tru
             motion = read_bvh(path)
             t1 = time.perf_counter()
             info = analyse(motion)
-            target = make_target(motion, scales=LEGS, analysis=info)
+            target = target_of(motion, info)
             t2 = time.perf_counter()
             res = retarget(motion, target, options=opts, analysis=info)
             t3 = time.perf_counter()
@@ -250,7 +259,8 @@ pybvh.write_bvh_file(src.retarget(tgt), sys.argv[2])
 def run_child_mode(argv: list[str]) -> int:
     kind = argv[0]
     if kind == "retarget":
-        r = child_retarget(argv[1], argv[2], int(argv[3]), argv[4], heap=len(argv) < 6 or argv[5] != "lib")
+        r = child_retarget(argv[1], argv[2], int(argv[3]), argv[4], heap=len(argv) < 6 or argv[5] != "lib",
+                           rig=argv[6] if len(argv) > 6 else None)
     elif kind == "pybvh":
         r = child_pybvh(argv[1], int(argv[2]), argv[3])
     elif kind == "read_numpy":
@@ -361,7 +371,7 @@ def build_rows(R: dict, quick: bool) -> tuple[list[list[str]], list[str]]:
     add(f"full retarget in-process, {F} frames", f"{fmt_s(full['total'])}, {fps:.0f} frames/s",
         f"pybvh copy {fmt_s(peer['total'])}, {F / med(peer['total']):.0f} frames/s", f"{ratio:.2f}x slower",
         "<= 3x pybvh", ratio <= 3.0)
-    stages = ", ".join(f"{k[6:] if k.startswith('stage_') else k} {med(v):.2f}" for k, v in full.items()
+    stages = ", ".join(f"{k.removeprefix('stage_')} {med(v):.2f}" for k, v in full.items()
                        if isinstance(v, dict) and "median" in v and k not in ("total", "retarget"))
     notes.append(f"full retarget stages (s, median): {stages}; iterations/frame {full['iterations']:.1f} "
                  f"(median {full['iterations_median']:.0f}), converged {full['converged'] * 100:.2f}%")
@@ -373,6 +383,21 @@ def build_rows(R: dict, quick: bool) -> tuple[list[list[str]], list[str]]:
         else:
             parts.append("foot skating: no metric in mocap_retarget.measures.metrics")
         notes.append(f"quality of the timed {F}-frame run, as written: " + "; ".join(parts))
+
+    if "cross" in R:
+        x = R["cross"]
+        ratio = med(x["total"]) / med(full["total"])
+        add(f"cross-skeleton retarget in-process, {x['frames']} frames onto {RIG}'s rig",
+            f"{fmt_s(x['total'])}, {x['frames'] / med(x['total']):.0f} frames/s",
+            f"same tree (legs=1.3) {fmt_s(full['total'])}", f"{ratio:.2f}x", "<= 1.5x same tree", ratio <= 1.5)
+        stages = ", ".join(f"{k.removeprefix('stage_')} {med(v):.2f}" for k, v in x.items()
+                           if isinstance(v, dict) and "median" in v and k not in ("total", "retarget"))
+        notes.append(f"cross-skeleton stages (s, median): {stages}; iterations/frame {x['iterations']:.1f}, "
+                     f"peak RSS {x['rss_mb']:.0f} MB (same tree {full['rss_mb']:.0f} MB)")
+        q = x.get("quality", {})
+        if q:
+            notes.append(f"quality of the cross-skeleton run, as written: distance error median "
+                         f"{q['method_distance_error']:.4f} (cross-rig rotation copy {q['copy_distance_error']:.4f})")
 
     pr = R["process"]
     ratio = med(pr["process_ours"]) / med(pr["process_pybvh"])
@@ -477,6 +502,12 @@ def main(argv: list[str] | None = None) -> int:
         R["full"] = child(["retarget", str(small), "spectral", str(big_reps), str(work / "o.bvh")])
         R["full_pybvh"] = child(["pybvh", str(small), str(big_reps), str(work / "p.bvh")])
         R["full_pybvh_clip"] = child(["pybvh", str(real_path(CLIP)), str(reps), str(work / "p.bvh")])
+        if real_path(RIG) is not None:
+            log(f"cross-skeleton retarget, {n_small} frames onto {RIG}'s rig")
+            R["cross"] = child(["retarget", str(small), "spectral", str(big_reps), str(work / "x.bvh"), "heap",
+                                str(real_path(RIG))])
+        else:
+            log(f"cross-skeleton row skipped: {absent_reason(RIG)}")
         log("whole processes")
         R["process"] = measure_process(reps, work)
         log("scaling")

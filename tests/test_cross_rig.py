@@ -219,3 +219,15 @@ def test_batch_onto_a_rig_with_a_map(tmp_path):
     mapfile.write_text(json.dumps({"pairs": {}, "unmatched_source": ["LeftForeArm"]}))
     assert _cli(*args).returncode == 0
     assert all(a != p.stat().st_mtime_ns for a, p in zip(stamps, outputs))  # the map changed: converted again
+
+
+def test_a_plain_skeleton_of_another_rig_is_taken_as_a_rig(runs, clips):
+    """``retarget(src, result.target)`` (the rig's Skeleton, as a previous run returns it) maps the
+    joints as ``make_target(src, target=skeleton)`` does, instead of failing on the other joint count."""
+    pair = ("cmu_02_01_walk.bvh", "xsens_style_test2_yxz.bvh")
+    src, first = clips[pair[0]], runs[pair]["distance"][0]
+    assert first.target.n_joints != src.skeleton.n_joints
+    again = retarget(src, first.target, analysis=first.analysis)
+    made = retarget(src, make_target(src, target=first.target, analysis=first.analysis), analysis=first.analysis)
+    assert again.target.names == first.target.names
+    assert np.array_equal(again.motion.values, made.motion.values)

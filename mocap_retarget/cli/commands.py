@@ -156,7 +156,7 @@ def _solve_options(r: argparse.ArgumentParser) -> None:
                         "source posture")
     g.add_argument("--jobs", type=int, default=None, help="threads per file: solve, fit and writing (default: all cores on long clips; batch: 1, a worker is a core)")
     g.add_argument("--up", default=None, help="up axis (x, y, z, -y...); detected when omitted")
-    q = r.add_argument_group("looking like the source (each part can be switched off; see README)")
+    q = r.add_argument_group("looking like the source (each part can be switched off; see docs/method.md)")
     q.add_argument("--anchor", type=float, default=0.2, metavar="W",
                    help="weight holding each joint near the rotation copy where no distance asks otherwise "
                         "(0: off; default 0.2)")

@@ -56,7 +56,7 @@ def run_retarget(source_path: str, output_path: str, *, scales: dict[str, str] |
             stage(name, fraction)
 
     from ..bvh import format_bvh_bytes, parse_bvh, read_bvh
-    from ..errors import SkeletonMismatchError, TargetError
+    from ..errors import MapError, TargetError
     from ..files import atomic_write_bytes, atomic_write_text
     from ..measures.report import copy_baseline, dumps, evaluate, make_report
     from ..method.analysis import analyse
@@ -85,7 +85,7 @@ def run_retarget(source_path: str, output_path: str, *, scales: dict[str, str] |
         target = make_target(motion, scales=scales, bone_scales=bone_scales, target=other, analysis=info,
                              joint_map=joint_map, target_up=target_up)
     except TargetError as exc:  # name the file at fault: the --target file, else the source
-        blamed = target_path if isinstance(exc, SkeletonMismatchError) else source_path
+        blamed = target_path if isinstance(exc, MapError) and target_path else source_path
         raise type(exc)(f"{blamed}: {exc}") from None
     warnings = check_target(motion, target, info)
     bar = _progress_bar(motion.n_frames, quiet, Path(source_path).name)

@@ -1,4 +1,4 @@
-"""Stage 8, channel values: the fitted rotations and translations as the output's BVH channels.
+"""Stage 9, channel values: the fitted rotations and translations as the output's BVH channels.
 
 Euler angles are written in each joint's rotation order, nearest to the source's values (no
 360-degree jumps). In ``positions`` mode every joint carries its solved position in position

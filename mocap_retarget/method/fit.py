@@ -1,4 +1,4 @@
-"""Stage 6, fit rotations: local rotations on the target skeleton that follow the solved positions.
+"""Stage 7, fit rotations: local rotations on the target skeleton that follow the solved positions.
 
 Each joint keeps the source's twist and is turned by the smallest rotation pointing its bone at
 the solved child position (several children: a weighted Wahba fit), so bone lengths are exact by

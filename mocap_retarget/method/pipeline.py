@@ -43,7 +43,7 @@ from .fit import body_joint, fit_target
 from .options import RetargetOptions
 from .placement import place
 from .problem import solve, solve_input
-from .targets import target_side
+from .targets import RigTarget, target_side
 
 __all__ = ["RetargetResult", "retarget", "rotation_copy"]
 
@@ -95,9 +95,10 @@ def retarget(motion: Motion, target: Skeleton, mode: str | None = None,
     ----------
     motion : Motion
         Source clip.
-    target : Skeleton
-        Target skeleton from :func:`~mocap_retarget.method.target.make_target` (the source's
-        joints and channels, other offsets).
+    target : Skeleton or RigTarget
+        From :func:`~mocap_retarget.method.target.make_target`: the source's joints and channels
+        with other offsets, or another character's rig and the joint map (a plain
+        :class:`Skeleton` with other joints is taken as a rig, its joints matched automatically).
     mode : {'rotations', 'positions'}, optional
         Output kind; overrides ``options.mode`` when given (default: ``options.mode``).
     options : RetargetOptions, optional
@@ -199,7 +200,7 @@ def _timed(clock: dict[str, float], stage: str):
         clock[stage] = time.perf_counter() - t
 
 
-def rotation_copy(motion: Motion, target: Skeleton, analysis: SourceAnalysis | None = None) -> RetargetResult:
+def rotation_copy(motion: Motion, target: Skeleton | RigTarget, analysis: SourceAnalysis | None = None) -> RetargetResult:
     """The baseline: source rotations on the target's offsets, translation scaled by the leg ratio
     (:func:`retarget` with ``method="copy"``)."""
     return retarget(motion, target, options=RetargetOptions(method="copy"), analysis=analysis)

@@ -1,4 +1,4 @@
-"""Stage 5, placement: the solved postures put where rotation copy is, smoothed in time.
+"""Stage 6, placement: the solved postures put where rotation copy is, smoothed in time.
 
 The stress has no net force or torque, so a solution's place and (unanchored) orientation come
 from outside: the solved body is translated onto rotation copy's (whose root follows the source's

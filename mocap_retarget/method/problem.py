@@ -1,4 +1,4 @@
-"""Stages 3 and 4: the distance problem of the two skeletons, and its per-frame solve.
+"""Stages 2 and 5: the distance problem of the two skeletons, and its per-frame solve.
 
 :func:`distance_problem` is the paper's set-up for a source/target pair (tree paths, path lengths
 tau, priorities pi, on points: joints joined by zero-length bones merged, links that move over

@@ -1,4 +1,4 @@
-"""Stage 2, reference postures: the source's, and rotation copy's on the target skeleton.
+"""Stage 3, reference postures: the source's, and rotation copy's on the target skeleton.
 
 Rotation copy (the source's rotation channels on the target's offsets, the root trajectory scaled
 by the leg-length ratio) is what animators get without this method: it is both the baseline every

@@ -1,8 +1,9 @@
-"""The target skeleton: the source's joints with other bone lengths.
+"""The target: the source's joints with other bone lengths, or another character's rig.
 
 :func:`make_target` scales body-part groups (found from the tree, see
 :func:`~mocap_retarget.core.body.find_body_parts`) or single bones, or takes the bones of another
-file with the same joints.
+file with the same joints; a file with other joint names, counts or tree is a rig
+(:class:`~.targets.RigTarget`), its joints matched to the source's by :func:`~.mapping.find_map`.
 """
 
 from __future__ import annotations
@@ -83,9 +84,10 @@ def make_target(motion: Motion, scales: dict[str, float] | None = None,
 
     Raises
     ------
-    TargetError, SkeletonMismatchError, MapError
-        A factor that is not a positive number, a group the skeleton lacks, an unknown joint, a
-        ``target`` with other joints.
+    TargetError, MapError
+        A factor that is not a positive number, a group the skeleton lacks, an unknown joint;
+        scale factors given with a rig; a rig whose legs and arms are not found (and no map
+        given), or a map naming a joint that does not exist or pairing one rig joint twice.
 
     Examples
     --------

@@ -33,7 +33,7 @@ from . import distances
 from .analysis import SourceAnalysis, analyse, bone_lengths, leg_ratio
 from .contacts import FootContacts, foot_contacts
 from .feet import cleanup_strength, lock_strength
-from .mapping import JointMap
+from .mapping import JointMap, find_map
 from .problem import distance_problem
 from .reference import Postures, copy_motion, reference_postures
 from .mapping import _View
@@ -275,7 +275,15 @@ def _axis_name(v: np.ndarray) -> str:
 
 
 def target_side(motion: Motion, info: SourceAnalysis, target: Skeleton | RigTarget):
-    """The side object for a target: :class:`SameSkeleton` or :class:`OtherRig`."""
+    """The side object for a target: :class:`SameSkeleton` or :class:`OtherRig`.
+
+    A :class:`Skeleton` with other joints than the source's (another run's ``result.target``, a
+    rig's skeleton read by hand) is taken as a rig, its joints matched automatically."""
+    if isinstance(target, Skeleton) and not (
+            list(target.names) == list(motion.skeleton.names)
+            and np.array_equal(target.parents, motion.skeleton.parents)):
+        rig = Motion(target, np.zeros((0, target.n_channels)), motion.frame_time)
+        target = RigTarget(rig, find_map(motion, rig))
     if isinstance(target, RigTarget):
         return OtherRig(motion, info, target)
     return SameSkeleton(motion, info, target)
