@@ -235,3 +235,26 @@ def test_bad_input():
         solver.solve_sequence(np.full((2, 3, 3), np.nan), W, W)
     with pytest.raises(ValueError):
         solver.solve_sequence(np.zeros((2, 3, 3)), W, W, start=np.zeros((1, 3, 3)))
+
+
+@pytest.mark.parametrize("method", ["spectral", "lbfgs"])
+def test_fixed_distances_replace_the_sources_on_their_pairs_only(problem, method):
+    """``fixed`` pairs keep the given distance on every frame; the others follow the source: the
+    solve is that of explicit per-frame target distances with the fixed ones in place."""
+    bl, prob = problem
+    src = prob.points.to_points(_motion(30, PARENTS, bl, seed=6))
+    n = src.shape[1]
+    fixed = np.full((n, n), np.nan)
+    u, v = np.nonzero(np.triu(prob.pi > 0, 1))
+    delta = prob.target_distances(src)
+    for a, b in list(zip(u, v))[:4]:  # a few weighted pairs held at their first frame's length + 5%
+        fixed[a, b] = fixed[b, a] = 1.05 * delta[0, a, b]
+    res = solver.solve_sequence(src, prob.ratio, prob.pi, tol=1e-8, method=method, fixed=fixed)
+    assert res.all_converged
+    held = np.isfinite(fixed)
+    delta[:, held] = fixed[held]
+    for f in (0, 11, 29):
+        assert res.stress[f] == pytest.approx(solver.stress(res.X[f], delta[f], prob.pi), rel=1e-9)
+        assert solver.relative_gradient(res.X[f], delta[f], prob.pi) <= 1e-8 * 1.01
+    with pytest.raises(ValueError, match="fixed distances"):
+        solver.solve_sequence(src, prob.ratio, prob.pi, fixed=np.where(held, -1.0, np.nan))

@@ -249,7 +249,9 @@ def solve(setup: SolveInput, *, method: str = "spectral", tol: float = 1e-5, max
                                 n_jobs=n_jobs, start=start, anchor_weight=setup.anchor_weight,
                                 mode=setup.mode, contact_weight=setup.contact_weight, inv_tau=setup.inv_tau,
                                 fixed=setup.fixed)
-    return Solution(sol.X + centre, setup.body, setup.reference, sol.iterations, sol.stress, sol.converged)
+    X = sol.X
+    X += centre  # in place: X is the solver's own
+    return Solution(X, setup.body, setup.reference, sol.iterations, sol.stress, sol.converged)
 
 
 def _components(parents: np.ndarray) -> np.ndarray:

@@ -415,7 +415,9 @@ def _solve_range(src, pu, pv, w, rp, dlf, use_dlf, start, has_start, mode, blend
     Pair p weighs ``w[p] + wc[p] * s(D)`` in frame f, where D = ||src_u - src_v|| * itau[p]
     is the source's normalized distance and s falls smoothly from 1 (D <= c_lo) to 0
     (D >= c_hi): contacts of the source get extra weight. Points with mu > 0 are pulled
-    towards start[f] (requires has_start).
+    towards start[f] (requires has_start). With ``use_dlf``, pair p's target distance is
+    ``dlf[f, p]`` (``dlf[0, p]`` when dlf has one row) where that is >= 0, else the source's
+    distance times ``rp[p]``.
     """
     n = src.shape[1]
     P = pu.size
@@ -465,19 +467,22 @@ def _solve_range(src, pu, pv, w, rp, dlf, use_dlf, start, has_start, mode, blend
     for p in range(P):
         Wm[pu[p], pv[p]] = w[p]
         Wm[pv[p], pu[p]] = w[p]
+    per_frame_dlf = dlf.shape[0] > 1
     for f in range(f0, f1):
         o = f - f0
-        if use_dlf:
-            for p in range(P):
-                dl[p] = dlf[f, p]
-        else:
-            for p in range(P):
-                i = pu[p]
-                j = pv[p]
-                a = src[f, i, 0] - src[f, j, 0]
-                b = src[f, i, 1] - src[f, j, 1]
-                c = src[f, i, 2] - src[f, j, 2]
-                dl[p] = rp[p] * np.sqrt(a * a + b * b + c * c)
+        fr = f if per_frame_dlf else 0
+        for p in range(P):
+            if use_dlf:
+                v = dlf[fr, p]
+                if v >= 0.0:  # a given target distance; negative: the pair follows the source
+                    dl[p] = v
+                    continue
+            i = pu[p]
+            j = pv[p]
+            a = src[f, i, 0] - src[f, j, 0]
+            b = src[f, i, 1] - src[f, j, 1]
+            c = src[f, i, 2] - src[f, j, 2]
+            dl[p] = rp[p] * np.sqrt(a * a + b * b + c * c)
         if any_contact:
             wmax = 0.0
             for p in range(P):
@@ -845,13 +850,13 @@ def solve_sequence(
         if mu.any() and not has_start:
             raise ValueError("anchor_weight needs start (the anchor postures)")
     dlf, use_dlf = np.zeros((1, pu.size)), False
-    if fixed is not None:  # per-frame target distances, with the fixed ones in place
+    if fixed is not None:  # one row of target distances: the fixed ones, -1 where the pair follows the source
         fx = np.asarray(fixed, dtype=np.float64)[pu, pv]
         rigid = np.isfinite(fx)
         if rigid.any():
-            dlf = rp * np.sqrt(((src[:, pu] - src[:, pv]) ** 2).sum(axis=-1))
-            dlf[:, rigid] = fx[rigid]
-            dlf, use_dlf = np.ascontiguousarray(dlf), True
+            if np.any(fx[rigid] < 0):
+                raise ValueError("fixed distances must be >= 0 (NaN where the pair follows the source)")
+            dlf, use_dlf = np.ascontiguousarray(np.where(rigid, fx, -1.0)[None]), True
     out = _run(src, pu, pv, w, rp, dlf, use_dlf, start, has_start, MODES[mode],
                float(blend), METHODS[method], bool(fallback), float(tol), int(max_iter), fb_max,
                int(max(memory, 1)), int(max(lbfgs_m, 1)), n_jobs, int(max(overlap, 0)),
