@@ -181,11 +181,14 @@ def _fold_fixed(src_pts: np.ndarray, ratio: np.ndarray, fixed: np.ndarray) -> tu
     u, v = np.nonzero(np.triu(np.isfinite(fixed), 1))
     if u.size == 0 or src_pts.shape[0] == 0:
         return ratio, None
-    d = np.linalg.norm(src_pts[:, u] - src_pts[:, v], axis=-1)  # (F, pairs)
-    scale = max(float(d.max()), 1e-300)
-    still = (np.ptp(d, axis=0) <= 1e-9 * scale) & (d[0] > 1e-9 * scale)
+    d0, lo, hi = np.empty(u.size), np.empty(u.size), np.empty(u.size)
+    for k in range(u.size):  # pair by pair: no (F, pairs, 3) temporary
+        d = np.linalg.norm(src_pts[:, u[k]] - src_pts[:, v[k]], axis=-1)  # (F,)
+        d0[k], lo[k], hi[k] = d[0], d.min(), d.max()
+    scale = max(float(hi.max()), 1e-300)
+    still = (hi - lo <= 1e-9 * scale) & (d0 > 1e-9 * scale)
     ratio, fixed = ratio.copy(), fixed.copy()
-    r = fixed[u[still], v[still]] / d[0, still]
+    r = fixed[u[still], v[still]] / d0[still]
     ratio[u[still], v[still]] = ratio[v[still], u[still]] = r
     fixed[u[still], v[still]] = fixed[v[still], u[still]] = np.nan
     return ratio, (fixed if np.isfinite(fixed).any() else None)
