@@ -231,3 +231,88 @@ def test_a_plain_skeleton_of_another_rig_is_taken_as_a_rig(runs, clips):
     made = retarget(src, make_target(src, target=first.target, analysis=first.analysis), analysis=first.analysis)
     assert again.target.names == first.target.names
     assert np.array_equal(again.motion.values, made.motion.values)
+
+
+# ------------------------------------------------------------------------------ the issue's checks, distance method
+def _re_expressed(src: Motion, seed: int):
+    """The issue's first check's rig (as tests/test_rig.py builds it for rotation copy): every joint
+    renamed, single-child bones swung at rest by up to 40 degrees, rotation orders permuted, the
+    fingers dropped, a spine bone split in two, a static root above the pelvis; no frames.
+    Returns the rig, the source joint of each rig joint (None for the rig's own), the kept source
+    joints and the rest turn of each kept joint (K, 3, 3)."""
+    import rig_support as rs
+    from test_rig import _as_rig
+
+    from mocap_retarget.method.mapping import find_body
+
+    sk = _as_rig(src.skeleton, src)
+    body = find_body(src)
+    fingers = [src.skeleton.names[p[0]] for arm in body.arms.values() for p in arm.fingers.values()]
+    sk, kept = rs.without(sk, fingers) if fingers else (sk, list(sk.names))
+    sk, _, turn = rs.swung(sk, 40.0, seed)
+    orders = ["XYZ", "YZX", "ZXY", "XZY", "YXZ", "ZYX"]
+    channels = [tuple(c for c in ch if c.endswith("position")) + tuple(f"{a}rotation" for a in orders[(j + seed) % 6])
+                if sum(c.endswith("rotation") for c in ch) == 3 else ch for j, ch in enumerate(sk.channels)]
+    sk = Skeleton([f"J{j:02d}" for j in range(sk.n_joints)], sk.parents, sk.offsets, channels, sk.end_sites)
+    sk, origin = rs.insert_joint(sk, sk.names[kept.index(src.skeleton.names[body.chest])], "extra", 0.5)
+    sk, _ = rs.floor_root(sk)
+    names = [kept[int(o[1:])] if o and o.startswith("J") else None for o in [None, *origin]]
+    return rs.zero_frames(sk), names, kept, turn
+
+
+@pytest.mark.parametrize("name", ["cmu_02_01_walk.bvh", "cmu_12_01_walk.bvh", "xsens_style_test2_yxz.bvh",
+                                  "pybvh_test3_60j_mixed_orders.bvh", "bvhtoolbox_walk01_exp3.bvh",
+                                  "pymo_av_8walk_xyz.bvh", "bvhio_biovision_example.bvh"])
+@pytest.mark.parametrize("seed", [0, 1])
+def test_distance_method_through_a_re_expressed_rig_gives_the_source(name, seed):
+    """The issue's first check for the distance method (rotation copy: tests/test_rig.py): every
+    matched joint where the source's is (the issue's bound: 1e-3 of the height; measured 7e-10 at
+    worst) and turned as the source's once the rest swing is accounted for (bound 2 degrees)."""
+    from test_rig import _angle
+
+    src = _cut(read_bvh(shared(name)), 200)
+    rig, names, kept, turn = _re_expressed(src, seed)
+    res = retarget(src, make_target(src, target=rig))
+    G = res.side.G
+    S, (w_src, _) = src.positions() @ G.T, src.world()
+    P, (w_out, _) = res.motion.positions(), res.motion.world()
+    h = float(np.ptp(src.skeleton.rest_positions(src.realised_offsets()), axis=0).max())
+    checked = 0
+    for i, n in enumerate(names):
+        if n is None:
+            continue
+        k = src.skeleton.index(n)
+        assert np.abs(P[:, i] - S[:, k]).max() < 1e-6 * h, n
+        T = turn[kept.index(n)]
+        assert _angle(np.swapaxes(w_out[:, i], -1, -2) @ G @ w_src[:, k] @ T.T).max() < 0.01, n
+        checked += 1
+    assert checked >= 15
+
+
+@pytest.mark.parametrize("there, back", [("cmu_02_01_walk.bvh", "bandai_bow_old_001.bvh"),
+                                         ("pymo_av_8walk_xyz.bvh", "bvhio_biovision_example.bvh"),
+                                         ("cmu_02_01_walk.bvh", "pybvh_test3_60j_mixed_orders.bvh"),
+                                         ("bandai_bow_old_001.bvh", "xsens_style_test2_yxz.bvh"),
+                                         ("cmu_12_01_walk.bvh", "pymo_av_8walk_xyz.bvh"),
+                                         ("bvhtoolbox_walk01_exp3.bvh", "cmu_02_01_walk.bvh")])
+def test_distance_method_there_and_back_comes_home(there, back):
+    """The issue's round trip, distance method both ways: the posture (joints paired both ways,
+    relative to the pelvis) within 3% of the height on average (measured 0.45-2.9%), the pelvis
+    within 10% of the length of the path it travels (measured 1.7-9.3%)."""
+    from mocap_retarget.method.mapping import find_body
+
+    src = _cut(read_bvh(shared(there)), 200)
+    first = retarget(src, make_target(src, target=read_bvh(shared(back))))
+    home = retarget(first.motion, make_target(first.motion, target=src))
+    back_pairs = home.side.joint_map.pairs
+    sk = src.skeleton
+    both = [sk.index(s) for s, r in first.side.joint_map.pairs.items() if back_pairs.get(r) == s]
+    assert len(both) >= 15
+    pelvis = find_body(src).pelvis
+    P0, P2 = src.positions(), home.motion.positions()
+    h = float(np.ptp(sk.rest_positions(src.realised_offsets()), axis=0).max())
+    posture = np.linalg.norm((P2[:, both] - P2[:, pelvis:pelvis + 1]) - (P0[:, both] - P0[:, pelvis:pelvis + 1]),
+                             axis=-1).mean()
+    assert posture < 0.03 * h
+    travelled = np.linalg.norm(np.diff(P0[:, pelvis], axis=0), axis=-1).sum()
+    assert np.linalg.norm(P2[:, pelvis] - P0[:, pelvis], axis=-1).mean() < 0.10 * travelled
