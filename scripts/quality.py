@@ -21,9 +21,11 @@ text is parsed back), and checks the bars:
 and, onto other characters' rigs (issue #12: every walk onto every other humanoid real file as
 ``--target``, joints matched automatically; measured over the joints the two share, rotation copy
 being the rest-aligned copy through the same map), the project's bars for that case: bones exact,
-median distance error below rotation copy's, contact skating <= 0.5 x copy's and never above the
-source's own, catch-up as above, jitter <= 1.25 x copy's, penetration no worse than copy's (to
-1e-6 leg lengths, the written precision).
+median distance error below rotation copy's, foot skating <= 0.8 x copy's (the output joint
+paired with the source's lowest foot joint: a source whose foot is its ankle alone has the rig's
+ankle measured), contact skating <= 0.5 x copy's and never above the source's own, catch-up as
+above, jitter <= 1.25 x copy's, penetration no worse than copy's (to 1e-6 leg lengths, the
+written precision).
 
 Usage: ``python scripts/quality.py [--out out] [--jobs 2] [--quick] [--extra DIR ...]``. Prints
 the table, marks every missed bar with ``MISS``, writes ``quality.md`` and ``quality.csv`` into
@@ -114,6 +116,7 @@ def bars(row: dict, bow: bool) -> dict[str, bool]:
         return ok
     if row["scenario"].endswith("(rig)"):
         ok["distance"] = row["method_distance"] < row["copy_distance"]
+        ok["skating"] = row["method_skating"] <= 0.8 * row["copy_skating"] + eps
         ok["contact_skating"] = (row["method_contact_skating"] <= 0.5 * row["copy_contact_skating"] + eps
                                  and row["method_contact_skating"] <= row["source_contact_skating"] + eps)
         ok["catch_up"] = row["method_catch_up"] <= CATCH_UP_MARGIN
@@ -200,7 +203,7 @@ def main(argv=None) -> int:
     ratios = {m: [r[f"method_{m}"] / r[f"copy_{m}"] for r in own_rows if r[f"copy_{m}"] > 0]
               for m in ("distance", "skating", "contact_skating", "jitter")}
     rig_ratios = {m: [r[f"method_{m}"] / r[f"copy_{m}"] for r in rig_rows if r[f"copy_{m}"] > 0]
-                  for m in ("distance", "contact_skating", "jitter")}
+                  for m in ("distance", "skating", "contact_skating", "jitter")}
     to_source = [r["method_contact_skating"] / r["source_contact_skating"] for r in walk_rows
                  if r["source_contact_skating"] > 0]
     worst_catch = max(walk_rows, key=lambda r: r["method_catch_up"]) if walk_rows else None

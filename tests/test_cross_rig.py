@@ -138,18 +138,59 @@ def test_a_rig_of_0_or_1_frames_gives_what_its_whole_clip_gives(frames, clips):
 @pytest.mark.parametrize("rig_name", RIGS)
 def test_better_than_rotation_copy_across_rigs(walk, rig_name, runs):
     """On real walks onto other rigs, measured as written over the joints the two share: distances
-    closer than rotation copy's, contact skating at most half of copy's (and never above the
-    source's own), jitter no worse than a quarter above copy's, the toe never racing the source's."""
+    closer than rotation copy's, planted-foot skating at most 0.8x copy's, contact skating at most
+    half of copy's (and never above the source's own), jitter no worse than a quarter above copy's,
+    the toe never racing the source's."""
     if walk == rig_name:
         pytest.skip("the same file")
     a = runs[(walk, rig_name)]["distance"][2]
     b = runs[(walk, rig_name)]["copy"][2]
     assert a["bone_error"].max() < 1e-6
     assert np.median(a["distance_error"]) < np.median(b["distance_error"])
+    assert a["clip_foot_skating"] <= 0.8 * b["clip_foot_skating"]
     assert a["clip_contact_skating"] <= 0.5 * b["clip_contact_skating"]
     assert a["clip_contact_skating"] <= a["source_contact_skating"]
     assert a["clip_jitter"] <= 1.25 * b["clip_jitter"]
     assert a["worst_toe_catch_up"] <= 0.2
+
+
+@pytest.mark.parametrize("rig_name", ["bandai_bow_old_001.bvh", "xsens_style_test2_yxz.bvh", "cmu_02_01_walk.bvh"])
+def test_a_source_without_toes_keeps_the_rigs_whole_foot_still(rig_name, runs, clips):
+    """A walk whose feet are the ankles alone (RightFoot/LeftFoot end in End Sites) onto a rig
+    with toes: while the source's ankle is in contact, the rig's ankle and its toe both stand
+    still (the foot is flat, not rolling about a held toe). Over the source's ankle contacts each
+    moves at most half as fast as rotation copy's, and the planted-foot measure (the rig's ankle)
+    is at most 0.8x copy's (before: the toe held, the ankle rolling, 1.34x copy's onto Bandai's)."""
+    from mocap_retarget.core.body import foot_joints, leg_length, toe_joints
+    from mocap_retarget.measures import metrics as mt
+
+    walk = "bvhtoolbox_walk01_exp3.bvh"
+    src = clips[walk]
+    info = analyse(src)
+    feet = foot_joints(src.skeleton, info.parts)
+    assert all(len(f) == 1 for f in feet)  # the ankle alone
+    leg_src = leg_length(src.skeleton, info.parts, info.offsets, info.bones)
+    src_pos = src.positions()
+    speeds = {}
+    for method in ("distance", "copy"):
+        res, written, m = runs[(walk, rig_name)][method]
+        side = res.side
+        legs = side.leg_pairs()
+        rig_feet = foot_joints(side.skeleton, side.info.parts)
+        toes = toe_joints([rig_feet[kk] for _, kk in legs])
+        ankles = [side.foot_joint_map(feet)[feet[k][0]] for k, _ in legs]
+        assert all(a != t for a, t in zip(ankles, toes))  # the rig has toes
+        contacts = mt.toe_contacts(src_pos, [feet[k][0] for k, _ in legs], info.parts.up, leg_src, src.frame_time)
+        assert contacts.sum() > 20
+        pos, up = written.positions(), side.info.parts.up
+        leg = leg_length(side.skeleton, side.info.parts, side.skeleton.offsets, side.info.bones)
+        speeds[method] = {name: mt.contact_skating(pos, contacts, joints, up, leg, src.frame_time)[1]
+                          for name, joints in (("ankle", ankles), ("toe", toes))}
+        speeds[method]["planted"] = m["clip_foot_skating"]
+    a, b = speeds["distance"], speeds["copy"]
+    assert a["ankle"] <= 0.5 * b["ankle"] and a["toe"] <= 0.5 * b["toe"], speeds
+    assert a["planted"] <= 0.8 * b["planted"], speeds
+    assert runs[(walk, rig_name)]["distance"][2]["worst_toe_catch_up"] <= 0.05
 
 
 def test_copy_through_the_map_is_the_rest_aligned_copy(runs, clips):

@@ -215,7 +215,9 @@ class FootContacts:
     feet : list of list of int
         Each foot's joints (ankle and below).
     toes : list of int
-        Each foot's toe joint (the last joint of the foot; the ankle where there is none).
+        The joint of each foot the lock holds: its toe (the last joint of the foot; the ankle where
+        there is none); on another rig, the rig's joint paired with the source joint that makes the
+        contact (the rig's ankle for a source without toes).
     contacts : ndarray, shape (F, K), bool
         :func:`detect_contacts`.
     floor : float
@@ -226,6 +228,10 @@ class FootContacts:
         The source's toe positions times the leg ratio: how far the output's toe moves in each step.
     hold : ndarray, shape (F - 1, K)
         :func:`hold_strength` of each step of the source's toes.
+    flat : list of int, optional
+        For each foot, a joint below ``toes[k]`` held still with it by turning the foot about it
+        (:func:`~.feet.flat_feet`: the rig's toe when the source's foot is its ankle alone, so the
+        foot stays flat), -1 for none; None: none for any foot.
     """
 
     feet: list
@@ -235,6 +241,7 @@ class FootContacts:
     up: np.ndarray
     guide: np.ndarray
     hold: np.ndarray
+    flat: list | None = None
 
 
 def toe_guide(positions: np.ndarray, toes: list[int], up: np.ndarray, leg: float, frame_time: float,

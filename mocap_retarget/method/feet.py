@@ -17,7 +17,10 @@ A post-process on local rotations (bone lengths stay exact), in three parts:
   correction blends out;
 * two-bone inverse kinematics on each leg (:func:`lock_feet`: hip and knee rotations, the knee
   kept in its bend plane) moving the ankle by the correction while the ankle keeps its world
-  orientation, so the whole foot moves rigidly and its heel rolls about the held toe.
+  orientation, so the whole foot moves rigidly and its heel rolls about the held toe;
+* where the held joint is the ankle (a source whose foot is its ankle alone, onto a rig with
+  toes: :attr:`~.contacts.FootContacts.flat`), the foot turned about the ankle so its toe stands
+  still too (:func:`flat_feet`): the foot stays flat while the source's ankle is planted.
 """
 
 from __future__ import annotations
@@ -42,7 +45,7 @@ from .fit import Fitted, body_joint
 
 __all__ = ["CLEANUP_CHANGE", "lock_strength", "cleanup_strength", "planted_feet", "body_shift", "planted_anchors",
            "hold_feet", "held_steps", "hold_corrections", "root_shift", "floor_lift", "two_bone_ik", "lock_feet",
-           "release_weights"]
+           "release_weights", "flat_feet"]
 
 #: proportion change (max relative bone-length change) from which the feet are fully cleaned up
 CLEANUP_CHANGE = 0.01
@@ -220,7 +223,81 @@ def hold_feet(fitted: Fitted, reference: Motion, info: SourceAnalysis, plant: Fo
     legs_k = [[int(sub[j]) for j in chain] for chain in legs]
     fitted.local = lock_feet(parents_k, local_k, trans_k, legs_k, lengths, strength * corr, ratio * plant.floor, up,
                              foot_k, lift=strength, positions=pos)
+    # 3. a foot held at its ankle (a source without toes onto a rig with them): turned about the
+    #    ankle so its toe stands still too
+    if plant.flat is not None:
+        flat_k = [int(sub[t]) if t >= 0 else -1 for t in plant.flat]
+        fitted.local = flat_feet(parents_k, fitted.local, trans_k, toes_k, flat_k, plant, blend / frame_time,
+                                 ratio * plant.floor, strength=strength)
     return shift
+
+
+def flat_feet(parents: np.ndarray, local_r: np.ndarray, trans: np.ndarray, pivots: list[int], toes: list[int],
+              plant: FootContacts, release_frames: float, floor: float, *, strength: float) -> np.ndarray:
+    """Turn each foot about its held joint so a toe below it is held still too (the foot is flat).
+
+    Where the source's foot is its ankle alone and the target's has toes, the lock holds the
+    target's ankle (``pivots``, :attr:`~.contacts.FootContacts.toes`); its toe would swing with
+    the ankle's rotation. Here the toe gets its own correction (:func:`hold_corrections` with the
+    same contacts, guide and hold: still while the source's ankle is still, released after) and
+    the pivot's world rotation is turned by the smallest rotation taking the toe there, its
+    distance to the pivot kept (the toe's height follows, never below ``floor`` unless it was
+    there already). Only the pivot's rotation changes, so every bone length stays exact.
+
+    Parameters
+    ----------
+    parents : ndarray, shape (J,)
+    local_r : ndarray, shape (F, J, 3, 3)
+        Local rotations after :func:`lock_feet` (modified in place and returned).
+    trans : ndarray, shape (F, J, 3)
+    pivots, toes : list of int
+        For each foot of ``plant``, the held joint and the toe below it (-1: none; the foot is
+        left as it is).
+    plant : FootContacts
+    release_frames : float
+    floor : float
+        Floor height along ``plant.up``.
+    strength : float
+        From :func:`lock_strength`.
+
+    Returns
+    -------
+    ndarray, shape (F, J, 3, 3)
+    """
+    ks = [k for k, t in enumerate(toes) if t >= 0 and t != pivots[k]]
+    if not ks or strength <= 0:
+        return local_r
+    up = plant.up
+    pos = fk_positions(parents, local_r, trans)
+    corr = strength * hold_corrections(pos, plant.contacts[:, ks], [toes[k] for k in ks], up, release_frames,
+                                       plant.guide[:, ks], plant.hold[:, ks])
+    eye = np.eye(3)
+    for i, k in enumerate(ks):
+        a, t = pivots[k], toes[k]
+        moving = np.linalg.norm(corr[:, i], axis=-1) > 0
+        if not moving.any():
+            continue
+        v = pos[:, t] - pos[:, a]
+        length = np.linalg.norm(v, axis=-1)
+        h = v @ up
+        flat = _flat(v, up) + corr[:, i]
+        n = np.linalg.norm(flat, axis=-1)
+        flat *= np.minimum(1.0, length / np.maximum(n, 1e-300))[:, None]
+        rise = np.copysign(np.sqrt(np.maximum(length ** 2 - np.sum(flat * flat, axis=-1), 0.0)), h)
+        # no lower than the floor (unless the toe is there already): the toe comes in instead
+        low = np.minimum(floor - pos[:, a] @ up, h)
+        rise = np.minimum(np.maximum(rise, low), length)
+        n = np.linalg.norm(flat, axis=-1)
+        flat *= (np.sqrt(np.maximum(length ** 2 - rise ** 2, 0.0)) / np.maximum(n, 1e-300))[:, None]
+        want = flat + rise[:, None] * up
+        ok = moving & (length > 0) & (np.linalg.norm(want, axis=-1) > 0)
+        q = np.where(ok[:, None, None], minimal_rotation(np.where(ok[:, None], v, up), np.where(ok[:, None], want, up)),
+                     eye)
+        p = int(parents[a])
+        w_a = world_rotation(parents, local_r, a)
+        turned = _matmul(np.ascontiguousarray(q), w_a)
+        local_r[:, a] = turned if p < 0 else _matmul(world_rotation(parents, local_r, p), turned, transpose_a=True)
+    return local_r
 
 
 def _smoothstep(u: np.ndarray) -> np.ndarray:

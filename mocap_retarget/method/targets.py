@@ -226,15 +226,25 @@ class OtherRig:
     def feet(self, planted: FootContacts, motion: Motion, source_positions: np.ndarray) -> FootContacts:
         """The source's foot contacts on the rig's feet of the same legs, in the rig's world, made by
         the source joints the rig's toes stand for (:meth:`toe_sources`: the source's toes, or its
-        ankles on a rig without toes), which also give the path the rig's toes follow."""
+        ankles on a rig without toes), which also give the path the held joints follow.
+
+        The lock holds the rig joint paired with the source joint that makes the contact. A source
+        whose foot is its ankle alone onto a rig with toes: the rig's ankle is held (the source
+        says the foot is planted when its ankle is still), and the rig's toe with it by turning the
+        foot about the ankle (``flat``: the foot stays flat rather than rolling about its toe)."""
         rig_feet = foot_joints(self.skeleton, self.info.parts)
         feet = [rig_feet[kk] for _, kk in self.leg_pairs()]
         s = self.source_info
         leg = leg_length(motion.skeleton, s.parts, s.offsets, s.bones)
-        fc = foot_contacts(source_positions, feet, self.toe_sources(planted.feet), s.parts.up, leg, motion.frame_time,
-                           planted.floor, self.ratio)
-        return FootContacts(feet, toe_joints(feet), fc.contacts, fc.floor, self.info.parts.up, fc.guide @ self.G.T,
-                            fc.hold)
+        sources = self.toe_sources(planted.feet)
+        fc = foot_contacts(source_positions, feet, sources, s.parts.up, leg, motion.frame_time, planted.floor,
+                           self.ratio)
+        to_rig = dict(zip(self.joint_map.source_index.tolist(), self.joint_map.rig_index.tolist()))
+        toes = toe_joints(feet)
+        held = [to_rig[j] if to_rig.get(j, -1) in foot else t for j, t, foot in zip(sources, toes, feet)]
+        flat = [t if h != t else -1 for h, t in zip(held, toes)]
+        return FootContacts(feet, held, fc.contacts, fc.floor, self.info.parts.up, fc.guide @ self.G.T,
+                            fc.hold, flat if any(t >= 0 for t in flat) else None)
 
     def joints(self, points: np.ndarray, problem: distances.DistanceProblem) -> np.ndarray:
         """Placed point positions (F, n, 3) -> rig joint positions (F, J_rig, 3).
