@@ -357,3 +357,34 @@ def test_distance_method_there_and_back_comes_home(there, back):
     assert posture < 0.03 * h
     travelled = np.linalg.norm(np.diff(P0[:, pelvis], axis=0), axis=-1).sum()
     assert np.linalg.norm(P2[:, pelvis] - P0[:, pelvis], axis=-1).mean() < 0.10 * travelled
+
+
+@pytest.mark.parametrize("name", ["cmu_02_01_walk.bvh", "cmu_12_01_walk.bvh", "xsens_style_test2_yxz.bvh",
+                                  "pymo_av_8walk_xyz.bvh", "bvhtoolbox_walk01_exp3.bvh",
+                                  pytest.param("pybvh_test3_60j_mixed_orders.bvh", marks=pytest.mark.xfail(
+                                      strict=True, reason="measured 8.2% of the height: the rig drops the file's "
+                                      "36 finger joints (of 60), and the solve without them places the body "
+                                      "otherwise (2.4% with the fingers kept)"))])
+def test_distance_method_on_the_rescaled_re_expressed_rig_is_what_scale_gives(name):
+    """The issue's second check for the distance method (rotation copy: tests/test_rig.py): the
+    re-expressed rig (renamed, bones swung at rest by up to 40 degrees, no fingers) with legs x1.25
+    and arms x0.85 gives what ``--scale legs=1.25 --scale arms=0.85`` gives, within 2% of the height
+    on average (measured 2.5e-5 to 0.56%): a rig whose bones are the source's times a few factors
+    keeps the same-tree method's path ratios."""
+    import rig_support as rs
+
+    from mocap_retarget.method.mapping import find_body
+
+    src = _cut(read_bvh(shared(name)), 200)
+    target = make_target(src, scales={"legs": 1.25, "arms": 0.85})
+    body = find_body(src)
+    fingers = [src.skeleton.names[p[0]] for arm in body.arms.values() for p in arm.fingers.values()]
+    sk = Skeleton(list(target.names), target.parents, target.offsets, target.channels, target.end_sites)
+    sk, kept = rs.without(sk, fingers) if fingers else (sk, list(sk.names))
+    sk, _, _ = rs.swung(sk, 40.0, seed=7)
+    rig = Skeleton([f"J{j:02d}" for j in range(sk.n_joints)], sk.parents, sk.offsets, sk.channels, sk.end_sites)
+    same = retarget(src, target).motion.positions()
+    res = retarget(src, make_target(src, target=rs.zero_frames(rig)))
+    want = same[:, [src.skeleton.index(n) for n in kept]] @ res.side.G.T
+    h = float(np.ptp(src.skeleton.rest_positions(src.realised_offsets()), axis=0).max())
+    assert np.linalg.norm(res.motion.positions() - want, axis=-1).mean() < 0.02 * h

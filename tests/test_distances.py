@@ -182,3 +182,20 @@ def test_vectorised_tau_matches_bruteforce():
             assert counts[u, v] == len(path)
             expect = sum(bl[a] for a in cu[: cu.index(lca)]) + sum(bl[a] for a in cv[: cv.index(lca)])
             assert tau[u, v] == pytest.approx(expect, abs=1e-12)
+
+
+def test_a_rescaled_copy_is_told_from_a_rig_of_other_proportions():
+    """A target whose shared-tree edges are the source's times a few factors is a rescaled copy
+    (its pairs keep tau2 / tau1, the same-tree ratio); one whose edges all scale differently is
+    not (its pairs take the median of the poses' distance ratios)."""
+    from mocap_retarget.method.distances import _rescaled_copy
+
+    has = np.array([False, True, True, True, True])
+    src = np.array([0.0, 1.0, 2.0, 1.5, 0.7])
+    assert _rescaled_copy(has, src, src * np.array([1, 1.25, 1.25, 0.85, 1.0]), 1e-9)
+    many = np.r_[False, np.ones(9, dtype=bool)]
+    lengths = np.linspace(1, 2, 10)
+    assert not _rescaled_copy(many, lengths, lengths * np.linspace(0.5, 1.5, 10), 1e-9)
+    assert _rescaled_copy(many, lengths, lengths * 1.3, 1e-9)
+    # a bone of zero length in one skeleton only is not a rescaling
+    assert not _rescaled_copy(has, src, np.array([0.0, 1.0, 0.0, 1.5, 0.7]), 1e-9)

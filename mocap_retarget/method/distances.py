@@ -534,7 +534,7 @@ def build_mapped_problem(src_parents, src_bone_lengths, tgt_parents, tgt_bone_le
     counts = tree_paths(pm.point_parents)
     ok = (tau1 > 0) & (tau2 > 0) & (counts >= 2) & pm.point_matrix(reach)
     ratio = np.where(ok, tau2 / np.where(tau1 > 0, tau1, 1.0), 0.0)
-    if src_poses is not None and tgt_poses is not None:
+    if src_poses is not None and tgt_poses is not None and not _rescaled_copy(has, edge_s, edge_t, tol):
         ds = pairwise_distances(np.asarray(src_poses, dtype=np.float64)[:, si[pm.point_joint]])
         dt = pairwise_distances(np.asarray(tgt_poses, dtype=np.float64)[:, ti[pm.point_joint]])
         apart = ok & (ds > 0.25 * tau1)  # (P, n, n): frames where the pair is well apart
@@ -547,6 +547,24 @@ def build_mapped_problem(src_parents, src_bone_lengths, tgt_parents, tgt_bone_le
     fixed[~ok] = np.nan
     return DistanceProblem(points=pm, counts=counts, tau1=tau1, tau2=tau2, ratio=ratio, pi=pi,
                            source_joints=si, target_joints=ti, fixed=fixed)
+
+
+#: a target whose bones are the source's times at most this many factors is the source's skeleton
+#: rescaled by body part (what ``--scale`` makes): its pairs keep the path ratio
+RESCALED_FACTORS = 7
+
+
+def _rescaled_copy(has: np.ndarray, edge_s: np.ndarray, edge_t: np.ndarray, tol: float) -> bool:
+    """Whether every edge of the shared tree (each pair to its shared parent, lengths along each
+    skeleton's path) is the source's times one of at most :data:`RESCALED_FACTORS` factors: the
+    target is then the source's own skeleton re-expressed (renamed, rest swung, split bones) with
+    body parts rescaled, and the same-tree method's path ratios are its ratios exactly."""
+    real = has & (edge_s > tol) & (edge_t > tol)
+    if not real.any() or np.any(has & ((edge_s > tol) != (edge_t > tol))):
+        return False
+    f = np.sort(edge_t[real] / edge_s[real])
+    distinct = 1 + int(np.count_nonzero(np.diff(f) > 1e-6 * f[1:]))
+    return distinct <= RESCALED_FACTORS
 
 
 def _induced_parents(tgt_parents: np.ndarray, tgt_index: np.ndarray, reach: np.ndarray) -> np.ndarray:
