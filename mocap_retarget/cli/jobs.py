@@ -78,7 +78,8 @@ def run_retarget(source_path: str, output_path: str, *, scales: dict[str, str] |
             raise TargetError(f"{target_path}: --scale and --scale-bone change the source's own skeleton; with "
                               "another character's rig as --target, its bones are the rig's")
         # another character's rig: its errors name the files themselves
-        joint_map = find_map(motion, other, map_path, source_label=str(source_path), rig_label=str(target_path))
+        joint_map = find_map(motion, other, map_path, source_label=str(source_path), rig_label=str(target_path),
+                             rig_up=target_up)
     elif map_path:
         raise TargetError(f"{map_path}: --map needs --target RIG.bvh (the rig the map pairs the source with)")
     try:

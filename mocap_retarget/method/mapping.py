@@ -9,7 +9,9 @@
    fingers;
 2. left and right come from geometry: the feet point forward and the knees bend forward, so
    with the body's up axis they tell which leg is on which side (names only where the geometry
-   says nothing, and to confirm);
+   says nothing, and to confirm); a rest pose read without frames that does not stand (Bandai's:
+   every bone along its joint's x axis) has no such geometry: names, else the usual BVH left
+   (+X, or the one the rig's given up axis implies);
 3. the parts are paired role by role; the joints between two roles (spine, neck, collar, twist
    joints, phalanges) are paired along their chains, at the ends and proportionally in between
    (by where each joint lies along the chain), so 3 spine joints pair with 1 and Neck + Neck1
@@ -34,7 +36,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..core.body import _main_chain
+from ..core.body import _main_chain, axis_vector
 from ..core.motion import Motion
 from ..core.skeleton import Skeleton
 from ..errors import MapError
@@ -48,6 +50,11 @@ N_POSES = 32
 #: leg lengths on the shared files, a foot pointing down swung by 40 degrees at most 0.06
 SIDE_CUE = 0.02
 REST_SIDE_CUE = 0.1
+#: a rest pose with an ankle this many leg lengths above the pelvis (along the pelvis-to-chest
+#: line) does not stand (:func:`rest_stands`): Bandai's folded left leg is 0.43-0.97 above with
+#: its bones swung at rest by up to 40 degrees (the issue's check, 40 seeds), a CMU rest's
+#: swung legs at most 0.12
+STAND_ANKLE = 0.25
 #: in an arm, bones at least this fraction of the longest are "long" (collar, upper arm, forearm)
 LONG_BONE = 0.5
 #: leftover children are paired when their bone directions (body frame) agree this well (cosine)
@@ -464,11 +471,51 @@ def _limb_name_side(v: _View, limb: Limb, extra: list[int]) -> str | None:
     return "L" if n_left > n_right else "R" if n_right > n_left else None
 
 
-def _assign_sides(v: _View, body: Body, pelvis: int, chest: int, legs: list[Limb], arms: list[Limb]) -> None:
+def rest_stands(rest: np.ndarray, pelvis: int, chest: int, legs: list[Limb]) -> bool:
+    """Whether a rest pose stands: no ankle more than :data:`STAND_ANKLE` leg lengths above the
+    pelvis along the pelvis-to-chest line.
+
+    Bandai's rest (every bone along its joint's x axis) does not: its left leg is folded up beside
+    the spine, its right one hangs down, its hips lie along that line's normal and its shoulders
+    along another (the chest is turned 90 degrees from the pelvis). Such a rest is no body pose:
+    it tells neither the sides nor the up axis (:func:`rig.up_axis`)."""
+    up = _unit(rest[chest] - rest[pelvis])
+    for leg in legs:
+        length = np.linalg.norm(rest[leg.mid] - rest[leg.root]) + np.linalg.norm(rest[leg.end] - rest[leg.mid])
+        if float((rest[leg.end] - rest[pelvis]) @ up) > STAND_ANKLE * length:
+            return False
+    return True
+
+
+def _convention_left(up: np.ndarray | None) -> np.ndarray:
+    """The left of a character whose geometry does not tell it: facing +Z if Y-up, -Y if Z-up
+    (both give +X, the usual BVH left); without an up axis, +X (a crooked rest's own up, snapped,
+    could be another axis: a CMU rest with its bones swung by 40 degrees)."""
+    if up is None:
+        return np.array([1.0, 0.0, 0.0])
+    up = np.asarray(up, dtype=np.float64)
+    conv = np.array([0.0, 0.0, 1.0]) if abs(up[2]) < 0.7 * np.linalg.norm(up) else np.array([0.0, -1.0, 0.0])
+    return np.cross(up, conv)
+
+
+def _reach(v: _View, limb: Limb, extra: list[int]) -> np.ndarray:
+    """Mean rest position of a limb's joints (root to end, and ``extra``)."""
+    joints = _path_down(v.sk, limb.root, limb.end) + list(extra)
+    return v.rest[joints].mean(axis=0)
+
+
+def _assign_sides(v: _View, body: Body, pelvis: int, chest: int, legs: list[Limb], arms: list[Limb],
+                  up: np.ndarray | None = None) -> None:
     """Sides of the legs (geometry first, then names, else a guess) and of the arms (which side
-    of the body they are on, relative to the legs' left)."""
+    of the body they are on, relative to the legs' left).
+
+    A rest pose that does not stand (:func:`rest_stands`, read without frames) has no geometry
+    to tell sides by: names, else the convention (:func:`_convention_left`, ``up`` the axis the
+    caller knows, if any) by which limb of each pair lies farther toward the left, arms as legs.
+    A standing rest's guess (no cue, no names) is the same convention on the hips."""
     a, b = legs
-    cue = _side_cue(v, pelvis, chest, a, b)
+    lying = not v.moving_clip and not rest_stands(v.rest, pelvis, chest, legs)
+    cue = 0.0 if lying else _side_cue(v, pelvis, chest, a, b)
     names = (_limb_name_side(v, a, a.extremity), _limb_name_side(v, b, b.extremity))
     named = names[0] if names[0] and names[1] and names[0] != names[1] else None
     if abs(cue) >= (SIDE_CUE if v.moving_clip else REST_SIDE_CUE):
@@ -479,10 +526,13 @@ def _assign_sides(v: _View, body: Body, pelvis: int, chest: int, legs: list[Limb
     elif named:
         a_side, how = named, "names"
         body.notes.append("legs: sides from the names (the feet and knees do not tell forward)")
+    elif lying:
+        left = _convention_left(up)
+        a_side, how = ("L" if (_reach(v, a, a.extremity) - _reach(v, b, b.extremity)) @ left > 0 else "R"), "guess"
+        body.notes.append("legs: sides guessed (the rest pose does not stand, no side in the names): "
+                          f"the left is {np.round(left, 3).tolist()}, facing +Z (Y-up) or -Y (Z-up)")
     else:
-        up = body.frame[:, 2]
-        conv = np.array([0.0, 0.0, 1.0]) if abs(up[2]) < 0.7 else np.array([0.0, -1.0, 0.0])
-        left = np.cross(up, conv)
+        left = _convention_left(up)
         a_side, how = ("L" if (v.rest[a.root] - v.rest[b.root]) @ left > 0 else "R"), "guess"
         body.notes.append("legs: sides guessed (no geometric cue, no side in the names): facing +Z "
                           "(Y-up) or -Y (Z-up) assumed")
@@ -493,12 +543,16 @@ def _assign_sides(v: _View, body: Body, pelvis: int, chest: int, legs: list[Limb
     if len(arms) != 2:
         return
     lat = v.poses[:, left_hip] - v.poses[:, right_hip]
-    side_a = float(np.mean(np.sum((v.poses[:, arms[0].root] - v.poses[:, arms[1].root]) * lat, axis=-1)))
+    side_a = 0.0 if lying else float(np.mean(np.sum((v.poses[:, arms[0].root] - v.poses[:, arms[1].root]) * lat,
+                                                    axis=-1)))
     arm_names = tuple(_limb_name_side(v, arm, []) for arm in arms)
     if abs(side_a) > 1e-9 * v.scale ** 2:
         first, how = ("L" if side_a > 0 else "R"), "geometry"
     elif arm_names[0] and arm_names[0] != arm_names[1]:
         first, how = arm_names[0], "names"
+    elif lying:
+        left = _convention_left(up)
+        first, how = ("L" if (_reach(v, arms[0], []) - _reach(v, arms[1], [])) @ left > 0 else "R"), "guess"
     else:
         first, how = "L", "guess"
     arms[0].side, arms[1].side = first, "R" if first == "L" else "L"
@@ -532,7 +586,7 @@ def _head_chain(v: _View, pelvis: int, chest: int, arms: list[int]) -> list[int]
     return chain
 
 
-def find_body(x: Motion | Skeleton) -> Body:
+def find_body(x: Motion | Skeleton, up: np.ndarray | str | None = None) -> Body:
     """Find a skeleton's body: pelvis, spine, chest, neck, head, legs, arms, fingers, sides.
 
     Parameters
@@ -540,6 +594,9 @@ def find_body(x: Motion | Skeleton) -> Body:
     x : Motion or Skeleton
         With frames, a sample of up to :data:`N_POSES` frames is the pose read (Bandai's rest
         pose lies along x); else the rest pose.
+    up : ndarray (3,) or str, optional
+        The skeleton's up axis where known ('y', 'z'...): only the convention that guesses sides
+        where neither the geometry nor the names tell them uses it (:func:`_assign_sides`).
 
     Returns
     -------
@@ -586,7 +643,9 @@ def find_body(x: Motion | Skeleton) -> Body:
         if limb is not None:
             arms.append(limb)
     if len(legs) == 2 and chest is not None:
-        _assign_sides(v, body, pelvis, chest, legs, arms)
+        if isinstance(up, str):
+            up = axis_vector(up)
+        _assign_sides(v, body, pelvis, chest, legs, arms, up)
         body.frame = _rest_frame(v, pelvis, chest, body.legs["L"].root, body.legs["R"].root)
         if body.frame[:, 0] @ v.frame[:, 0] < 0:  # the provisional forward was backwards: reorder fingers
             v.frame = body.frame
@@ -872,7 +931,16 @@ class _Matcher:
         if sb.pelvis is None or rb.pelvis is None:
             return
         self.add(sb.pelvis, rb.pelvis, "pelvis")
-        self.chain("root", None, sb.root_path, sb.pelvis, None, rb.root_path, rb.pelvis)
+        # from the pelvis up: a rig with more static roots than the source (a floor root above
+        # Bandai's joint_Root) pairs the source's with those nearest the pelvis
+        a = 1.0 - _chain_positions(self.sv, None, sb.root_path, sb.pelvis)[::-1] if sb.root_path else np.zeros(0)
+        b = 1.0 - _chain_positions(self.rv, None, rb.root_path, rb.pelvis)[::-1] if rb.root_path else np.zeros(0)
+        s_up, r_up = sb.root_path[::-1], rb.root_path[::-1]
+        done = _align(a, b, [self.sv.name(k) for k in s_up], [self.rv.name(k) for k in r_up])
+        for i, j in done:
+            self.add(s_up[i], r_up[j], "root")
+        self.parts += [("root", s, None) for i, s in enumerate(s_up) if i not in {i for i, _ in done}]
+        self.parts += [("root", None, r) for j, r in enumerate(r_up) if j not in {j for _, j in done}]
         for side, word in (("L", "left"), ("R", "right")):
             self.limb(f"{word} leg", sb.legs.get(side), rb.legs.get(side), sb.pelvis, rb.pelvis, arm=False)
         if sb.chest is not None and rb.chest is not None:
@@ -891,7 +959,8 @@ def _describe_missing(label: str, body: Body) -> str:
 
 
 def find_map(source: Motion | Skeleton, rig: Motion | Skeleton, user_map: dict | str | Path | None = None, *,
-             source_label: str = "source", rig_label: str = "rig", map_label: str | None = None) -> JointMap:
+             source_label: str = "source", rig_label: str = "rig", map_label: str | None = None,
+             rig_up: str | None = None) -> JointMap:
     """Pair the source's joints with the rig's, automatically, then apply a user's map.
 
     Parameters
@@ -903,6 +972,9 @@ def find_map(source: Motion | Skeleton, rig: Motion | Skeleton, user_map: dict |
         automatic ones; joints it lists as unmatched are left out.
     source_label, rig_label, map_label : str
         Names used in error messages (the files).
+    rig_up : str, optional
+        The rig's up axis where the user gives it ('y', 'z'...): for a rig without frames whose
+        rest pose tells no sides (:func:`find_body`).
 
     Returns
     -------
@@ -914,7 +986,7 @@ def find_map(source: Motion | Skeleton, rig: Motion | Skeleton, user_map: dict |
         A body that lacks two legs and two arms (and no user map), or a bad user map.
     """
     sv, rv = _View.of(source), _View.of(rig)
-    sb, rb = find_body(source), find_body(rig)
+    sb, rb = find_body(source), find_body(rig, rig_up)
     user = None
     if user_map is not None:
         if isinstance(user_map, (str, Path)):

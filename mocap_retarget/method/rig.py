@@ -33,7 +33,11 @@ do not matter (the pelvis alignment turns the rig's rest onto the source's), and
 direction the rig's own clip faces: a Y-up source facing +Z on a Z-up rig faces -Y.
 
 Up axes (:func:`up_axis`): from the motion where a skeleton has frames, else from its rest pose;
-a rest pose more than 30 degrees off every axis (bones swung at rest) takes the source's.
+a rest pose more than 30 degrees off every axis (bones swung at rest) takes the source's, and so
+does one that does not stand (:func:`mapping.rest_stands`: Bandai's lies along x, its left leg
+folded up beside the spine, yet its clips are Y-up): such a rest tells nothing of the world
+(``rig_up``/``target_up`` says it). The rest facings (:func:`_rest_facing`) compare rest bodies,
+so there a rest that does not stand gives the axis it lies along (pelvis to spine).
 
 For the distance method built on it (phase 2), :class:`RigCopy` keeps the map's index arrays,
 G, every A_j, and the copy's world rotations and positions on the rig.
@@ -55,7 +59,7 @@ from ..core.kinematics import (
 )
 from ..core.motion import Motion
 from ..core.skeleton import POSITION_CHANNELS, Skeleton
-from .mapping import JointMap, _View, find_body, find_map
+from .mapping import JointMap, _View, find_body, find_map, rest_stands
 
 __all__ = ["RigCopy", "up_axis", "rig_copy", "continuous_euler"]
 
@@ -85,7 +89,9 @@ def up_axis(x: Motion | Skeleton, override: str | None = None, body=None,
 
     A rest pose says an axis when its head-over-feet direction is within :data:`CLEAR_UP`
     degrees of it; a crooked one (bones swung at rest) that does not, takes ``prior`` (the
-    source's up axis) if within :data:`PRIOR_UP` degrees of it, else the nearest axis.
+    source's up axis) if within :data:`PRIOR_UP` degrees of it, else the nearest axis. A rest
+    that does not stand (:func:`mapping.rest_stands`: an ankle well above the pelvis) takes ``prior``,
+    else the axis it lies along (:func:`_lying_axis`).
     """
     if override:
         return axis_vector(override)
@@ -101,6 +107,8 @@ def up_axis(x: Motion | Skeleton, override: str | None = None, body=None,
     if body.head is None or len(body.legs) != 2:
         return find_body_parts(sk, offsets, pose=pose).up
     p = pose if pose is not None else sk.rest_positions(offsets)
+    if pose is None and _lying(p, body):  # the rest tells nothing of the world
+        return np.asarray(prior, dtype=np.float64).copy() if prior is not None else _lying_axis(p, body)
     v = p[body.head] - np.mean([p[leg.end] for leg in body.legs.values()], axis=0)
     axis = _snap(v)
     if pose is not None or prior is None:
@@ -109,6 +117,33 @@ def up_axis(x: Motion | Skeleton, override: str | None = None, body=None,
     if axis @ v / np.linalg.norm(v) < np.cos(np.radians(CLEAR_UP)) and cos >= np.cos(np.radians(PRIOR_UP)):
         return np.asarray(prior, dtype=np.float64).copy()
     return axis
+
+
+def _lying(rest: np.ndarray, body) -> bool:
+    """Whether a rest pose with a chest and two legs does not stand (:func:`mapping.rest_stands`)."""
+    return body.chest is not None and not rest_stands(rest, body.pelvis, body.chest, list(body.legs.values()))
+
+
+def _lying_axis(rest: np.ndarray, body) -> np.ndarray:
+    """The axis a rest pose that does not stand lies along: from the pelvis to the first joint
+    apart from it up the spine (the pelvis's own offset: a bone swung at rest above it does not
+    tilt it), snapped to the nearest axis."""
+    for j in body.spine + [body.chest]:
+        d = rest[j] - rest[body.pelvis]
+        if np.linalg.norm(d) > 1e-9 * max(float(np.ptp(rest, axis=0).max()), 1e-300):
+            return _snap(d)
+    return _snap(rest[body.chest] - rest[body.pelvis])
+
+
+def _rest_axis(sk: Skeleton, prior: np.ndarray) -> np.ndarray:
+    """The axis a rest pose's body stands, or lies, along (``sk``'s offsets as realised): where it
+    stands, :func:`up_axis` of the rest (``prior`` for a crooked one); where it does not
+    (Bandai's), :func:`_lying_axis`. What :func:`_rest_facing` compares: rest bodies, not worlds."""
+    body = find_body(sk)
+    rest = sk.rest_positions()
+    if body.head is not None and len(body.legs) == 2 and _lying(rest, body):
+        return _lying_axis(rest, body)
+    return up_axis(sk, body=body, prior=prior)
 
 
 def continuous_euler(R: np.ndarray, order: str, reference: np.ndarray | None = None) -> np.ndarray:
@@ -303,8 +338,8 @@ def _rest_facing(source: Motion, rig: Motion | Skeleton, sb, rb, G: np.ndarray, 
         return G.copy()
     src_sk = source.skeleton
     rig_sk = rig.skeleton if isinstance(rig, Motion) else rig
-    rest_s = up_axis(src_sk.with_offsets(source.realised_offsets()), prior=s_up)
-    rest_r = up_axis(rig_sk.with_offsets(_View.of(rig).offsets), prior=r_up)
+    rest_s = _rest_axis(src_sk.with_offsets(source.realised_offsets()), s_up)
+    rest_r = _rest_axis(rig_sk.with_offsets(_View.of(rig).offsets), r_up)
     want = G @ sb.frame @ rb.frame.T
     fits = [P for P in _axis_rotations() if np.allclose(P @ rest_r, G @ rest_s, atol=1e-6)]
     return max(fits, key=lambda P: np.trace(want.T @ P)) if fits else G.copy()
@@ -515,8 +550,8 @@ def rig_copy(source: Motion, rig: Motion | Skeleton, joint_map: JointMap | None 
     """
     rig_sk = rig.skeleton if isinstance(rig, Motion) else rig
     sv, rv = _View.of(source), _View.of(rig)
-    sb, rb = find_body(source), find_body(rig)
-    jm = joint_map if joint_map is not None else find_map(source, rig, user_map)
+    sb, rb = find_body(source), find_body(rig, rig_up)
+    jm = joint_map if joint_map is not None else find_map(source, rig, user_map, rig_up=rig_up)
     src_of = jm.rig_to_source()
     s_up = up_axis(source, source_up, sb)
     r_up = up_axis(rig, rig_up, rb, prior=s_up)
