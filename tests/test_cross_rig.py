@@ -262,7 +262,8 @@ def _re_expressed(src: Motion, seed: int):
 
 @pytest.mark.parametrize("name", ["cmu_02_01_walk.bvh", "cmu_12_01_walk.bvh", "xsens_style_test2_yxz.bvh",
                                   "pybvh_test3_60j_mixed_orders.bvh", "bvhtoolbox_walk01_exp3.bvh",
-                                  "pymo_av_8walk_xyz.bvh", "bvhio_biovision_example.bvh"])
+                                  "pymo_av_8walk_xyz.bvh", "bvhio_biovision_example.bvh",
+                                  "bandai_bow_old_001.bvh"])
 @pytest.mark.parametrize("seed", [0, 1])
 def test_distance_method_through_a_re_expressed_rig_gives_the_source(name, seed):
     """The issue's first check for the distance method (rotation copy: tests/test_rig.py): every

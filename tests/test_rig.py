@@ -202,7 +202,8 @@ def _angle(R: np.ndarray) -> np.ndarray:
 
 @pytest.mark.parametrize("name", ["cmu_02_01_walk.bvh", "cmu_12_01_walk.bvh", "xsens_style_test2_yxz.bvh",
                                   "pybvh_test3_60j_mixed_orders.bvh", "bvhtoolbox_walk01_exp3.bvh",
-                                  "pymo_av_8walk_xyz.bvh", "bvhio_biovision_example.bvh"])
+                                  "pymo_av_8walk_xyz.bvh", "bvhio_biovision_example.bvh",
+                                  "bandai_bow_old_001.bvh"])
 @pytest.mark.parametrize("seed", range(5))
 def test_re_expressed_rig(name, seed):
     """The issue's first check: every joint renamed, every single-child joint's bone swung at rest
@@ -241,6 +242,12 @@ def test_re_expressed_rig(name, seed):
         assert np.abs(P[:, i] - S[:, k]).max() < TOL * h, n
         T = turn[kept.index(n)]
         assert _angle(np.swapaxes(w_out[:, i], -1, -2) @ G @ w_src[:, k] @ T.T).max() < 1e-6, n
+    if name.startswith("bandai"):  # a rest that lies along x: the source's up, which target_up can say
+        assert not rs.zero_frames(sk).n_frames and np.array_equal(up_axis(sk), [1, 0, 0])
+        np.testing.assert_array_equal(up_axis(sk, prior=np.array([0.0, 1.0, 0.0])), [0, 1, 0])
+        again = rotation_copy(src, rs.zero_frames(sk), rig_up="y")
+        assert again.joint_map.pairs == pairs
+        assert np.array_equal(again.motion.values, rc.motion.values)
 
 
 @pytest.mark.parametrize("name", ["cmu_02_01_walk.bvh", "xsens_style_test2_yxz.bvh", "pybvh_test3_60j_mixed_orders.bvh",
