@@ -308,3 +308,41 @@ def unreal_like() -> Skeleton:
     out = _build(extra[:1] + rows + extra[1:])
     out, _ = a_pose(out, 40.0)
     return turned(out, axis_matrices(np.pi / 2, "X"))[0]
+
+
+def re_expressed(src: Motion, seed: int) -> tuple[Motion, list[str | None], list[str], np.ndarray]:
+    """The cross-skeleton issue's first check's rig, from ``src``'s skeleton (its offsets as its
+    motion realises them): every joint renamed, single-child bones swung at rest by up to 40
+    degrees, rotation orders permuted, the fingers dropped, a spine bone split in two, a static
+    root above the pelvis; a file without frames.
+
+    Returns the rig, the source joint name of each rig joint (None for the rig's own), the kept
+    source joints and the rest turn of each kept joint (K, 3, 3)."""
+    sk = Skeleton(list(src.skeleton.names), src.skeleton.parents, src.realised_offsets(), src.skeleton.channels,
+                  src.skeleton.end_sites)
+    body = find_body(src)
+    fingers = [src.skeleton.names[p[0]] for arm in body.arms.values() for p in arm.fingers.values()]
+    sk, kept = without(sk, fingers) if fingers else (sk, list(sk.names))
+    sk, _, turn = swung(sk, 40.0, seed)
+    orders = ["XYZ", "YZX", "ZXY", "XZY", "YXZ", "ZYX"]
+    channels = [tuple(c for c in ch if c.endswith("position")) + tuple(f"{a}rotation" for a in orders[(j + seed) % 6])
+                if sum(c.endswith("rotation") for c in ch) == 3 else ch for j, ch in enumerate(sk.channels)]
+    sk = Skeleton([f"J{j:02d}" for j in range(sk.n_joints)], sk.parents, sk.offsets, channels, sk.end_sites)
+    sk, origin = insert_joint(sk, sk.names[kept.index(src.skeleton.names[body.chest])], "extra", 0.5)
+    sk, _ = floor_root(sk)
+    names = [kept[int(o[1:])] if o and o.startswith("J") else None for o in [None, *origin]]
+    return zero_frames(sk), names, kept, turn
+
+
+def rescaled_re_expressed(src: Motion, target: Skeleton, seed: int = 7) -> tuple[Motion, list[str]]:
+    """The first check's rig without its split bone and floor root, made from ``target`` (the
+    source's skeleton with other bone lengths, as ``make_target(src, scales=...)`` gives): renamed,
+    fingers dropped, single-child bones swung at rest by up to 40 degrees; a file without frames.
+    Returns the rig and the source joint of each of its joints."""
+    body = find_body(src)
+    fingers = [src.skeleton.names[p[0]] for arm in body.arms.values() for p in arm.fingers.values()]
+    sk = Skeleton(list(target.names), target.parents, target.offsets, target.channels, target.end_sites)
+    sk, kept = without(sk, fingers) if fingers else (sk, list(sk.names))
+    sk, _, _ = swung(sk, 40.0, seed=seed)
+    rig = Skeleton([f"J{j:02d}" for j in range(sk.n_joints)], sk.parents, sk.offsets, sk.channels, sk.end_sites)
+    return zero_frames(rig), kept

@@ -275,32 +275,6 @@ def test_a_plain_skeleton_of_another_rig_is_taken_as_a_rig(runs, clips):
 
 
 # ------------------------------------------------------------------------------ the issue's checks, distance method
-def _re_expressed(src: Motion, seed: int):
-    """The issue's first check's rig (as tests/test_rig.py builds it for rotation copy): every joint
-    renamed, single-child bones swung at rest by up to 40 degrees, rotation orders permuted, the
-    fingers dropped, a spine bone split in two, a static root above the pelvis; no frames.
-    Returns the rig, the source joint of each rig joint (None for the rig's own), the kept source
-    joints and the rest turn of each kept joint (K, 3, 3)."""
-    import rig_support as rs
-    from test_rig import _as_rig
-
-    from mocap_retarget.method.mapping import find_body
-
-    sk = _as_rig(src.skeleton, src)
-    body = find_body(src)
-    fingers = [src.skeleton.names[p[0]] for arm in body.arms.values() for p in arm.fingers.values()]
-    sk, kept = rs.without(sk, fingers) if fingers else (sk, list(sk.names))
-    sk, _, turn = rs.swung(sk, 40.0, seed)
-    orders = ["XYZ", "YZX", "ZXY", "XZY", "YXZ", "ZYX"]
-    channels = [tuple(c for c in ch if c.endswith("position")) + tuple(f"{a}rotation" for a in orders[(j + seed) % 6])
-                if sum(c.endswith("rotation") for c in ch) == 3 else ch for j, ch in enumerate(sk.channels)]
-    sk = Skeleton([f"J{j:02d}" for j in range(sk.n_joints)], sk.parents, sk.offsets, channels, sk.end_sites)
-    sk, origin = rs.insert_joint(sk, sk.names[kept.index(src.skeleton.names[body.chest])], "extra", 0.5)
-    sk, _ = rs.floor_root(sk)
-    names = [kept[int(o[1:])] if o and o.startswith("J") else None for o in [None, *origin]]
-    return rs.zero_frames(sk), names, kept, turn
-
-
 @pytest.mark.parametrize("name", ["cmu_02_01_walk.bvh", "cmu_12_01_walk.bvh", "xsens_style_test2_yxz.bvh",
                                   "pybvh_test3_60j_mixed_orders.bvh", "bvhtoolbox_walk01_exp3.bvh",
                                   "pymo_av_8walk_xyz.bvh", "bvhio_biovision_example.bvh",
@@ -310,10 +284,11 @@ def test_distance_method_through_a_re_expressed_rig_gives_the_source(name, seed)
     """The issue's first check for the distance method (rotation copy: tests/test_rig.py): every
     matched joint where the source's is (the issue's bound: 1e-3 of the height; measured 7e-10 at
     worst) and turned as the source's once the rest swing is accounted for (bound 2 degrees)."""
+    import rig_support as rs
     from test_rig import _angle
 
     src = _cut(read_bvh(shared(name)), 200)
-    rig, names, kept, turn = _re_expressed(src, seed)
+    rig, names, kept, turn = rs.re_expressed(src, seed)
     res = retarget(src, make_target(src, target=rig))
     G = res.side.G
     S, (w_src, _) = src.positions() @ G.T, src.world()
@@ -374,18 +349,11 @@ def test_distance_method_on_the_rescaled_re_expressed_rig_is_what_scale_gives(na
     keeps the same-tree method's path ratios."""
     import rig_support as rs
 
-    from mocap_retarget.method.mapping import find_body
-
     src = _cut(read_bvh(shared(name)), 200)
     target = make_target(src, scales={"legs": 1.25, "arms": 0.85})
-    body = find_body(src)
-    fingers = [src.skeleton.names[p[0]] for arm in body.arms.values() for p in arm.fingers.values()]
-    sk = Skeleton(list(target.names), target.parents, target.offsets, target.channels, target.end_sites)
-    sk, kept = rs.without(sk, fingers) if fingers else (sk, list(sk.names))
-    sk, _, _ = rs.swung(sk, 40.0, seed=7)
-    rig = Skeleton([f"J{j:02d}" for j in range(sk.n_joints)], sk.parents, sk.offsets, sk.channels, sk.end_sites)
+    rig, kept = rs.rescaled_re_expressed(src, target)
     same = retarget(src, target).motion.positions()
-    res = retarget(src, make_target(src, target=rs.zero_frames(rig)))
+    res = retarget(src, make_target(src, target=rig))
     want = same[:, [src.skeleton.index(n) for n in kept]] @ res.side.G.T
     h = float(np.ptp(src.skeleton.rest_positions(src.realised_offsets()), axis=0).max())
     assert np.linalg.norm(res.motion.positions() - want, axis=-1).mean() < 0.02 * h

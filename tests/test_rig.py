@@ -212,21 +212,9 @@ def test_re_expressed_rig(name, seed):
     source's does (1e-9 of the height), and its world orientation is the source's once the rest
     swing is accounted for: W_rig = G W_src T^T, T the turn its bones took at rest."""
     src = _clip(name, 200)
-    sk = _as_rig(src.skeleton, src)
-    body = find_body(src)
-    fingers = [src.skeleton.names[p[0]] for arm in body.arms.values() for p in arm.fingers.values()]
-    sk, kept = rs.without(sk, fingers) if fingers else (sk, list(sk.names))
-    sk, _, turn = rs.swung(sk, 40.0, seed)
-    orders = ["XYZ", "YZX", "ZXY", "XZY", "YXZ", "ZYX"]
-    channels = [tuple(c for c in ch if c.endswith("position")) + tuple(f"{a}rotation" for a in orders[(j + seed) % 6])
-                if sum(c.endswith("rotation") for c in ch) == 3 else ch for j, ch in enumerate(sk.channels)]
-    sk = Skeleton([f"J{j:02d}" for j in range(sk.n_joints)], sk.parents, sk.offsets, channels, sk.end_sites)
-    spine_child = sk.names[kept.index(src.skeleton.names[body.chest])]
-    sk, origin = rs.insert_joint(sk, spine_child, "extra", 0.5)
-    sk, origin2 = rs.floor_root(sk)
-    origin = [None] + origin  # rig joint -> index among the kept joints (or None)
-    names = [kept[int(o[1:])] if o and o.startswith("J") else None for o in origin]
-    rc = rotation_copy(src, rs.zero_frames(sk))
+    rig, names, kept, turn = rs.re_expressed(src, seed)
+    sk = rig.skeleton
+    rc = rotation_copy(src, rig)
     pairs = {s: r for s, r in rc.joint_map.pairs.items()}
     want = {n: sk.names[i] for i, n in enumerate(names) if n is not None}
     assert pairs == want, {s: (pairs.get(s), r) for s, r in want.items() if pairs.get(s) != r}
@@ -243,9 +231,9 @@ def test_re_expressed_rig(name, seed):
         T = turn[kept.index(n)]
         assert _angle(np.swapaxes(w_out[:, i], -1, -2) @ G @ w_src[:, k] @ T.T).max() < 1e-6, n
     if name.startswith("bandai"):  # a rest that lies along x: the source's up, which target_up can say
-        assert not rs.zero_frames(sk).n_frames and np.array_equal(up_axis(sk), [1, 0, 0])
+        assert not rig.n_frames and np.array_equal(up_axis(sk), [1, 0, 0])
         np.testing.assert_array_equal(up_axis(sk, prior=np.array([0.0, 1.0, 0.0])), [0, 1, 0])
-        again = rotation_copy(src, rs.zero_frames(sk), rig_up="y")
+        again = rotation_copy(src, rig, rig_up="y")
         assert again.joint_map.pairs == pairs
         assert np.array_equal(again.motion.values, rc.motion.values)
 
@@ -259,13 +247,8 @@ def test_re_expressed_rig_with_other_proportions_is_the_scaled_copy(name):
     src = _clip(name, 200)
     target = make_target(src, scales={"legs": 1.25, "arms": 0.85})
     same_tree = same_tree_copy(src, target).motion.positions()
-    body = find_body(src)
-    fingers = [src.skeleton.names[p[0]] for arm in body.arms.values() for p in arm.fingers.values()]
-    sk, kept = rs.without(Skeleton(list(target.names), target.parents, target.offsets, target.channels,
-                                   target.end_sites), fingers)
-    sk, _, _ = rs.swung(sk, 40.0, seed=7)
-    rig = Skeleton([f"J{j:02d}" for j in range(sk.n_joints)], sk.parents, sk.offsets, sk.channels, sk.end_sites)
-    rc = rotation_copy(src, rs.zero_frames(rig))
+    rig, kept = rs.rescaled_re_expressed(src, target)
+    rc = rotation_copy(src, rig)
     assert rc.leg_ratio == pytest.approx(1.25, rel=1e-12)
     want = same_tree[:, [src.skeleton.index(n) for n in kept]] @ rc.G.T
     assert np.abs(rc.motion.positions() - want).max() < TOL * _height(src)
