@@ -339,6 +339,12 @@ def med(s) -> float:
     return s["median"] if isinstance(s, dict) else float(s)
 
 
+def stage_medians(run: dict) -> str:
+    """'read 0.05, target 0.01, ...': the median seconds of each timed part of a retarget child's runs."""
+    return ", ".join(f"{k.removeprefix('stage_')} {med(v):.2f}" for k, v in run.items()
+                     if isinstance(v, dict) and "median" in v and k not in ("total", "retarget"))
+
+
 def build_rows(R: dict, quick: bool) -> tuple[list[list[str]], list[str]]:
     rows = []
     notes = []
@@ -371,9 +377,7 @@ def build_rows(R: dict, quick: bool) -> tuple[list[list[str]], list[str]]:
     add(f"full retarget in-process, {F} frames", f"{fmt_s(full['total'])}, {fps:.0f} frames/s",
         f"pybvh copy {fmt_s(peer['total'])}, {F / med(peer['total']):.0f} frames/s", f"{ratio:.2f}x slower",
         "<= 3x pybvh", ratio <= 3.0)
-    stages = ", ".join(f"{k.removeprefix('stage_')} {med(v):.2f}" for k, v in full.items()
-                       if isinstance(v, dict) and "median" in v and k not in ("total", "retarget"))
-    notes.append(f"full retarget stages (s, median): {stages}; iterations/frame {full['iterations']:.1f} "
+    notes.append(f"full retarget stages (s, median): {stage_medians(full)}; iterations/frame {full['iterations']:.1f} "
                  f"(median {full['iterations_median']:.0f}), converged {full['converged'] * 100:.2f}%")
     q = full.get("quality", {})
     if q:
@@ -390,9 +394,7 @@ def build_rows(R: dict, quick: bool) -> tuple[list[list[str]], list[str]]:
         add(f"cross-skeleton retarget in-process, {x['frames']} frames onto {RIG}'s rig",
             f"{fmt_s(x['total'])}, {x['frames'] / med(x['total']):.0f} frames/s",
             f"same tree (legs=1.3) {fmt_s(full['total'])}", f"{ratio:.2f}x", "<= 1.5x same tree", ratio <= 1.5)
-        stages = ", ".join(f"{k.removeprefix('stage_')} {med(v):.2f}" for k, v in x.items()
-                           if isinstance(v, dict) and "median" in v and k not in ("total", "retarget"))
-        notes.append(f"cross-skeleton stages (s, median): {stages}; iterations/frame {x['iterations']:.1f}, "
+        notes.append(f"cross-skeleton stages (s, median): {stage_medians(x)}; iterations/frame {x['iterations']:.1f}, "
                      f"peak RSS {x['rss_mb']:.0f} MB (same tree {full['rss_mb']:.0f} MB)")
         q = x.get("quality", {})
         if q:

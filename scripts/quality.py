@@ -114,24 +114,17 @@ def bars(row: dict, bow: bool) -> dict[str, bool]:
     if bow:
         ok["contact"] = row["method_contact"] <= 0.5 * row["copy_contact"] + 0.005
         return ok
-    if row["scenario"].endswith("(rig)"):
-        ok["distance"] = row["method_distance"] < row["copy_distance"]
-        ok["skating"] = row["method_skating"] <= 0.8 * row["copy_skating"] + eps
-        ok["contact_skating"] = (row["method_contact_skating"] <= 0.5 * row["copy_contact_skating"] + eps
-                                 and row["method_contact_skating"] <= row["source_contact_skating"] + eps)
-        ok["catch_up"] = row["method_catch_up"] <= CATCH_UP_MARGIN
-        ok["jitter"] = row["method_jitter"] <= 1.25 * row["copy_jitter"] + eps
-        # to the written precision: 6 decimals of a rig's units are ~1e-8 of its leg, and a
-        # 3.8e-9 leg "penetration" against copy's 0 is the file's rounding, not a foot in the floor
-        ok["penetration"] = row["method_penetration"] <= row["copy_penetration"] + 1e-6
-        return ok
-    ok["distance"] = row["method_distance"] <= 0.8 * row["copy_distance"] + eps
+    rig = row["scenario"].endswith("(rig)")  # onto another character's rig: its own bars
+    ok["distance"] = (row["method_distance"] < row["copy_distance"] if rig
+                      else row["method_distance"] <= 0.8 * row["copy_distance"] + eps)
     ok["skating"] = row["method_skating"] <= 0.8 * row["copy_skating"] + eps
     ok["contact_skating"] = (row["method_contact_skating"] <= 0.5 * row["copy_contact_skating"] + eps
                              and row["method_contact_skating"] <= row["source_contact_skating"] + eps)
     ok["catch_up"] = row["method_catch_up"] <= CATCH_UP_MARGIN
-    ok["jitter"] = row["method_jitter"] <= 1.05 * row["copy_jitter"] + eps
-    ok["penetration"] = row["method_penetration"] <= row["copy_penetration"] + 1e-9
+    ok["jitter"] = row["method_jitter"] <= (1.25 if rig else 1.05) * row["copy_jitter"] + eps
+    # to the written precision: 6 decimals of a rig's units are ~1e-8 of its leg, and a 3.8e-9 leg
+    # "penetration" against copy's 0 is the file's rounding, not a foot in the floor
+    ok["penetration"] = row["method_penetration"] <= row["copy_penetration"] + (1e-6 if rig else 1e-9)
     return ok
 
 

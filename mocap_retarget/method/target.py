@@ -17,7 +17,7 @@ from ..core.motion import Motion
 from ..core.skeleton import Skeleton
 from ..errors import TargetError
 from .analysis import SourceAnalysis, analyse
-from .mapping import JointMap, find_map
+from .mapping import JointMap
 from .targets import RigTarget
 
 __all__ = ["make_target", "same_tree"]
@@ -112,9 +112,7 @@ def make_target(motion: Motion, scales: dict[str, float] | None = None,
             if scales or bone_scales:
                 raise TargetError("--scale and --scale-bone change the source's own skeleton: with another "
                                   "character's rig as the target, its bones are the rig's")
-            rig = target if isinstance(target, Motion) else Motion(tsk, np.zeros((0, tsk.n_channels)), motion.frame_time)
-            jm = joint_map if isinstance(joint_map, JointMap) else find_map(motion, rig, joint_map, rig_up=target_up)
-            return RigTarget(rig, jm, target_up)
+            return RigTarget.of(motion, target, joint_map, target_up)
         order = [tsk.index(n) for n in sk.names]
         toff = target.realised_offsets() if isinstance(target, Motion) else tsk.offsets
         toff = toff[order]

@@ -66,6 +66,17 @@ class RigTarget:
     def skeleton(self) -> Skeleton:
         return self.rig.skeleton
 
+    @classmethod
+    def of(cls, motion: Motion, rig: Motion | Skeleton, joint_map: JointMap | dict | str | None = None,
+           up: str | None = None) -> RigTarget:
+        """``rig`` (a file, or a skeleton alone: a rig without frames) as the target of ``motion``,
+        with ``joint_map`` if it is a :class:`~.mapping.JointMap`, else the automatic map with the
+        user's map (its JSON object or file) applied (:func:`~.mapping.find_map`)."""
+        if not isinstance(rig, Motion):
+            rig = Motion(rig, np.zeros((0, rig.n_channels)), motion.frame_time)
+        jm = joint_map if isinstance(joint_map, JointMap) else find_map(motion, rig, joint_map, rig_up=up)
+        return cls(rig, jm, up)
+
 
 class SameSkeleton:
     """A target with the source's joints and tree, other bone lengths (:func:`~.target.make_target`).
@@ -292,8 +303,7 @@ def target_side(motion: Motion, info: SourceAnalysis, target: Skeleton | RigTarg
     if isinstance(target, Skeleton) and not (
             list(target.names) == list(motion.skeleton.names)
             and np.array_equal(target.parents, motion.skeleton.parents)):
-        rig = Motion(target, np.zeros((0, target.n_channels)), motion.frame_time)
-        target = RigTarget(rig, find_map(motion, rig))
+        target = RigTarget.of(motion, target)
     if isinstance(target, RigTarget):
         return OtherRig(motion, info, target)
     return SameSkeleton(motion, info, target)
