@@ -416,8 +416,8 @@ def _solve_range(src, pu, pv, w, rp, dlf, use_dlf, start, has_start, mode, blend
     is the source's normalized distance and s falls smoothly from 1 (D <= c_lo) to 0
     (D >= c_hi): contacts of the source get extra weight. Points with mu > 0 are pulled
     towards start[f] (requires has_start). With ``use_dlf``, pair p's target distance is
-    ``dlf[f, p]`` (``dlf[0, p]`` when dlf has one row) where that is >= 0, else the source's
-    distance times ``rp[p]``.
+    ``dlf[0, p]`` (the same on every frame) where that is >= 0, else the source's distance times
+    ``rp[p]``.
     """
     n = src.shape[1]
     P = pu.size
@@ -467,13 +467,11 @@ def _solve_range(src, pu, pv, w, rp, dlf, use_dlf, start, has_start, mode, blend
     for p in range(P):
         Wm[pu[p], pv[p]] = w[p]
         Wm[pv[p], pu[p]] = w[p]
-    per_frame_dlf = dlf.shape[0] > 1
     for f in range(f0, f1):
         o = f - f0
-        fr = f if per_frame_dlf else 0
         for p in range(P):
             if use_dlf:
-                v = dlf[fr, p]
+                v = dlf[0, p]
                 if v >= 0.0:  # a given target distance; negative: the pair follows the source
                     dl[p] = v
                     continue
