@@ -337,16 +337,15 @@ def test_distance_method_there_and_back_comes_home(there, back):
 
 @pytest.mark.parametrize("name", ["cmu_02_01_walk.bvh", "cmu_12_01_walk.bvh", "xsens_style_test2_yxz.bvh",
                                   "pymo_av_8walk_xyz.bvh", "bvhtoolbox_walk01_exp3.bvh",
-                                  pytest.param("pybvh_test3_60j_mixed_orders.bvh", marks=pytest.mark.xfail(
-                                      strict=True, reason="measured 8.2% of the height: the rig drops the file's "
-                                      "36 finger joints (of 60), and the solve without them places the body "
-                                      "otherwise (2.4% with the fingers kept)"))])
+                                  "pybvh_test3_60j_mixed_orders.bvh", "bvhio_biovision_example.bvh",
+                                  "bandai_bow_old_001.bvh"])
 def test_distance_method_on_the_rescaled_re_expressed_rig_is_what_scale_gives(name):
     """The issue's second check for the distance method (rotation copy: tests/test_rig.py): the
     re-expressed rig (renamed, bones swung at rest by up to 40 degrees, no fingers) with legs x1.25
     and arms x0.85 gives what ``--scale legs=1.25 --scale arms=0.85`` gives, within 2% of the height
-    on average (measured 2.5e-5 to 0.56%): a rig whose bones are the source's times a few factors
-    keeps the same-tree method's path ratios."""
+    on average (measured 1.8e-11 to 3.7e-5 of it): a rig whose bones are the source's times a few
+    factors keeps the same-tree method's path ratios, and the solve keeps the fingers it lacks (the
+    60-joint file's 36 of 60 joints: without them 8.2% of the height)."""
     import rig_support as rs
 
     src = _cut(read_bvh(shared(name)), 200)
@@ -357,3 +356,33 @@ def test_distance_method_on_the_rescaled_re_expressed_rig_is_what_scale_gives(na
     want = same[:, [src.skeleton.index(n) for n in kept]] @ res.side.G.T
     h = float(np.ptp(src.skeleton.rest_positions(src.realised_offsets()), axis=0).max())
     assert np.linalg.norm(res.motion.positions() - want, axis=-1).mean() < 0.02 * h
+
+
+def test_the_solve_keeps_the_fingers_a_rescaled_copy_lacks_and_no_other_rig_gets_them():
+    """The source's joints a rescaled re-expressed rig lacks below a shared joint are points of the
+    solve only (:meth:`OtherRig.solve_problem`): the 60-joint file's 36 finger joints, on the bones
+    of the hand they hang from scaled as it is; the problem the metrics read and the output keep the
+    rig's joints. A real rig (CMU onto PyMO's) poses its shared joints alone."""
+    import rig_support as rs
+
+    src = _cut(read_bvh(shared("pybvh_test3_60j_mixed_orders.bvh")), 60)
+    target = make_target(src, scales={"legs": 1.25, "arms": 0.85})
+    rig, kept = rs.rescaled_re_expressed(src, target)
+    res = retarget(src, make_target(src, target=rig))
+    side, J = res.side, rig.skeleton.n_joints
+    plain, solve = side.problem(), side.solve_problem()
+    assert plain.rescaled and plain.target_joints.max() < J
+    leaves = solve.source_joints[solve.target_joints >= J]
+    names = src.skeleton.names
+    assert len(leaves) == src.skeleton.n_joints - J == 36
+    assert not set(names[j] for j in leaves) & set(kept)
+    assert all("Hand" in names[j] or "Thumb" in names[j] or "Index" in names[j] or "Middle" in names[j]
+               or "Ring" in names[j] or "Pinky" in names[j] for j in leaves), [names[j] for j in leaves]
+    # the leaves' rig bones are the source's times the arm's factor (the hand's bone, arms x0.85)
+    assert np.allclose(side._leaves.factor, 0.85)
+    assert res.motion.skeleton.n_joints == J and res.motion.values.shape[1] == rig.skeleton.n_channels
+    assert res.problem is plain
+
+    cmu = _cut(read_bvh(shared("cmu_12_01_walk.bvh")), 60)
+    other = retarget(cmu, make_target(cmu, target=read_bvh(shared("pymo_av_8walk_xyz.bvh")))).side
+    assert not other.problem().rescaled and other.solve_problem() is other.problem()

@@ -377,6 +377,9 @@ class DistanceProblem:
     fixed : (n, n) float64 or None
         Target distances the target skeleton holds rigid whatever the source does
         (NaN elsewhere; :func:`build_mapped_problem`).
+    rescaled : bool
+        On two skeletons with other trees: the target is the source's skeleton re-expressed, body
+        parts rescaled (:func:`build_mapped_problem` kept the path ratios).
     """
 
     points: PointModel
@@ -388,6 +391,7 @@ class DistanceProblem:
     source_joints: np.ndarray | None = None
     target_joints: np.ndarray | None = None
     fixed: np.ndarray | None = None
+    rescaled: bool = False
 
     @property
     def n_points(self) -> int:
@@ -534,7 +538,8 @@ def build_mapped_problem(src_parents, src_bone_lengths, tgt_parents, tgt_bone_le
     counts = tree_paths(pm.point_parents)
     ok = (tau1 > 0) & (tau2 > 0) & (counts >= 2) & pm.point_matrix(reach)
     ratio = np.where(ok, tau2 / np.where(tau1 > 0, tau1, 1.0), 0.0)
-    if src_poses is not None and tgt_poses is not None and not _rescaled_copy(has, edge_s, edge_t, tol):
+    rescaled = _rescaled_copy(has, edge_s, edge_t, tol)
+    if src_poses is not None and tgt_poses is not None and not rescaled:
         ds = pairwise_distances(np.asarray(src_poses, dtype=np.float64)[:, si[pm.point_joint]])
         dt = pairwise_distances(np.asarray(tgt_poses, dtype=np.float64)[:, ti[pm.point_joint]])
         apart = ok & (ds > 0.25 * tau1)  # (P, n, n): frames where the pair is well apart
@@ -546,7 +551,7 @@ def build_mapped_problem(src_parents, src_bone_lengths, tgt_parents, tgt_bone_le
     fixed = rigid_distances(tp, tgt_bone_lengths, ti[pm.point_joint], tgt_offsets)
     fixed[~ok] = np.nan
     return DistanceProblem(points=pm, counts=counts, tau1=tau1, tau2=tau2, ratio=ratio, pi=pi,
-                           source_joints=si, target_joints=ti, fixed=fixed)
+                           source_joints=si, target_joints=ti, fixed=fixed, rescaled=rescaled)
 
 
 #: a target whose bones are the source's times at most this many factors is the source's skeleton

@@ -144,12 +144,14 @@ def retarget(motion: Motion, target: Skeleton, mode: str | None = None,
     problem = side.problem()
     strength = side.lock_strength(problem, F, foot_lock=opts.foot_lock, foot_strength=opts.foot_strength)
     # 3-5. reference postures (FK of source and copy), planted feet, the weighted problem solved
-    solution, planted = _solve(motion, side, problem, strength, opts, jobs, clock, t0)
+    #    (the solve's problem may hold more points: the source's fingers a rig lacks)
+    solve_problem = side.solve_problem()
+    solution, planted = _solve(motion, side, solve_problem, strength, opts, jobs, clock, t0)
     if progress:
         progress(F)
     with _timed(clock, "place"):  # 6. placed on rotation copy, the correction low-passed
         solved = side.joints(place(solution, anchored=opts.anchor > 0, smooth_frames=opts.smooth / motion.frame_time,
-                                   n_jobs=jobs), problem)
+                                   n_jobs=jobs), solve_problem)
     with _timed(clock, "fit"):
         # 7. rotations fitted on the target skeleton
         fitted = fit_target(side.copy, side.info, solved, mode=opts.mode, keep_legs=planted is not None,
@@ -183,6 +185,7 @@ def _solve(motion, side, problem, strength, opts, jobs, clock, t0):
         postures.copy[:, side.skeleton.subtree(body_joint(side.info))] += body_shift(
             postures.copy, planted, strength=strength, blend_frames=opts.foot_blend / motion.frame_time,
             smooth_frames=opts.root_smooth / motion.frame_time)[:, None, :]
+    postures = side.solve_postures(postures)
     with _timed(clock, "solve"):
         setup = solve_input(problem, postures, planted, anchor=opts.anchor, bone_weight=opts.bone_weight,
                             contact_weight=opts.contact_weight, start=opts.start, foot_weight=opts.foot_weight,

@@ -9,7 +9,9 @@ stage                  :class:`SameSkeleton`                 :class:`OtherRig`
 rotation copy (3)      the source's channels on the target   :func:`~.rig.rig_copy` through the
                        (:func:`~.reference.copy_motion`)     joint map, rest poses aligned
 distance problem (2)   every joint (:func:`~.problem.        the joints the two share
-                       distance_problem`)                    (:func:`~.distances.build_mapped_problem`)
+                       distance_problem`)                    (:func:`~.distances.build_mapped_problem`;
+                                                             the solve's also the source's fingers
+                                                             a rescaled copy of it lacks)
 reference postures     FK of source and copy together        FK of the source; the copy's own
 feet (4)               the source's feet                     the rig's feet of the same legs
 placement (6)          points to joints                      shared joints solved, the rig's
@@ -109,6 +111,13 @@ class SameSkeleton:
     def postures(self, motion: Motion, n_jobs: int = 1) -> Postures:
         return reference_postures(motion, self.info, self.skeleton, self.ratio, n_jobs=n_jobs)
 
+    def solve_problem(self) -> distances.DistanceProblem:
+        """The problem the solve poses: :meth:`problem`'s (every joint is the target's)."""
+        return self.problem()
+
+    def solve_postures(self, postures: Postures) -> Postures:
+        return postures
+
     def lock_strength(self, problem, n_frames: int, *, foot_lock: bool, foot_strength: float) -> float:
         return lock_strength(self.info, self.skeleton, n_frames, foot_lock=foot_lock, foot_strength=foot_strength)
 
@@ -170,12 +179,33 @@ class OtherRig:
         self.info = analyse(rc.motion, up=_axis_name(rc.rig_up))
         s, t = info, self.info
         idx = _sample(motion.n_frames)  # frames whose poses tell each pair's ratio
+        src_parents, src_bones = np.where(s.bones, self.source_parents, -1), bone_lengths(s, s.offsets)
+        rig_parents, rig_bones = np.where(t.bones, self.skeleton.parents, -1), bone_lengths(t, self.skeleton.offsets)
+        src_poses = Motion(motion.skeleton, motion.values[idx], motion.frame_time).positions()
         self._problem = distances.build_mapped_problem(
-            np.where(s.bones, self.source_parents, -1), bone_lengths(s, s.offsets),
-            np.where(t.bones, self.skeleton.parents, -1), bone_lengths(t, self.skeleton.offsets),
-            self.joint_map.source_index, self.joint_map.rig_index, tgt_offsets=self.skeleton.offsets,
-            src_poses=Motion(motion.skeleton, motion.values[idx], motion.frame_time).positions(),
-            tgt_poses=rc.positions[idx])
+            src_parents, src_bones, rig_parents, rig_bones, self.joint_map.source_index, self.joint_map.rig_index,
+            tgt_offsets=self.skeleton.offsets, src_poses=src_poses, tgt_poses=rc.positions[idx])
+        # a rig that is the source's skeleton re-expressed and rescaled (renamed, rest swung, split
+        # bones, body parts scaled: :func:`~.distances.build_mapped_problem` kept the path ratios)
+        # poses the same-tree problem: the source's joints it lacks below a shared one (fingers)
+        # are points of the solve too. Not on other rigs: there they made the distance error over
+        # the joints the two share worse on 12 of the 13 quality rows they changed (CMU 12 onto
+        # PyMO: 0.93x of rotation copy's became 1.01x), since the rig's hand is no scaled source hand
+        self._leaves = None
+        if self._problem.rescaled:
+            self._leaves = _SourceLeaves.of(src_parents, src_bones, s.offsets, self.joint_map, self._problem,
+                                            self.G, self.skeleton.n_joints)
+        self._solve_problem = self._problem
+        if self._leaves is not None:
+            lv = self._leaves
+            self._solve_problem = distances.build_mapped_problem(
+                src_parents, src_bones, np.concatenate([rig_parents, lv.parents]),
+                np.concatenate([rig_bones, lv.bones]),
+                np.concatenate([self.joint_map.source_index, lv.joints]),
+                np.concatenate([self.joint_map.rig_index, self.skeleton.n_joints + np.arange(lv.joints.size)]),
+                tgt_offsets=np.concatenate([self.skeleton.offsets, lv.offsets]), src_poses=src_poses,
+                tgt_poses=lv.extend(rc.positions[idx], src_poses))
+            lv.unfix(self._solve_problem, self.skeleton.n_joints)
         # the rig's joints outside the problem (its own, and pairs the source cannot place): a
         # chain joint between two solved ones takes their corrections in proportion; any other
         # keeps its parent's correction and is no target of the fit (its rotation stays the
@@ -194,6 +224,22 @@ class OtherRig:
         """FK of the source, and the copy's positions on the rig (the same array as
         ``rig_copy.positions``: the feet stage's shift of the reference moves both)."""
         return Postures(motion.positions(), self.rig_copy.positions)
+
+    def solve_problem(self) -> distances.DistanceProblem:
+        """The problem the solve poses: :meth:`problem`'s, and on a rig that is the source's
+        skeleton re-expressed and rescaled (:attr:`~.distances.DistanceProblem.rescaled`) the
+        source's joints the rig lacks below a shared joint too (its fingers onto the rig without
+        them), on the source's bones scaled as the shared bone they hang from: the solve is then
+        the same-tree method's, and the shared joints stand where the whole source body puts
+        them. The placement drops those points."""
+        return self._solve_problem
+
+    def solve_postures(self, postures: Postures) -> Postures:
+        """The postures of :meth:`solve_problem`: the copy, (F, J_rig + V, 3), carries the
+        source's V leaves rigidly on the rig's joints they hang from (scaled, in the rig's world)."""
+        if self._leaves is None:
+            return postures
+        return Postures(postures.source, self._leaves.extend(postures.copy, postures.source))
 
     def lock_strength(self, problem, n_frames: int, *, foot_lock: bool, foot_strength: float) -> float:
         """As for the same skeleton, with the lengths of the shared skeleton's bones (the paths
@@ -267,6 +313,9 @@ class OtherRig:
         copy_positions = self.rig_copy.positions  # the reference of the solve (feet held)
         pairs = problem.points.to_joints(points)  # (F, K, 3)
         ti = problem.target_joints
+        rig = ti < copy_positions.shape[1]  # the source's leaves of the solve are no rig joints
+        if not rig.all():
+            pairs, ti = pairs[:, rig], ti[rig]
         corr_pairs = pairs - copy_positions[:, ti]
         F, J = copy_positions.shape[:2]
         corr = np.zeros((F, J, 3))
@@ -282,6 +331,99 @@ class OtherRig:
         out = copy_positions + corr
         out[:, ti] = pairs
         return out
+
+
+@dataclass
+class _SourceLeaves:
+    """The source's joints a rig lacks that hang below a shared joint, with no shared joint
+    below them (its fingers onto a rig without fingers): V points the solve adds to the rig.
+
+    Attributes
+    ----------
+    joints : (V,) int
+        The source joints, parents first.
+    parents : (V,) int
+        Parent of each in the extended rig (rig joints, then the leaves: ``J_rig + k``).
+    anchor_source, anchor_rig : (V,) int
+        The shared joint each hangs from (source and rig indices).
+    factor : (V,) float
+        Scale of its bones: the rig's over the source's length of the shared bone it hangs from.
+    bones : (V,) float
+        Its bone lengths on the rig (the source's times ``factor``).
+    offsets : (V, 3) float
+        Its offsets in the rig's world (the source's turned by G, times ``factor``).
+    G : (3, 3) float
+    """
+
+    joints: np.ndarray
+    parents: np.ndarray
+    anchor_source: np.ndarray
+    anchor_rig: np.ndarray
+    factor: np.ndarray
+    bones: np.ndarray
+    offsets: np.ndarray
+    G: np.ndarray
+
+    @classmethod
+    def of(cls, parents: np.ndarray, bones: np.ndarray, offsets: np.ndarray, joint_map: JointMap,
+           problem: distances.DistanceProblem, G: np.ndarray, n_rig: int) -> _SourceLeaves | None:
+        """From the source's ``parents`` (J,) (moving links cut), ``bones`` (J,), ``offsets`` (J, 3),
+        the map and the shared problem (None when the rig lacks no such joint)."""
+        J = parents.size
+        to_rig = dict(zip(joint_map.source_index.tolist(), joint_map.rig_index.tolist()))
+        shared_below = np.zeros(J, dtype=bool)
+        for j in range(J - 1, -1, -1):
+            if j in to_rig:
+                shared_below[j] = True
+            if parents[j] >= 0 and shared_below[j]:
+                shared_below[parents[j]] = True
+        # each shared pair's edge factor: rig over source length to its shared parent (a rescaled
+        # copy's body part factor)
+        pm = problem.points
+        edge = {}
+        for k, sj in enumerate(problem.source_joints.tolist()):
+            a = int(pm.joint_point[k])
+            b = int(pm.point_parents[a])
+            if b >= 0 and problem.tau1[a, b] > 0:
+                edge[sj] = float(problem.tau2[a, b] / problem.tau1[a, b])
+        leaf_of: dict[int, int] = {}
+        rows = []
+        for j in range(J):
+            p = int(parents[j])
+            if j in to_rig or shared_below[j] or p < 0:
+                continue
+            if p in to_rig and p in edge:
+                anchor, f, vp = p, edge[p], to_rig[p]
+            elif p in leaf_of:
+                anchor, f, vp = rows[leaf_of[p]][1], rows[leaf_of[p]][2], n_rig + leaf_of[p]
+            else:
+                continue
+            leaf_of[j] = len(rows)
+            rows.append((j, anchor, f, vp))
+        if not rows:
+            return None
+        v = np.array([r[0] for r in rows], dtype=np.int64)
+        a = np.array([r[1] for r in rows], dtype=np.int64)
+        f = np.array([r[2] for r in rows])
+        return cls(v, np.array([r[3] for r in rows], dtype=np.int64), a,
+                   np.array([to_rig[int(x)] for x in a], dtype=np.int64), f, f * np.asarray(bones)[v],
+                   f[:, None] * (np.asarray(offsets, dtype=np.float64)[v] @ G.T), G)
+
+    def extend(self, rig_positions: np.ndarray, source_positions: np.ndarray) -> np.ndarray:
+        """Rig positions (F, J_rig, 3) with the leaves appended, (F, J_rig + V, 3): each carried
+        rigidly from the source on the rig's joint it hangs from (scaled, turned by G)."""
+        rel = (source_positions[:, self.joints] - source_positions[:, self.anchor_source]) @ self.G.T
+        leaves = rig_positions[:, self.anchor_rig] + self.factor[:, None] * rel
+        return np.concatenate([rig_positions, leaves], axis=1)
+
+    def unfix(self, problem: distances.DistanceProblem, n_rig: int) -> None:
+        """A leaf and a rig joint hanging from one joint are two rest frames apart: the distance
+        between them is no rigid one (their bones are)."""
+        if problem.fixed is None:
+            return
+        leaf = problem.target_joints[problem.points.point_joint] >= n_rig
+        mixed = (leaf[:, None] != leaf[None, :]) & (problem.counts != 2)
+        problem.fixed[mixed] = np.nan
 
 
 def _sample(n_frames: int, count: int = 200) -> np.ndarray:
