@@ -46,7 +46,7 @@ class RetargetOptions:
         0 switches it off (the paper's problem).
     contact_weight : float
         Extra priority of pairs at least three bones apart while the source holds them in
-        contact (normalized distance D < 0.1, fading out by 0.2). 0: off.
+        contact (normalized distance D < 0.1, fading out by 0.15). 0: off.
     bone_weight : float
         Priority of bones, and of the pairs the target holds rigid (two bones from one joint),
         times the paper's: the solved posture is then one the exact-bone fit can reach.
