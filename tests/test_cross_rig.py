@@ -314,8 +314,8 @@ def test_distance_method_through_a_re_expressed_rig_gives_the_source(name, seed)
                                          ("bvhtoolbox_walk01_exp3.bvh", "cmu_02_01_walk.bvh")])
 def test_distance_method_there_and_back_comes_home(there, back):
     """The issue's round trip, distance method both ways: the posture (joints paired both ways,
-    relative to the pelvis) within 3% of the height on average (measured 0.45-2.9%), the pelvis
-    within 10% of the length of the path it travels (measured 1.7-9.3%)."""
+    relative to the pelvis) within 3% of the height on average (measured 0.36-2.6%), the pelvis
+    within 10% of the length of the path it travels (measured 1.8-9.1%)."""
     from mocap_retarget.method.mapping import find_body
 
     src = _cut(read_bvh(shared(there)), 200)
@@ -386,3 +386,4 @@ def test_the_solve_keeps_the_fingers_a_rescaled_copy_lacks_and_no_other_rig_gets
     cmu = _cut(read_bvh(shared("cmu_12_01_walk.bvh")), 60)
     other = retarget(cmu, make_target(cmu, target=read_bvh(shared("pymo_av_8walk_xyz.bvh")))).side
     assert not other.problem().rescaled and other.solve_problem() is other.problem()
+

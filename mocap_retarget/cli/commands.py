@@ -171,11 +171,15 @@ def _solve_options(r: argparse.ArgumentParser) -> None:
                    help="do not hold planted feet still nor keep feet above the floor")
     q.add_argument("--foot-strength", type=float, default=1.0, metavar="F",
                    help="fraction of the planted-foot sliding removed (default 1)")
+    q.add_argument("--refine", type=int, default=3, metavar="N",
+                   help="onto another rig: steps re-solving the distances on the rig's own upper-body "
+                        "rotations (0: off; default 3)")
 
 
 def _quality_options(args: argparse.Namespace) -> dict:
     return {"anchor": args.anchor, "bone_weight": args.bone_weight, "contact_weight": args.contact_weight,
-            "smooth": args.smooth, "foot_lock": args.foot_lock, "foot_strength": args.foot_strength}
+            "smooth": args.smooth, "foot_lock": args.foot_lock, "foot_strength": args.foot_strength,
+            "refine": args.refine}
 
 
 # ------------------------------------------------------------------------------ commands

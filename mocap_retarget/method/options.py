@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import numbers
 from dataclasses import dataclass, replace
 
 from ..errors import TargetError
@@ -59,6 +60,10 @@ class RetargetOptions:
     foot_blend, foot_weight, foot_strength, root_smooth : float
         Fade time around planted runs (s), anchor weight of planted feet in the solve, fraction
         of the sliding removed, time scale (s) of the low-pass on the body shift.
+    refine : int
+        Onto another rig, in ``rotations`` mode: Gauss-Newton steps re-solving the distances on
+        the rig's own upper-body rotations after the feet (:mod:`~mocap_retarget.method.refine`;
+        the legs keep what the foot stage gave them). 0: off.
 
     Raises
     ------
@@ -93,6 +98,7 @@ class RetargetOptions:
     foot_weight: float = 2.0
     foot_strength: float = 1.0
     root_smooth: float = 0.05
+    refine: int = 3
 
     def __post_init__(self) -> None:
         if self.mode not in MODES:
@@ -111,6 +117,8 @@ class RetargetOptions:
                 raise TargetError(f"{name.replace('_', '-')} {v!r} must be a number >= 0")
         if not (math.isfinite(self.bone_weight) and self.bone_weight > 0):
             raise TargetError(f"bone-weight {self.bone_weight!r} must be a positive number")
+        if not (isinstance(self.refine, numbers.Integral) and not isinstance(self.refine, bool) and self.refine >= 0):
+            raise TargetError(f"refine {self.refine!r} must be a whole number >= 0")
         if not (0 <= self.foot_strength <= 1):
             raise TargetError(f"foot-strength {self.foot_strength!r} must be between 0 and 1")
 

@@ -164,6 +164,8 @@ def retarget(motion: Motion, target: Skeleton, mode: str | None = None,
         # 9. channel values
         out = channel_values(fitted, side.copy, solved, mode=opts.mode, body=body_joint(side.info), shift=shift,
                              n_jobs=jobs)
+    with _timed(clock, "refine"):  # 10. onto another rig: its upper body re-solved on its own bones
+        out = side.refine(out, motion, problem, opts)
     return RetargetResult(out, solution.iterations, solution.stress, solution.converged, clock, problem, side.ratio,
                           info, side.skeleton, side)
 

@@ -39,6 +39,7 @@ from .mapping import JointMap, find_map
 from .problem import distance_problem
 from .reference import Postures, copy_motion, reference_postures
 from .mapping import _View
+from .refine import refine_on_bones
 from .rig import _kinds, rig_copy
 
 __all__ = ["RigTarget", "SameSkeleton", "OtherRig", "target_side"]
@@ -117,6 +118,10 @@ class SameSkeleton:
 
     def solve_postures(self, postures: Postures) -> Postures:
         return postures
+
+    def refine(self, out: Motion, motion: Motion, problem, options) -> Motion:
+        """The clip as written: the solve's bones are nearly the target's (no re-solve)."""
+        return out
 
     def lock_strength(self, problem, n_frames: int, *, foot_lock: bool, foot_strength: float) -> float:
         return lock_strength(self.info, self.skeleton, n_frames, foot_lock=foot_lock, foot_strength=foot_strength)
@@ -233,6 +238,16 @@ class OtherRig:
         the same-tree method's, and the shared joints stand where the whole source body puts
         them. The placement drops those points."""
         return self._solve_problem
+
+    def refine(self, out: Motion, motion: Motion, problem, options) -> Motion:
+        """Stage 10: the rig's upper body re-solved on its own rotations (:func:`~.refine.refine_on_bones`,
+        ``options.refine`` steps, rotations mode), its legs, pelvis and root as the feet left them.
+        Not on a rig that is the source's skeleton re-expressed and rescaled: it poses the
+        same-tree problem, and gives what the same tree gives."""
+        if options.mode != "rotations" or options.refine <= 0 or self._problem.rescaled:
+            return out
+        legs = sorted({int(j) for chain in self.info.parts.leg_chains for j in chain})
+        return refine_on_bones(out, motion, problem, legs, iterations=options.refine, contact_weight=options.contact_weight)
 
     def solve_postures(self, postures: Postures) -> Postures:
         """The postures of :meth:`solve_problem`: the copy, (F, J_rig + V, 3), carries the

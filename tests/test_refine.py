@@ -1,0 +1,133 @@
+"""Stage 10 onto another rig: the upper body re-solved on the rig's own rotations
+(mocap_retarget.method.refine)."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from conftest import ROOT, shared
+from mocap_retarget import RetargetOptions, TargetError, make_target, read_bvh, retarget
+from mocap_retarget.core.motion import Motion
+from mocap_retarget.measures.metrics import jitter, pair_metrics
+from mocap_retarget.method.refine import movable_joints
+
+
+def _cut(m: Motion, n: int) -> Motion:
+    return Motion(m.skeleton, m.values[:n], m.frame_time)
+
+
+@pytest.fixture(scope="module")
+def cmu_onto_pymo():
+    """CMU 12 (whose first frame jumps) onto PyMO's rig, with and without the stage."""
+    src = _cut(read_bvh(shared("cmu_12_01_walk.bvh")), 300)
+    target = make_target(src, target=read_bvh(shared("pymo_av_8walk_xyz.bvh")))
+    return (src, retarget(src, target, options=RetargetOptions(refine=3)),
+            retarget(src, target, options=RetargetOptions(refine=0)))
+
+
+def _distance_error(res, src) -> float:
+    pr = res.problem
+    m = pair_metrics(pr.target_points(res.motion.positions()), pr.source_points(src.positions()), pr.ratio, pr.pi)
+    return float(np.median(m["distance_error"]))
+
+
+def test_the_stage_lowers_the_distance_error_and_leaves_legs_pelvis_and_root_as_the_feet_left_them(cmu_onto_pymo):
+    src, on, off = cmu_onto_pymo
+    sk = on.motion.skeleton
+    legs = {int(j) for chain in on.side.info.parts.leg_chains for j in chain}
+    turned = set(movable_joints(sk.parents, on.problem.target_joints[on.problem.points.point_joint],
+                                sorted(legs)).tolist())
+    assert turned and not turned & legs and 0 not in turned
+    for j in range(sk.n_joints):  # every joint it does not turn keeps its channels bit for bit
+        cols = list(sk.channel_columns(j).values())
+        if j not in turned:
+            assert np.array_equal(on.motion.values[:, cols], off.motion.values[:, cols]), sk.names[j]
+    P_on, P_off = on.motion.positions(), off.motion.positions()
+    assert np.array_equal(P_on[:, sorted(legs)], P_off[:, sorted(legs)])  # the planted feet do not move
+    bones = np.linalg.norm(P_on[:, 1:] - P_on[:, sk.parents[1:]], axis=-1)
+    assert np.abs(bones - np.linalg.norm(sk.offsets[1:], axis=-1)).max() < 1e-9 * bones.max()
+    e_on, e_off = _distance_error(on, src), _distance_error(off, src)
+    assert e_on < 0.98 * e_off, (e_on, e_off)
+    leg = float(np.linalg.norm(sk.offsets[1:], axis=-1).sum())
+    assert jitter(P_on, leg, src.frame_time)[1] < 1.1 * jitter(P_off, leg, src.frame_time)[1]
+
+
+def test_a_first_frame_unlike_the_next_does_not_spread_over_the_frames_after_it(cmu_onto_pymo):
+    """CMU 12's first frame jumps to the second (a hand 29 leg-lengths/s^2 apart): the keyframe
+    steps are median-filtered (mirrored at the ends), so the frames after it move no more than
+    without the stage (a keyframe step of frame 0 carried into frames 1-6 made them 10x)."""
+    src, on, off = cmu_onto_pymo
+    d2 = [np.linalg.norm(np.diff(r.motion.positions()[:12], 2, axis=0), axis=-1).max(axis=1) for r in (on, off)]
+    assert (d2[0][1:] <= 1.5 * d2[1][1:] + 1e-9).all(), (d2[0], d2[1])
+
+
+def test_no_refining_in_positions_mode_on_the_same_skeleton_or_with_zero_steps():
+    src = _cut(read_bvh(shared("cmu_12_01_walk.bvh")), 120)
+    rig = make_target(src, target=read_bvh(shared("pymo_av_8walk_xyz.bvh")))
+    for mode in ("positions",):
+        a = retarget(src, rig, options=RetargetOptions(mode=mode, refine=3)).motion.values
+        b = retarget(src, rig, options=RetargetOptions(mode=mode, refine=0)).motion.values
+        assert np.array_equal(a, b)
+    same = make_target(src, {"legs": 1.2})
+    a = retarget(src, same, options=RetargetOptions(refine=3))
+    b = retarget(src, same, options=RetargetOptions(refine=0))
+    assert np.array_equal(a.motion.values, b.motion.values)
+    assert retarget(src, rig, options=RetargetOptions(refine=0)).seconds["refine"] < 1e-3
+
+
+def test_movable_joints_are_above_a_shared_joint_and_carry_no_leg():
+    #        0 root
+    #        1 pelvis ---- 2 hip - 3 knee - 4 ankle      (leg)
+    #        |
+    #        5 spine - 6 chest - 7 neck - 8 head
+    #                     \- 9 arm - 10 hand - 11 finger (not shared)
+    parents = np.array([-1, 0, 1, 2, 3, 1, 5, 6, 7, 6, 9, 10])
+    points = np.array([1, 2, 3, 4, 5, 6, 8, 10])  # the shared joints (7, 9 and 11 are the rig's own)
+    got = movable_joints(parents, points, legs=[2, 3, 4])
+    assert got.tolist() == [5, 6, 7, 9]  # not the root, the pelvis (legs below), the legs, nor 8, 10, 11
+
+
+@pytest.mark.parametrize("bad", [-1, 1.5, True])
+def test_a_bad_refine_is_a_one_line_error(bad):
+    with pytest.raises(TargetError, match="refine"):
+        RetargetOptions(refine=bad)
+
+
+def test_the_command_line_takes_refine_and_refuses_a_negative_one(tmp_path):
+    from mocap_retarget import write_bvh
+
+    src = tmp_path / "src.bvh"
+    write_bvh(_cut(read_bvh(shared("cmu_12_01_walk.bvh")), 40), src)
+    rig = shared("pymo_av_8walk_xyz.bvh")
+    out = tmp_path / "out.bvh"
+    ok = subprocess.run([sys.executable, "-m", "mocap_retarget", "retarget", str(src), "--target", str(rig),
+                         "--refine", "1", "-o", str(out)], capture_output=True, text=True, cwd=ROOT)
+    assert ok.returncode == 0, ok.stderr
+    assert read_bvh(out).n_frames == 40
+    bad = subprocess.run([sys.executable, "-m", "mocap_retarget", "retarget", str(src), "--target", str(rig),
+                          "--refine", "-1", "-o", str(tmp_path / "bad.bvh")], capture_output=True, text=True, cwd=ROOT)
+    assert bad.returncode == 1 and "refine" in bad.stderr and len(bad.stderr.strip().splitlines()) == 1, bad.stderr
+    assert "Traceback" not in bad.stderr and not (tmp_path / "bad.bvh").exists()
+
+
+def test_the_contact_fade_is_the_solves():
+    import inspect
+
+    from mocap_retarget.method import refine, solver
+
+    assert inspect.signature(solver.solve_sequence).parameters["contact_range"].default == refine.CONTACT_RANGE
+
+
+def test_the_floor_script_finds_what_no_output_on_the_rigs_bones_beats():
+    """``scripts/distance_floor.py``: its per-frame search over the rig's rotations ends at or
+    below both outputs' errors on the same frames, and above zero (the rig's bones cannot give
+    every target distance), CMU 12 onto PyMO's rig on 6 frames."""
+    sys.path.insert(0, str(ROOT / "scripts"))
+    import distance_floor
+
+    copy, method, floor = distance_floor.measure("cmu_12_01_walk.bvh", "pymo_av_8walk_xyz.bvh", 6)
+    assert 0.5 * copy < floor <= method < copy, (copy, method, floor)
