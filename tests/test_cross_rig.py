@@ -387,3 +387,20 @@ def test_the_solve_keeps_the_fingers_a_rescaled_copy_lacks_and_no_other_rig_gets
     other = retarget(cmu, make_target(cmu, target=read_bvh(shared("pymo_av_8walk_xyz.bvh")))).side
     assert not other.problem().rescaled and other.solve_problem() is other.problem()
 
+
+def test_the_readme_figure_of_a_cmu_walk_on_a_bandai_rig_and_back(tmp_path):
+    """``scripts/rig_figure.py`` (README's figure): it draws the trip and writes its measures; the
+    way back meets the issue's round-trip bars (measured 1.57% of the height, 4.6% of the path)."""
+    import re
+
+    shared("bandai_bow_old_001.bvh")  # skips, with the reason, where the CC BY-NC file is absent
+    r = subprocess.run([sys.executable, str(ROOT / "scripts" / "rig_figure.py"), "--out", str(tmp_path)],
+                       capture_output=True, text=True, cwd=ROOT)
+    assert r.returncode == 0, r.stderr
+    png = (tmp_path / "rig_cmu_bandai.png").read_bytes()
+    assert png[:8] == b"\x89PNG\r\n\x1a\n" and len(png) > 20_000
+    md = (tmp_path / "rig_cmu_bandai.md").read_text()
+    ratio = float(re.search(r"distance error over the shared joints \(median\) \| [\d.]+ \| [\d.]+ \| ([\d.]+)", md)[1])
+    posture, path = map(float, re.search(r"relative to the pelvis\) ([\d.]+)% of the height.*pelvis ([\d.]+)%", md)
+                        .groups())
+    assert ratio < 0.9 and posture < 3.0 and path < 10.0, (ratio, posture, path)
