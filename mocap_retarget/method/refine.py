@@ -9,15 +9,18 @@ Gauss-Newton (Levenberg-Marquardt) steps on the rotations of the joints above a 
 carry no leg (the legs, the pelvis and the root keep what the foot stage gave them, so no planted
 foot moves), bones exact by construction.
 
-The steps are taken on keyframes (:data:`RATE` per second), low-passed over time
-(:data:`SMOOTH`, so a step follows the clip, not the frame) and interpolated to every frame as
-rotation vectors of each joint's correction in its parent's frame.
+The steps are taken on keyframes (:data:`RATE` per second), median-filtered over three keyframes
+and low-passed over time (:data:`SMOOTH`, so a step follows the clip, not the frame), and carried
+to every frame by a uniform cubic B-spline through the rotation vectors of each joint's
+correction in its parent's frame (twice differentiable: no kink at a keyframe). Pure numpy: a run
+onto a rig imports no scipy (its import alone took 0.5-0.65 s).
 """
 
 from __future__ import annotations
 
 import numpy as np
 
+from ..core.filters import gaussian_smooth
 from ..core.kinematics import forward_kinematics
 from ..core.motion import Motion, frame_blocks
 from .channels import put_angles
@@ -33,7 +36,7 @@ SMOOTH = 0.1
 DAMPING = 0.5
 #: contact weight fade, the solve's (:func:`~.solver.solve_sequence` ``contact_range``; a test holds them equal)
 CONTACT_RANGE = (0.1, 0.15)
-_CHUNK = 512
+_CHUNK = 128
 
 
 def movable_joints(parents: np.ndarray, points: np.ndarray, legs: list[int]) -> np.ndarray:
@@ -64,11 +67,43 @@ def _below(parents: np.ndarray) -> np.ndarray:
 
 
 def _rotvec_matrices(w: np.ndarray) -> np.ndarray:
-    """Rotation matrices (..., 3, 3) of rotation vectors (..., 3)."""
-    from scipy.spatial.transform import Rotation
+    """Rotation matrices (..., 3, 3) of rotation vectors (..., 3) (Rodrigues)."""
+    th = np.linalg.norm(w, axis=-1)
+    small = th < 1e-8
+    s = np.where(small, 1.0 - th ** 2 / 6.0, np.sin(th) / np.where(small, 1.0, th))  # sin(t)/t
+    c = np.where(small, 0.5 - th ** 2 / 24.0, (1.0 - np.cos(th)) / np.where(small, 1.0, th) ** 2)  # (1-cos t)/t^2
+    K = np.zeros(w.shape[:-1] + (3, 3))
+    K[..., 0, 1], K[..., 0, 2], K[..., 1, 2] = -w[..., 2], w[..., 1], -w[..., 0]
+    K[..., 1, 0], K[..., 2, 0], K[..., 2, 1] = w[..., 2], -w[..., 1], w[..., 0]
+    return np.eye(3) + s[..., None, None] * K + c[..., None, None] * (K @ K)
 
-    shape = w.shape[:-1]
-    return Rotation.from_rotvec(w.reshape(-1, 3)).as_matrix().reshape(shape + (3, 3))
+
+def _matrix_rotvecs(R: np.ndarray) -> np.ndarray:
+    """Rotation vectors (..., 3) of rotation matrices (..., 3, 3), angles below pi (the log map)."""
+    cos = np.clip((np.einsum("...ii->...", R) - 1.0) * 0.5, -1.0, 1.0)
+    th = np.arccos(cos)
+    v = np.stack([R[..., 2, 1] - R[..., 1, 2], R[..., 0, 2] - R[..., 2, 0], R[..., 1, 0] - R[..., 0, 1]], axis=-1)
+    small = th < 1e-6
+    f = np.where(small, 0.5 + th ** 2 / 12.0, th / (2.0 * np.sin(np.where(small, 1.0, th))))
+    return f[..., None] * v
+
+
+def _median3(x: np.ndarray) -> np.ndarray:
+    """Median of each keyframe and its two neighbours along axis 0, the ends mirrored."""
+    prev = np.concatenate([x[1:2], x[:-1]], axis=0)
+    nxt = np.concatenate([x[1:], x[-2:-1]], axis=0)
+    return np.median(np.stack([prev, x, nxt]), axis=0)
+
+
+def _bspline(c: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """Uniform cubic B-spline with control points ``c`` (K, ...) at 0..K-1, at ``t`` (f,) in
+    [0, K-1]; the ends extended linearly, so it starts at ``c[0]`` and ends at ``c[-1]``."""
+    ext = np.concatenate([2 * c[:1] - c[1:2], c, 2 * c[-1:] - c[-2:-1]], axis=0)  # ext[i + 1] = c[i]
+    i = np.clip(np.floor(t).astype(np.int64), 0, c.shape[0] - 2)
+    u = (t - i).reshape((-1,) + (1,) * (c.ndim - 1))
+    w0, w1 = (1 - u) ** 3 / 6, (3 * u ** 3 - 6 * u ** 2 + 4) / 6
+    w2, w3 = (-3 * u ** 3 + 3 * u ** 2 + 3 * u + 1) / 6, u ** 3 / 6
+    return w0 * ext[i] + w1 * ext[i + 1] + w2 * ext[i + 2] + w3 * ext[i + 3]
 
 
 def refine_on_bones(out: Motion, source: Motion, problem: DistanceProblem, legs: list[int], *, iterations: int = 2,
@@ -96,11 +131,6 @@ def refine_on_bones(out: Motion, source: Motion, problem: DistanceProblem, legs:
     Motion
         The same skeleton and frames, the turned joints' angles rewritten.
     """
-    # scipy only here: a run onto the source's own skeleton never imports it (start-up time)
-    from scipy.interpolate import make_interp_spline
-    from scipy.ndimage import gaussian_filter1d, median_filter
-    from scipy.spatial.transform import Rotation
-
     sk, F = out.skeleton, out.n_frames
     parents = sk.parents
     points = problem.target_joints[problem.points.point_joint]
@@ -129,6 +159,8 @@ def refine_on_bones(out: Motion, source: Motion, problem: DistanceProblem, legs:
     sw = np.sqrt(w)
     below = _below(parents)
     Du, Dv = below[np.ix_(movers, points[a])], below[np.ix_(movers, points[b])]  # (q, m)
+    seen = (Du != Dv).any(axis=0)  # pairs a turn changes (the others, as two feet, add nothing)
+    a, b, Du, Dv, sw, delta = a[seen], b[seen], Du[:, seen], Dv[:, seen], sw[:, seen], delta[:, seen]
     keyed = Motion(sk, out.values[keys], out.frame_time)
     L, T = keyed.local_rotations(), keyed.local_translations()
     C = np.broadcast_to(np.eye(3), (keys.size, movers.size, 3, 3)).copy()  # corrections, parent frame
@@ -140,20 +172,19 @@ def refine_on_bones(out: Motion, source: Motion, problem: DistanceProblem, legs:
             e = slice(s, s + _CHUNK)
             steps[e] = _step(X[e], points, movers, a, b, Du, Dv, sw[e], delta[e])
         if keys.size >= 3:  # a keyframe unlike both neighbours (a glitch in the source) is no guide
-            steps = median_filter(steps, size=(3, 1, 1), mode="mirror")
+            steps = _median3(steps)
         if sigma > 0.3:
-            steps = gaussian_filter1d(steps, sigma, axis=0, mode="nearest")
+            steps = gaussian_smooth(steps, sigma)
         for i, j in enumerate(movers):
             Wp = W[:, parents[j]]
             R = np.swapaxes(Wp, -1, -2) @ _rotvec_matrices(steps[:, i]) @ Wp
             L[:, j] = R @ L[:, j]
             C[:, i] = R @ C[:, i]
-    c = Rotation.from_matrix(C.reshape(-1, 3, 3)).as_rotvec().reshape(keys.size, movers.size, 3)
-    # a cubic through the keyframes: piecewise-linear corrections would kink at every keyframe
-    curve = make_interp_spline(keys, c, k=min(3, keys.size - 1), axis=0) if keys.size > 1 else None
+    c = _matrix_rotvecs(C)  # (K, q, 3)
     values = out.values.copy()
     for s, e in frame_blocks(F, sk.n_joints):
-        cf = curve(np.arange(s, e)) if curve is not None else np.broadcast_to(c, (e - s,) + c.shape[1:])
+        # piecewise-linear corrections would kink at every keyframe: a cubic B-spline does not
+        cf = _bspline(c, np.arange(s, e) / step) if keys.size > 1 else np.broadcast_to(c, (e - s,) + c.shape[1:])
         local = np.stack([out.local_rotation(int(j), s, e) for j in movers], axis=1)
         put_angles(values, sk, out, movers, _rotvec_matrices(cf) @ local, s, e)
     return Motion(sk, values, out.frame_time)
