@@ -20,11 +20,11 @@ text is parsed back), and checks the bars:
 
 and, onto other characters' rigs (issue #12: every walk onto every other humanoid real file as
 ``--target``, joints matched automatically; measured over the joints the two share, rotation copy
-being the rest-aligned copy through the same map), the project's bars for that case: bones exact,
-median distance error below rotation copy's, foot skating <= 0.8 x copy's (the output joint
+being the rest-aligned copy through the same map), the issue's bars for that case: bones exact,
+median distance error <= 0.9 x rotation copy's, foot skating <= 0.8 x copy's (the output joint
 paired with the source's lowest foot joint: a source whose foot is its ankle alone has the rig's
 ankle measured), contact skating <= 0.5 x copy's and never above the source's own, catch-up as
-above, jitter <= 1.25 x copy's, penetration no worse than copy's (to 1e-6 leg lengths, the
+above, jitter <= 1.1 x copy's, penetration no worse than copy's (to 1e-6 leg lengths, the
 written precision).
 
 Usage: ``python scripts/quality.py [--out out] [--jobs 2] [--quick] [--extra DIR ...]``. Prints
@@ -115,13 +115,12 @@ def bars(row: dict, bow: bool) -> dict[str, bool]:
         ok["contact"] = row["method_contact"] <= 0.5 * row["copy_contact"] + 0.005
         return ok
     rig = row["scenario"].endswith("(rig)")  # onto another character's rig: its own bars
-    ok["distance"] = (row["method_distance"] < row["copy_distance"] if rig
-                      else row["method_distance"] <= 0.8 * row["copy_distance"] + eps)
+    ok["distance"] = row["method_distance"] <= (0.9 if rig else 0.8) * row["copy_distance"] + eps
     ok["skating"] = row["method_skating"] <= 0.8 * row["copy_skating"] + eps
     ok["contact_skating"] = (row["method_contact_skating"] <= 0.5 * row["copy_contact_skating"] + eps
                              and row["method_contact_skating"] <= row["source_contact_skating"] + eps)
     ok["catch_up"] = row["method_catch_up"] <= CATCH_UP_MARGIN
-    ok["jitter"] = row["method_jitter"] <= (1.25 if rig else 1.05) * row["copy_jitter"] + eps
+    ok["jitter"] = row["method_jitter"] <= (1.1 if rig else 1.05) * row["copy_jitter"] + eps
     # to the written precision: 6 decimals of a rig's units are ~1e-8 of its leg, and a 3.8e-9 leg
     # "penetration" against copy's 0 is the file's rounding, not a foot in the floor
     ok["penetration"] = row["method_penetration"] <= row["copy_penetration"] + (1e-6 if rig else 1e-9)
