@@ -322,7 +322,7 @@ def test_distance_method_through_a_re_expressed_rig_gives_the_source(name, seed)
                                          ("bvhtoolbox_walk01_exp3.bvh", "cmu_02_01_walk.bvh")])
 def test_distance_method_there_and_back_comes_home(there, back):
     """The issue's round trip, distance method both ways: the posture (joints paired both ways,
-    relative to the pelvis) within 3% of the height on average (measured 0.36-2.6%), the pelvis
+    relative to the pelvis) within 3% of the height on average (measured 0.34-2.5%), the pelvis
     within 10% of the length of the path it travels (measured 1.8-9.1%)."""
     from mocap_retarget.method.mapping import find_body
 
@@ -398,7 +398,7 @@ def test_the_solve_keeps_the_fingers_a_rescaled_copy_lacks_and_no_other_rig_gets
 
 def test_the_readme_figure_of_a_cmu_walk_on_a_bandai_rig_and_back(tmp_path):
     """``scripts/rig_figure.py`` (README's figure): it draws the trip and writes its measures; the
-    way back meets the issue's round-trip bars (measured 1.57% of the height, 4.6% of the path)."""
+    way back meets the issue's round-trip bars (measured 1.59% of the height, 4.6% of the path)."""
     import re
 
     shared("bandai_bow_old_001.bvh")  # skips, with the reason, where the CC BY-NC file is absent

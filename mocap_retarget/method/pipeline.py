@@ -13,6 +13,7 @@ stage                     module                          hands on
 7. fit rotations          :mod:`.fit`                     local rotations on the target (F, k, 3, 3)
 8. feet                   :mod:`.feet`                    legs turned, body shifted (F, 3)
 9. channel values         :mod:`.channels`                the output clip (F, C)
+10. refine (another rig)  :mod:`.refine`                  its upper body re-solved on its bones (F, C)
 ========================  ==============================  ===========================================
 
 Stages 7-9 read only the target side: rotation copy's clip on the target skeleton (its rotations

@@ -11,9 +11,11 @@ foot moves), bones exact by construction.
 
 The steps are taken on keyframes (:data:`RATE` per second), median-filtered over three keyframes
 and low-passed over time (:data:`SMOOTH`, so a step follows the clip, not the frame), and carried
-to every frame by a uniform cubic B-spline through the rotation vectors of each joint's
-correction in its parent's frame (twice differentiable: no kink at a keyframe). Pure numpy: a run
-onto a rig imports no scipy (its import alone took 0.5-0.65 s).
+to every frame by a uniform cubic B-spline on the rotation vectors of each joint's correction in
+its parent's frame (twice differentiable: no kink at a keyframe; it passes through the end
+keyframes and, between them, smooths once more: (c[i-1] + 4 c[i] + c[i+1]) / 6 at keyframe i).
+The steps follow the clip, not each frame: a frame's own error may rise a little where its
+neighbours' fall. Pure numpy: a run onto a rig imports no scipy (its import alone took 0.5-0.65 s).
 """
 
 from __future__ import annotations
@@ -39,19 +41,25 @@ CONTACT_RANGE = (0.1, 0.15)
 _CHUNK = 128
 
 
-def movable_joints(parents: np.ndarray, points: np.ndarray, legs: list[int]) -> np.ndarray:
+def movable_joints(parents: np.ndarray, points: np.ndarray, legs: list[int],
+                   free: np.ndarray | None = None) -> np.ndarray:
     """Joints the stage turns, shape (q,), sorted: those with a shared joint below them and no
     leg joint in their subtree (nor a leg joint themselves), roots excepted.
 
     ``parents`` (J,), ``points`` (n,) the rig joints of the problem's points, ``legs`` the rig's
-    leg joints (hips to toes)."""
+    leg joints (hips to toes); ``free`` (J,) bool, if given, the joints whose channels can take
+    any rotation (three rotation channels): a hinge or a joint without rotation channels cannot
+    take the stage's turn, so it is not turned."""
     J = parents.size
     below = _below(parents)
     carries = below[:, points].any(axis=1)
     leg = np.zeros(J, dtype=bool)
     leg[list(legs)] = True
     has_leg = leg | (below & leg[None, :]).any(axis=1)
-    return np.flatnonzero(carries & ~has_leg & (parents >= 0))
+    ok = carries & ~has_leg & (parents >= 0)
+    if free is not None:
+        ok &= np.asarray(free, dtype=bool)
+    return np.flatnonzero(ok)
 
 
 def _below(parents: np.ndarray) -> np.ndarray:
@@ -79,20 +87,30 @@ def _rotvec_matrices(w: np.ndarray) -> np.ndarray:
 
 
 def _matrix_rotvecs(R: np.ndarray) -> np.ndarray:
-    """Rotation vectors (..., 3) of rotation matrices (..., 3, 3), angles below pi (the log map)."""
+    """Rotation vectors (..., 3) of rotation matrices (..., 3, 3) (the log map, angles in [0, pi])."""
     cos = np.clip((np.einsum("...ii->...", R) - 1.0) * 0.5, -1.0, 1.0)
     th = np.arccos(cos)
     v = np.stack([R[..., 2, 1] - R[..., 1, 2], R[..., 0, 2] - R[..., 2, 0], R[..., 1, 0] - R[..., 0, 1]], axis=-1)
     small = th < 1e-6
-    f = np.where(small, 0.5 + th ** 2 / 12.0, th / (2.0 * np.sin(np.where(small, 1.0, th))))
-    return f[..., None] * v
+    near_pi = th > np.pi - 1e-4  # sin(th) vanishes: the axis from the symmetric part instead
+    sin = np.sin(np.where(small | near_pi, 1.0, th))
+    f = np.where(small, 0.5 + th ** 2 / 12.0, th / (2.0 * sin))
+    out = f[..., None] * v
+    if near_pi.any():
+        S = 0.5 * (R[near_pi] + np.swapaxes(R[near_pi], -1, -2)) + np.eye(3)  # 2 n n^T, near pi
+        k = np.argmax(np.einsum("...ii->...i", S), axis=-1)
+        n = np.take_along_axis(S, k[:, None, None], axis=1)[:, 0]
+        n /= np.linalg.norm(n, axis=-1, keepdims=True)
+        n *= np.where((n * v[near_pi]).sum(axis=-1) < 0, -1.0, 1.0)[:, None]  # the side v points to
+        out[near_pi] = th[near_pi][:, None] * n
+    return out
 
 
 def _median3(x: np.ndarray) -> np.ndarray:
-    """Median of each keyframe and its two neighbours along axis 0, the ends mirrored."""
-    prev = np.concatenate([x[1:2], x[:-1]], axis=0)
-    nxt = np.concatenate([x[1:], x[-2:-1]], axis=0)
-    return np.median(np.stack([prev, x, nxt]), axis=0)
+    """Median of each keyframe and its two neighbours along axis 0 (K >= 3); at an end, of the
+    three keyframes there (a first keyframe unlike the next two, or a second one, is no guide)."""
+    out = np.median(np.stack([x[:-2], x[1:-1], x[2:]]), axis=0)
+    return np.concatenate([out[:1], out, out[-1:]], axis=0)
 
 
 def _bspline(c: np.ndarray, t: np.ndarray) -> np.ndarray:
@@ -134,8 +152,9 @@ def refine_on_bones(out: Motion, source: Motion, problem: DistanceProblem, legs:
     sk, F = out.skeleton, out.n_frames
     parents = sk.parents
     points = problem.target_joints[problem.points.point_joint]
-    movers = movable_joints(parents, points, legs)
-    if iterations <= 0 or F == 0 or movers.size == 0:
+    free = np.array([len(set(sk.rotation_order(j))) == 3 for j in range(sk.n_joints)])
+    movers = movable_joints(parents, points, legs, free)
+    if iterations <= 0 or F < 2 or movers.size == 0:  # one frame: no keyframes to step between
         return out
     # keyframes evenly spaced from the first frame to the last, about RATE per second
     n_keys = min(F, int(np.ceil((F - 1) * out.frame_time * RATE)) + 1)
@@ -160,6 +179,8 @@ def refine_on_bones(out: Motion, source: Motion, problem: DistanceProblem, legs:
     below = _below(parents)
     Du, Dv = below[np.ix_(movers, points[a])], below[np.ix_(movers, points[b])]  # (q, m)
     seen = (Du != Dv).any(axis=0)  # pairs a turn changes (the others, as two feet, add nothing)
+    if not seen.any():
+        return out
     a, b, Du, Dv, sw, delta = a[seen], b[seen], Du[:, seen], Dv[:, seen], sw[:, seen], delta[:, seen]
     keyed = Motion(sk, out.values[keys], out.frame_time)
     L, T = keyed.local_rotations(), keyed.local_translations()
@@ -218,8 +239,11 @@ def _step(X: np.ndarray, points: np.ndarray, movers: np.ndarray, a: np.ndarray, 
     JtJ = np.swapaxes(Jac, 1, 2) @ Jac
     Jtr = np.swapaxes(Jac, 1, 2) @ r[..., None]
     diag = np.einsum("fii->fi", JtJ)
-    # a direction no pair sees (a turn about a bone with nothing off its axis) has a zero column:
-    # the floor keeps the system regular, and its step is 0
+    # each joint damped alike about every axis (the mean of its 3x3 block's diagonal): damping by
+    # axis would put part of a step on a turn no distance sees (a neck about its head, a forearm
+    # about its hand: 9-13 degrees of twist on CMU 12 onto Bandai's rig); the floor keeps the
+    # system regular where a joint's block is zero (its step is then 0)
+    per_joint = np.repeat(diag.reshape(f, movers.size, 3).mean(axis=2), 3, axis=1)
     floor = np.maximum(1e-12 * diag.mean(axis=1, keepdims=True), np.finfo(np.float64).tiny)
-    A = JtJ + (DAMPING * diag + floor)[..., None] * np.eye(JtJ.shape[1])
+    A = JtJ + (DAMPING * per_joint + floor)[..., None] * np.eye(JtJ.shape[1])
     return -np.linalg.solve(A, Jtr)[..., 0].reshape(f, movers.size, 3)

@@ -16,6 +16,9 @@ reference postures     FK of source and copy together        FK of the source; t
 feet (4)               the source's feet                     the rig's feet of the same legs
 placement (6)          points to joints                      shared joints solved, the rig's
                                                              own joints placed by the fit
+refine (10)            none                                  the upper body re-solved on the
+                                                             rig's own rotations
+                                                             (:func:`~.refine.refine_on_bones`)
 =====================  ====================================  ==================================
 
 Both give the fit, feet and channel stages the same things: rotation copy's clip on the target
