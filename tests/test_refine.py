@@ -173,3 +173,12 @@ def test_the_floor_script_finds_what_no_output_on_the_rigs_bones_beats():
 
     copy, method, floor = distance_floor.measure("cmu_12_01_walk.bvh", "pymo_av_8walk_xyz.bvh", 6)
     assert 0.5 * copy < floor <= method < copy, (copy, method, floor)
+
+
+@pytest.mark.parametrize("n", [1, 2, 3])
+def test_clips_of_one_two_and_three_frames_onto_a_rig(n):
+    """No keyframes to step between on one frame (the stage then leaves it: it divided by zero), two
+    and three frames take it."""
+    src = _cut(read_bvh(shared("cmu_12_01_walk.bvh")), n)
+    res = retarget(src, make_target(src, target=read_bvh(shared("pymo_av_8walk_xyz.bvh"))))
+    assert res.motion.n_frames == n and np.isfinite(res.motion.values).all()
