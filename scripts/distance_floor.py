@@ -8,8 +8,8 @@ share, each pair's target the source's distance times the problem's ratio). Bone
 exactly (only rotations move), nothing else is asked (no foot lock, no smoothing, no jitter
 limit), so an output that must also plant feet and move smoothly can hardly do better on those
 frames. The search is Levenberg-Marquardt on world-frame rotation increments of every joint above
-a shared one, started from the method's output and from rotation copy's; the lower of the two is
-the floor. It is the lowest error the search finds (a local minimum), not a proven bound.
+a shared one (stage 10's normal equations, :mod:`mocap_retarget.method.refine`), started from the
+method's output and from rotation copy's; the lower of the two is the floor. It is the lowest error the search finds (a local minimum), not a proven bound.
 
 Prints, per pair, the median over those frames of rotation copy's error, the method's and the
 floor, each with its ratio to rotation copy's (a markdown table, also written to ``--out``).
@@ -37,16 +37,7 @@ from real_files import real_path  # noqa: E402
 from mocap_retarget import RetargetOptions, make_target, read_bvh, retarget  # noqa: E402
 from mocap_retarget.core.kinematics import forward_kinematics  # noqa: E402
 from mocap_retarget.method.analysis import analyse  # noqa: E402
-
-
-def _rotvec_matrices(w: np.ndarray) -> np.ndarray:
-    """Rotation matrices (..., 3, 3) of rotation vectors (..., 3) (Rodrigues)."""
-    th = np.linalg.norm(w, axis=-1)[..., None, None]
-    k = np.divide(w, th[..., 0], out=np.zeros_like(w), where=th[..., 0] > 1e-12)
-    K = np.zeros(w.shape[:-1] + (3, 3))
-    K[..., 0, 1], K[..., 0, 2], K[..., 1, 2] = -k[..., 2], k[..., 1], -k[..., 0]
-    K[..., 1, 0], K[..., 2, 0], K[..., 2, 1] = k[..., 2], -k[..., 1], k[..., 0]
-    return np.eye(3) + np.sin(th) * K + (1.0 - np.cos(th)) * (K @ K)
+from mocap_retarget.method.refine import below, normal_equations, turn  # noqa: E402
 
 
 class PairError:
@@ -74,17 +65,11 @@ def floor(err: PairError, parents: np.ndarray, L: np.ndarray, T: np.ndarray, fra
           iterations: int = 100) -> np.ndarray:
     """Lowest error (N,) Levenberg-Marquardt finds from local rotations L (N, J, 3, 3) with local
     translations T (N, J, 3) (the rig's offsets, the root's place), on source frames ``frames``."""
-    J = parents.size
-    below = np.zeros((J, J), dtype=bool)  # below[j, k]: k strictly below j
-    for k in range(J):
-        p = parents[k]
-        while p >= 0:
-            below[p, k] = True
-            p = parents[p]
+    under = below(parents)
     pts = err.points
-    movers = np.flatnonzero(below[:, pts].any(axis=1))  # joints that move a shared joint
-    Du, Dv = below[np.ix_(movers, pts[err.a])], below[np.ix_(movers, pts[err.b])]  # (q, m)
-    sw = np.sqrt(err.w)
+    movers = np.flatnonzero(under[:, pts].any(axis=1))  # joints that move a shared joint
+    Du, Dv = under[np.ix_(movers, pts[err.a])], under[np.ix_(movers, pts[err.b])]  # (q, m)
+    sw = np.broadcast_to(np.sqrt(err.w), (L.shape[0], err.w.size))
     L = L.copy()
     lam = np.full(L.shape[0], 1e-3)
 
@@ -94,31 +79,12 @@ def floor(err: PairError, parents: np.ndarray, L: np.ndarray, T: np.ndarray, fra
 
     W, X, e = state(L)
     for _ in range(iterations):
-        P = X[:, pts]
-        diff = P[:, err.a] - P[:, err.b]
-        dist = np.linalg.norm(diff, axis=-1)
-        unit = diff / np.maximum(dist, 1e-12)[..., None]
-        r = sw * (dist - err.delta[frames])  # (N, m)
-        xj = X[:, movers]  # (N, q, 3)
-        au = P[:, None, err.a] - xj[:, :, None]  # (N, q, m, 3)
-        av = P[:, None, err.b] - xj[:, :, None]
-        g = (Du[None, :, :, None] * np.cross(au, unit[:, None]) - Dv[None, :, :, None] * np.cross(av, unit[:, None]))
-        Jac = (sw[None, None, :, None] * g).transpose(0, 2, 1, 3).reshape(L.shape[0], err.w.size, -1)
-        JtJ = Jac.transpose(0, 2, 1) @ Jac
-        Jtr = Jac.transpose(0, 2, 1) @ r[..., None]
+        JtJ, Jtr = normal_equations(X, pts, movers, err.a, err.b, Du, Dv, sw, err.delta[frames])
         diag = np.einsum("nii->ni", JtJ)
         floor_ = np.maximum(1e-12 * diag.mean(axis=1, keepdims=True), np.finfo(float).tiny)
         step = -np.linalg.solve(JtJ + (lam[:, None] * diag + floor_)[..., None] * np.eye(JtJ.shape[1]), Jtr)[..., 0]
-        w = step.reshape(L.shape[0], movers.size, 3)
         Lt = L.copy()
-        for i, j in enumerate(movers):
-            R = _rotvec_matrices(w[:, i])
-            p = parents[j]
-            if p < 0:
-                Lt[:, j] = R @ L[:, j]
-            else:
-                Wp = W[:, p]
-                Lt[:, j] = np.swapaxes(Wp, -1, -2) @ R @ Wp @ L[:, j]
+        turn(Lt, W, parents, movers, step.reshape(L.shape[0], movers.size, 3))
         Wt, Xt, et = state(Lt)
         better = et < e
         L[better], W[better], X[better], e[better] = Lt[better], Wt[better], Xt[better], et[better]
@@ -167,10 +133,9 @@ def main(argv=None) -> int:
         ap.error("give the files as SRC RIG pairs, or --rigs")
     pairs = list(zip(args.files[::2], args.files[1::2]))
     if args.rigs:
-        from quality import RIGS, WALKS
+        from quality import WALKS, rig_pairs
 
-        walks = WALKS + [str(p.resolve()) for d in args.extra for p in sorted(Path(d).rglob("*.bvh"))]
-        pairs += [(c, r) for c in walks for r in RIGS if Path(c).name != r and real_path(r) is not None]
+        pairs += rig_pairs(WALKS + [str(p.resolve()) for d in args.extra for p in sorted(Path(d).rglob("*.bvh"))])
     lines = ["| source | rig | rotation copy | method | floor (rig's bones, each frame alone) |",
              "|---|---|---|---|---|"]
     print("\n".join(lines), flush=True)

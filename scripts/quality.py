@@ -105,6 +105,12 @@ def measure(clip: str, kind: str, value) -> dict:
     return row
 
 
+def rig_pairs(walks: list[str]) -> list[tuple[str, str]]:
+    """(walk, rig) of the rig rows: every walk onto every other file of :data:`RIGS` at hand (the
+    rows whose rig has the walk's own tree are dropped by :func:`measure`)."""
+    return [(c, r) for c in walks for r in RIGS if Path(c).name != r and real_path(r) is not None]
+
+
 def bars(row: dict, bow: bool) -> dict[str, bool]:
     """Which bars the row meets (only those that apply to it)."""
     from mocap_retarget.measures.metrics import CATCH_UP_MARGIN
@@ -153,7 +159,7 @@ def main(argv=None) -> int:
     table2 = TABLE2 if not args.quick else [("spine", 60), ("legs", 30), ("arms", -15)]
     jobs = [(c, k, v) for c in WALKS + extra for k, v in table2] + [TARGET_ROW]
     jobs += [(BOW, k, v) for k, v in table2 if k in ("arms", "spine")]
-    jobs += [(c, "rig", r) for c in WALKS + extra for r in RIGS if Path(c).name != r and real_path(r) is not None]
+    jobs += [(c, "rig", r) for c, r in rig_pairs(WALKS + extra)]
     t0 = time.perf_counter()
     with ProcessPoolExecutor(max_workers=max(1, args.jobs)) as ex:
         rows = [r for r in ex.map(measure, *zip(*jobs)) if r is not None]

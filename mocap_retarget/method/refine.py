@@ -26,9 +26,11 @@ from ..core.filters import gaussian_smooth
 from ..core.kinematics import forward_kinematics
 from ..core.motion import Motion, frame_blocks
 from .channels import put_angles
-from .distances import DistanceProblem
+from .distances import DistanceProblem, ancestor_matrix
+from .solver import CONTACT_RANGE
 
-__all__ = ["RATE", "SMOOTH", "DAMPING", "CONTACT_RANGE", "movable_joints", "refine_on_bones"]
+__all__ = ["RATE", "SMOOTH", "DAMPING", "movable_joints", "below", "normal_equations", "turn",
+           "refine_on_bones"]
 
 #: keyframes per second the steps are taken on
 RATE = 10.0
@@ -36,8 +38,6 @@ RATE = 10.0
 SMOOTH = 0.1
 #: Marquardt damping of each step (times the diagonal of the normal equations)
 DAMPING = 0.5
-#: contact weight fade, the solve's (:func:`~.solver.solve_sequence` ``contact_range``; a test holds them equal)
-CONTACT_RANGE = (0.1, 0.15)
 _CHUNK = 128
 
 
@@ -51,27 +51,39 @@ def movable_joints(parents: np.ndarray, points: np.ndarray, legs: list[int],
     any rotation (three rotation channels): a hinge or a joint without rotation channels cannot
     take the stage's turn, so it is not turned."""
     J = parents.size
-    below = _below(parents)
-    carries = below[:, points].any(axis=1)
+    under = below(parents)
+    carries = under[:, points].any(axis=1)
     leg = np.zeros(J, dtype=bool)
     leg[list(legs)] = True
-    has_leg = leg | (below & leg[None, :]).any(axis=1)
+    has_leg = leg | (under & leg[None, :]).any(axis=1)
     ok = carries & ~has_leg & (parents >= 0)
     if free is not None:
         ok &= np.asarray(free, dtype=bool)
     return np.flatnonzero(ok)
 
 
-def _below(parents: np.ndarray) -> np.ndarray:
-    """(J, J) bool: ``[j, k]`` when k is strictly below j."""
-    J = parents.size
-    below = np.zeros((J, J), dtype=bool)
-    for k in range(J):
-        p = parents[k]
-        while p >= 0:
-            below[p, k] = True
-            p = parents[p]
-    return below
+def below(parents: np.ndarray) -> np.ndarray:
+    """(J, J) bool: ``[j, k]`` when k is strictly below j (:func:`~.distances.ancestor_matrix`
+    turned round, the diagonal off)."""
+    A = ancestor_matrix(parents).T
+    np.fill_diagonal(A, False)
+    return A
+
+
+def turn(L: np.ndarray, W: np.ndarray, parents: np.ndarray, movers: np.ndarray, steps: np.ndarray) -> np.ndarray:
+    """Apply world-frame turns ``steps`` (f, q, 3), each about its joint ``movers[i]``, to the local
+    rotations ``L`` (f, J, 3, 3) in place; ``W`` (f, J, 3, 3) are the world rotations they were
+    linearised at. Returns the turns in each joint's parent frame, (f, q, 3, 3)."""
+    out = np.empty(steps.shape[:2] + (3, 3))
+    for i, j in enumerate(movers):
+        R = _rotvec_matrices(steps[:, i])
+        p = parents[j]
+        if p >= 0:
+            Wp = W[:, p]
+            R = np.swapaxes(Wp, -1, -2) @ R @ Wp
+        L[:, j] = R @ L[:, j]
+        out[:, i] = R
+    return out
 
 
 def _rotvec_matrices(w: np.ndarray) -> np.ndarray:
@@ -176,15 +188,15 @@ def refine_on_bones(out: Motion, source: Motion, problem: DistanceProblem, legs:
         u = np.clip((hi - D) / (hi - lo), 0.0, 1.0)
         w += far * contact_weight * u * u * (3.0 - 2.0 * u)
     sw = np.sqrt(w)
-    below = _below(parents)
-    Du, Dv = below[np.ix_(movers, points[a])], below[np.ix_(movers, points[b])]  # (q, m)
+    under = below(parents)
+    Du, Dv = under[np.ix_(movers, points[a])], under[np.ix_(movers, points[b])]  # (q, m)
     seen = (Du != Dv).any(axis=0)  # pairs a turn changes (the others, as two feet, add nothing)
     if not seen.any():
         return out
     a, b, Du, Dv, sw, delta = a[seen], b[seen], Du[:, seen], Dv[:, seen], sw[:, seen], delta[:, seen]
     keyed = Motion(sk, out.values[keys], out.frame_time)
     L, T = keyed.local_rotations(), keyed.local_translations()
-    C = np.broadcast_to(np.eye(3), (keys.size, movers.size, 3, 3)).copy()  # corrections, parent frame
+    C = np.broadcast_to(np.eye(3), (keys.size, movers.size, 3, 3))  # corrections, parent frame
     sigma = SMOOTH / (step * out.frame_time)
     for _ in range(iterations):
         W, X = forward_kinematics(parents, L, T)
@@ -196,11 +208,7 @@ def refine_on_bones(out: Motion, source: Motion, problem: DistanceProblem, legs:
             steps = _median3(steps)
         if sigma > 0.3:
             steps = gaussian_smooth(steps, sigma)
-        for i, j in enumerate(movers):
-            Wp = W[:, parents[j]]
-            R = np.swapaxes(Wp, -1, -2) @ _rotvec_matrices(steps[:, i]) @ Wp
-            L[:, j] = R @ L[:, j]
-            C[:, i] = R @ C[:, i]
+        C = turn(L, W, parents, movers, steps) @ C
     c = _matrix_rotvecs(C)  # (K, q, 3)
     values = out.values.copy()
     for s, e in frame_blocks(F, sk.n_joints):
@@ -211,10 +219,13 @@ def refine_on_bones(out: Motion, source: Motion, problem: DistanceProblem, legs:
     return Motion(sk, values, out.frame_time)
 
 
-def _step(X: np.ndarray, points: np.ndarray, movers: np.ndarray, a: np.ndarray, b: np.ndarray, Du: np.ndarray,
-          Dv: np.ndarray, sw: np.ndarray, delta: np.ndarray) -> np.ndarray:
-    """One damped Gauss-Newton step (f, q, 3): world-frame rotation vectors, each about its joint,
-    for positions X (f, J, 3), pair weights ``sw`` (f, m) (square roots) and targets (f, m)."""
+def normal_equations(X: np.ndarray, points: np.ndarray, movers: np.ndarray, a: np.ndarray, b: np.ndarray,
+                     Du: np.ndarray, Dv: np.ndarray, sw: np.ndarray, delta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Gauss-Newton normal equations of the pair residuals ``sw * (|x_a - x_b| - delta)`` in the
+    world-frame rotation vectors of ``movers`` (q,), each about its joint: ``J^T J`` (f, 3q, 3q) and
+    ``J^T r`` (f, 3q, 1), for positions X (f, J, 3), the rig joint of each point ``points`` (n,),
+    pairs ``a``, ``b`` (m,) of points, ``Du``, ``Dv`` (q, m) whether each pair's ends are below
+    each mover, square-root weights ``sw`` (f, m) and targets ``delta`` (f, m)."""
     f = X.shape[0]
     P = X[:, points]
     diff = P[:, a] - P[:, b]
@@ -236,8 +247,15 @@ def _step(X: np.ndarray, points: np.ndarray, movers: np.ndarray, a: np.ndarray, 
         gk = (Duf[None] * ua[:, None, :, k] - Dvf[None] * ub[:, None, :, k] - Dd[None] * xe)
         Jac[..., k] = np.swapaxes(gk, 1, 2) * sw[:, :, None]
     Jac = Jac.reshape(f, a.size, -1)
-    JtJ = np.swapaxes(Jac, 1, 2) @ Jac
-    Jtr = np.swapaxes(Jac, 1, 2) @ r[..., None]
+    return np.swapaxes(Jac, 1, 2) @ Jac, np.swapaxes(Jac, 1, 2) @ r[..., None]
+
+
+def _step(X: np.ndarray, points: np.ndarray, movers: np.ndarray, a: np.ndarray, b: np.ndarray, Du: np.ndarray,
+          Dv: np.ndarray, sw: np.ndarray, delta: np.ndarray) -> np.ndarray:
+    """One damped Gauss-Newton step (f, q, 3) of :func:`normal_equations`: world-frame rotation
+    vectors, each about its joint."""
+    f = X.shape[0]
+    JtJ, Jtr = normal_equations(X, points, movers, a, b, Du, Dv, sw, delta)
     diag = np.einsum("fii->fi", JtJ)
     # each joint damped alike about every axis (the mean of its 3x3 block's diagonal): damping by
     # axis would put part of a step on a turn no distance sees (a neck about its head, a forearm

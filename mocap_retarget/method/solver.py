@@ -50,11 +50,17 @@ __all__ = [
     "solve_sequence",
     "METHODS",
     "MODES",
+    "CONTACT_RANGE",
 ]
 
 METHODS = {"spectral": 0, "lbfgs": 1}
 #: starting-point modes of :func:`solve_sequence`
 MODES = {"warm": 0, "start": 1, "warm_start": 2, "blend": 3}
+#: normalized distances where the contact weight is full and where it is gone (the solve's and
+#: stage 10's, :mod:`.refine`): full below 0.1, where the contact error counts a contact; gone by
+#: 0.15, since an arm swinging past the thigh in a walk (D 0.14-0.19 on CMU 12) is no contact, and
+#: weighed as one it pulled another rig's arm (D 0.25 there in rotation copy) into its thigh
+CONTACT_RANGE = (0.1, 0.15)
 
 _FM = True  # fastmath
 
@@ -730,7 +736,7 @@ def solve_sequence(
     align: bool = False,
     contact_weight: np.ndarray | None = None,
     inv_tau: np.ndarray | None = None,
-    contact_range: tuple[float, float] = (0.1, 0.15),
+    contact_range: tuple[float, float] = CONTACT_RANGE,
     anchor_weight: np.ndarray | float | None = None,
     fixed: np.ndarray | None = None,
 ) -> SolveResult:
@@ -787,10 +793,8 @@ def solve_sequence(
     inv_tau : (n, n) float array, optional
         1 / tau1 (0 where undefined); needed with ``contact_weight``.
     contact_range : (float, float)
-        Normalized distances where the contact weight is full and where it is gone. Full below
-        0.1, where the contact error counts a contact (docs/method.md); gone by 0.15, since an
-        arm swinging past the thigh in a walk (D 0.14-0.19 on CMU 12) is no contact, and weighed
-        as one it pulled another rig's arm (D 0.25 there in rotation copy) into its thigh.
+        Normalized distances where the contact weight is full and where it is gone (default
+        :data:`CONTACT_RANGE`).
     anchor_weight : float, (n,) or (F, n) float array, optional
         Adds 1/2 sum_i mu_i ||x_i - start[f]_i||^2 to the objective: each point is
         held near its starting posture (e.g. rotation copy, with planted feet held
