@@ -30,6 +30,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "tests"))
 from real_files import absent_reason, real_path  # noqa: E402
+from rig_support import round_trip  # noqa: E402
 
 CLIP = "cmu_02_01_walk.bvh"
 RIG = "bandai_bow_old_001.bvh"
@@ -82,16 +83,10 @@ def main(argv=None) -> int:
     home_res = retarget(out, make_target(out, target=src))
     home = parse_bvh(format_bvh(home_res.motion))
 
-    # the round trip's measures (tests/test_cross_rig.py): joints paired both ways
-    back_pairs = home_res.side.joint_map.pairs
-    both = [src.skeleton.index(s) for s, r in there.side.joint_map.pairs.items() if back_pairs.get(r) == s]
+    # the round trip's measures (the same as tests/test_cross_rig.py's), on the clip as written
+    posture, path, n_both = round_trip(src, there, home_res, home)
     pelvis = find_body(src).pelvis
     P0, P2 = src.positions(), home.positions()
-    height = float(np.ptp(src.skeleton.rest_positions(src.realised_offsets()), axis=0).max())
-    posture = np.linalg.norm((P2[:, both] - P2[:, pelvis:pelvis + 1]) - (P0[:, both] - P0[:, pelvis:pelvis + 1]),
-                             axis=-1).mean() / height
-    travelled = np.linalg.norm(np.diff(P0[:, pelvis], axis=0), axis=-1).sum()
-    path = np.linalg.norm(P2[:, pelvis] - P0[:, pelvis], axis=-1).mean() / travelled
 
     up_vec = info.parts.up
     up = int(np.argmax(np.abs(up_vec)))
@@ -146,7 +141,7 @@ def main(argv=None) -> int:
           f"{m['clip_foot_skating'] / c['clip_foot_skating']:.2f} |\n"
           f"| jitter (leg/s^2) | {m['clip_jitter']:.2f} | {c['clip_jitter']:.2f} | {m['clip_jitter'] / c['clip_jitter']:.2f} |\n"
           f"| bone error (max) | {m['bone_error'].max():.1e} | {c['bone_error'].max():.1e} | - |\n\n"
-          f"Back on CMU's skeleton: posture (the {len(both)} joints paired both ways, relative to the pelvis) "
+          f"Back on CMU's skeleton: posture (the {n_both} joints paired both ways, relative to the pelvis) "
           f"{100 * posture:.2f}% of the height on average (bar 3%), pelvis {100 * path:.1f}% of the length of "
           f"its path (bar 10%).\n")
     (out_dir / "rig_cmu_bandai.md").write_text(md, encoding="utf-8")

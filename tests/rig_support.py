@@ -346,3 +346,23 @@ def rescaled_re_expressed(src: Motion, target: Skeleton, seed: int = 7) -> tuple
     sk, _, _ = swung(sk, 40.0, seed=seed)
     rig = Skeleton([f"J{j:02d}" for j in range(sk.n_joints)], sk.parents, sk.offsets, sk.channels, sk.end_sites)
     return zero_frames(rig), kept
+
+
+def round_trip(src: Motion, there, home, home_motion: Motion | None = None) -> tuple[float, float, int]:
+    """Issue #12's round trip measures of a clip taken onto a rig (``there``, a RetargetResult) and
+    back (``home``, the RetargetResult onto the source's skeleton; ``home_motion``, if given, its
+    clip as written): the posture error (the joints paired both ways, relative to the pelvis,
+    mean over frames and joints) as a fraction of the source's height, the pelvis error as a
+    fraction of the length of the path it travels, and how many joints are paired both ways."""
+    back_pairs = home.side.joint_map.pairs
+    sk = src.skeleton
+    both = [sk.index(s) for s, r in there.side.joint_map.pairs.items() if back_pairs.get(r) == s]
+    pelvis = find_body(src).pelvis
+    P0 = src.positions()
+    P2 = (home.motion if home_motion is None else home_motion).positions()
+    height = float(np.ptp(sk.rest_positions(src.realised_offsets()), axis=0).max())
+    posture = np.linalg.norm((P2[:, both] - P2[:, pelvis:pelvis + 1]) - (P0[:, both] - P0[:, pelvis:pelvis + 1]),
+                             axis=-1).mean() / height
+    travelled = np.linalg.norm(np.diff(P0[:, pelvis], axis=0), axis=-1).sum()
+    path = np.linalg.norm(P2[:, pelvis] - P0[:, pelvis], axis=-1).mean() / travelled
+    return float(posture), float(path), len(both)

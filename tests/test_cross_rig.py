@@ -324,23 +324,15 @@ def test_distance_method_there_and_back_comes_home(there, back):
     """The issue's round trip, distance method both ways: the posture (joints paired both ways,
     relative to the pelvis) within 3% of the height on average (measured 0.34-2.5%), the pelvis
     within 10% of the length of the path it travels (measured 1.8-9.1%)."""
-    from mocap_retarget.method.mapping import find_body
+    import rig_support as rs
 
     src = _cut(read_bvh(shared(there)), 200)
     first = retarget(src, make_target(src, target=read_bvh(shared(back))))
     home = retarget(first.motion, make_target(first.motion, target=src))
-    back_pairs = home.side.joint_map.pairs
-    sk = src.skeleton
-    both = [sk.index(s) for s, r in first.side.joint_map.pairs.items() if back_pairs.get(r) == s]
-    assert len(both) >= 15
-    pelvis = find_body(src).pelvis
-    P0, P2 = src.positions(), home.motion.positions()
-    h = float(np.ptp(sk.rest_positions(src.realised_offsets()), axis=0).max())
-    posture = np.linalg.norm((P2[:, both] - P2[:, pelvis:pelvis + 1]) - (P0[:, both] - P0[:, pelvis:pelvis + 1]),
-                             axis=-1).mean()
-    assert posture < 0.03 * h
-    travelled = np.linalg.norm(np.diff(P0[:, pelvis], axis=0), axis=-1).sum()
-    assert np.linalg.norm(P2[:, pelvis] - P0[:, pelvis], axis=-1).mean() < 0.10 * travelled
+    posture, path, n_both = rs.round_trip(src, first, home)
+    assert n_both >= 15
+    assert posture < 0.03
+    assert path < 0.10
 
 
 @pytest.mark.parametrize("name", ["cmu_02_01_walk.bvh", "cmu_12_01_walk.bvh", "xsens_style_test2_yxz.bvh",
