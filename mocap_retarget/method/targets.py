@@ -389,12 +389,7 @@ class _SourceLeaves:
         the map and the shared problem (None when the rig lacks no such joint)."""
         J = parents.size
         to_rig = dict(zip(joint_map.source_index.tolist(), joint_map.rig_index.tolist()))
-        shared_below = np.zeros(J, dtype=bool)
-        for j in range(J - 1, -1, -1):
-            if j in to_rig:
-                shared_below[j] = True
-            if parents[j] >= 0 and shared_below[j]:
-                shared_below[parents[j]] = True
+        shared_below = distances.ancestor_matrix(parents)[list(to_rig)].any(axis=0)  # a shared joint in its subtree
         # each shared pair's edge factor: rig over source length to its shared parent (a rescaled
         # copy's body part factor)
         pm = problem.points
