@@ -343,7 +343,7 @@ def test_distance_method_on_the_rescaled_re_expressed_rig_is_what_scale_gives(na
     """The issue's second check for the distance method (rotation copy: tests/test_rig.py): the
     re-expressed rig (renamed, bones swung at rest by up to 40 degrees, no fingers) with legs x1.25
     and arms x0.85 gives what ``--scale legs=1.25 --scale arms=0.85`` gives, within 2% of the height
-    on average (measured 1.8e-11 to 3.7e-5 of it): a rig whose bones are the source's times a few
+    on average (measured 3.7e-10 to 3.6e-5 of it): a rig whose bones are the source's times a few
     factors keeps the same-tree method's path ratios, and the solve keeps the fingers it lacks (the
     60-joint file's 36 of 60 joints: without them 8.2% of the height)."""
     import rig_support as rs
