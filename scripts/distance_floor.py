@@ -4,7 +4,8 @@ For each (source, rig) pair given, it retargets the source onto the rig (default
 rotation copy, then on ``--frames`` frames spread over the clip it searches the rig's joint
 rotations for the lowest distance error of that frame, the same measure ``scripts/quality.py``
 reads (``mocap_retarget.measures.metrics.pair_metrics``: pi-weighted, over the joints the two
-share, each pair's target the source's distance times the problem's ratio). Bones are the rig's
+share, each pair's target the source's distance times the problem's ratio, or on a pair the rig
+holds rigid the rig's own distance). Bones are the rig's
 exactly (only rotations move), nothing else is asked (no foot lock, no smoothing, no jitter
 limit), so an output that must also plant feet and move smoothly can hardly do better on those
 frames. The search is Levenberg-Marquardt on world-frame rotation increments of every joint above
@@ -51,6 +52,9 @@ class PairError:
         self.w = problem.pi[iu][use]
         ds = np.linalg.norm(src_points[:, self.a] - src_points[:, self.b], axis=-1)
         self.delta = problem.ratio[iu][use] * ds  # (F, m)
+        if problem.fixed is not None:  # pairs the rig holds rigid: its own distance (as the measure)
+            held = problem.fixed[iu][use]
+            self.delta = np.where(np.isfinite(held), held, self.delta)
         self.den = (self.w * self.delta ** 2).sum(axis=1)
         self.points = problem.target_joints[problem.points.point_joint]  # rig joint of each point
 

@@ -7,7 +7,9 @@ options (rotations mode) and with ``--method copy``, measures both outputs as wr
 text is parsed back), and checks the bars:
 
 1. bone error <= 1e-6
-2. median distance error <= 0.8 x rotation copy's
+2. median distance error <= 0.8 x rotation copy's (mocap_retarget.measures.metrics.pair_metrics: a pair
+   the target holds rigid is measured against the target's own distance, see docs/metrics.md; the
+   literal measure, every pair against ratio x the source's distance, is reported beside it)
 3. foot skating (planted feet, the lock's old measure) <= 0.8 x rotation copy's
 4. contact skating (toe contacts as papers measure them, see mocap_retarget.measures.metrics.toe_contacts)
    <= 0.5 x rotation copy's, and never above the source's own (scaled by the leg ratio)
@@ -66,6 +68,7 @@ def measure(clip: str, kind: str, value) -> dict:
     """Metrics of the method and of rotation copy for one clip (a path, or a real file's name) and
     scenario."""
     from mocap_retarget.bvh import format_bvh, parse_bvh, read_bvh
+    from mocap_retarget.measures.metrics import pair_metrics
     from mocap_retarget.measures.report import evaluate
     from mocap_retarget.method.analysis import analyse
     from mocap_retarget.method.options import RetargetOptions
@@ -92,6 +95,12 @@ def measure(clip: str, kind: str, value) -> dict:
         row[f"{name}_seconds"] = time.perf_counter() - t0
         row[f"{name}_bone"] = float(m["bone_error"].max()) if motion.n_frames else 0.0
         row[f"{name}_distance"] = float(np.median(m["distance_error"]))
+        # the literal measure: every pair against ratio x the source's distance, those the target
+        # holds rigid too (whose error is the same in every output the target can hold)
+        pr = res.problem if res.problem is not None else res.side.problem()
+        literal = pair_metrics(pr.target_points(written.positions()), pr.source_points(motion.positions()),
+                               pr.ratio, pr.pi)["distance_error"]
+        row[f"{name}_distance_all"] = float(np.median(literal))
         row[f"{name}_skating"] = m["clip_foot_skating"]
         row[f"{name}_contact_skating"] = m["clip_contact_skating"]
         row[f"{name}_catch_up"] = m["worst_toe_catch_up"]
@@ -166,6 +175,7 @@ def main(argv=None) -> int:
     wall = time.perf_counter() - t0
 
     header = ["clip", "scenario", "bone error", "distance (method / copy = ratio)",
+              "distance, all pairs (method / copy = ratio)",
               "skating (method / copy = ratio)", "contact skating (method / copy = ratio; source)",
               "catch-up, worst (method @ frame / copy)", "jitter (method / copy = ratio)",
               "penetration (method / copy)", "contact (method / copy)", "bars"]
@@ -187,7 +197,7 @@ def main(argv=None) -> int:
         contact_sk = contact_sk.replace(" MISS", "") + f"; {row['source_contact_skating']:.4f}" + (
             " MISS" if ok.get("contact_skating") is False else "")
         cells = [row["clip"], row["scenario"], f"{row['method_bone']:.1e}" + (" MISS" if not ok["bone"] else ""),
-                 cell("distance", ".4f"), cell("skating", ".4f"), contact_sk, catch, cell("jitter", ".2f"),
+                 cell("distance", ".4f"), cell("distance_all", ".4f"), cell("skating", ".4f"), contact_sk, catch, cell("jitter", ".2f"),
                  cell("penetration", ".4f", False), cell("contact", ".4f"),
                  "ok" if all(ok.values()) else "MISS: " + ", ".join(k for k, v in ok.items() if not v)]
         lines.append(cells)
@@ -202,6 +212,7 @@ def main(argv=None) -> int:
               for m in ("distance", "skating", "contact_skating", "jitter")}
     rig_ratios = {m: [r[f"method_{m}"] / r[f"copy_{m}"] for r in rig_rows if r[f"copy_{m}"] > 0]
                   for m in ("distance", "skating", "contact_skating", "jitter")}
+    literal = [r["method_distance_all"] / r["copy_distance_all"] for r in rig_rows if r["copy_distance_all"] > 0]
     to_source = [r["method_contact_skating"] / r["source_contact_skating"] for r in walk_rows
                  if r["source_contact_skating"] > 0]
     worst_catch = max(walk_rows, key=lambda r: r["method_catch_up"]) if walk_rows else None
@@ -212,6 +223,9 @@ def main(argv=None) -> int:
             f"{m.replace('_', ' ')} {max(v):.2f}" for m, v in ratios.items() if v) + ".",
         (f"Onto other characters' rigs ({len(rig_rows)} rows): worst ratios to rotation copy " + ", ".join(
             f"{m.replace('_', ' ')} {max(v):.2f}" for m, v in rig_ratios.items() if v) + "." if rig_rows else ""),
+        (f"The literal distance error on the rigs (every pair against ratio x the source's distance, the pairs "
+         f"the rig holds rigid too; the distance bar is not checked on it): {sum(v <= 0.9 for v in literal)} of "
+         f"{len(literal)} rows at most 0.9x rotation copy's, worst {max(literal):.2f}." if literal else ""),
         (f"Contact skating over the source's own (scaled): worst {max(to_source):.2f}." if to_source else ""),
         (f"Worst toe catch-up: {worst_catch['method_catch_up']:.3f} leg/s over the source's (scaled) at frame "
          f"{worst_catch['method_catch_up_frame']} of {worst_catch['clip']} {worst_catch['scenario']} (bar 0.05; "

@@ -31,7 +31,8 @@ def cmu_onto_pymo():
 
 def _distance_error(res, src, problem=None) -> float:
     pr = res.problem if problem is None else problem
-    m = pair_metrics(pr.target_points(res.motion.positions()), pr.source_points(src.positions()), pr.ratio, pr.pi)
+    m = pair_metrics(pr.target_points(res.motion.positions()), pr.source_points(src.positions()), pr.ratio, pr.pi,
+                     fixed=pr.fixed)
     return float(np.median(m["distance_error"]))
 
 

@@ -317,10 +317,16 @@ def contact_error(out_points: np.ndarray, src_points: np.ndarray, tau1: np.ndarr
 
 def pair_metrics(out_points: np.ndarray, src_points: np.ndarray, ratio: np.ndarray, weights: np.ndarray,
                  tau1: np.ndarray | None = None, tau2: np.ndarray | None = None,
-                 counts: np.ndarray | None = None) -> dict:
+                 counts: np.ndarray | None = None, fixed: np.ndarray | None = None) -> dict:
     """Distance error, stress and contact error in one pass over the pairs (what
     :func:`distance_error`, :func:`stress` and :func:`contact_error` return); contacts need
     ``tau1``, ``tau2`` and ``counts``.
+
+    ``fixed`` (n, n), NaN elsewhere, gives the target distances of the pairs the target skeleton
+    holds rigid (``DistanceProblem.fixed``: a bone, two bones from one joint): their delta is the
+    target's own distance, the one the solve is given and the only one any posture of the target
+    has, rather than ``ratio * ||src_u - src_v||``. Without it (and on a target that is the
+    source's skeleton rescaled, where the two agree) every pair follows the source.
 
     Returns
     -------
@@ -341,6 +347,8 @@ def pair_metrics(out_points: np.ndarray, src_points: np.ndarray, ratio: np.ndarr
     use = is_dist | is_cont
     a, b = iu[0][use], iu[1][use]
     w, r = w_all[use], ratio[iu][use]
+    held = np.full(r.shape, np.nan) if fixed is None else np.asarray(fixed, dtype=np.float64)[iu][use]
+    rigid = np.isfinite(held)
     dmask, cmask = is_dist[use], is_cont[use]
     t1 = np.where(cmask, tau1[iu][use], 1.0)
     t2 = np.where(cmask, tau2[iu][use], 1.0)
@@ -351,7 +359,7 @@ def pair_metrics(out_points: np.ndarray, src_points: np.ndarray, ratio: np.ndarr
         x = src_points[s:s + CHUNK]
         do = np.sqrt(((o[:, a] - o[:, b]) ** 2).sum(axis=-1))
         ds = np.sqrt(((x[:, a] - x[:, b]) ** 2).sum(axis=-1))
-        delta = r * ds
+        delta = np.where(rigid, held, r * ds) if rigid.any() else r * ds
         res2 = (w * dmask) * (do - delta) ** 2
         num = res2.sum(axis=1)
         den = ((w * dmask) * delta ** 2).sum(axis=1)

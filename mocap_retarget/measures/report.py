@@ -58,7 +58,7 @@ def evaluate(source: Motion, output: Motion, result) -> dict[str, np.ndarray]:
     src_pos = source.positions()
     tgt_len = bone_lengths(side.info, side.skeleton.offsets)
     pairs = pair_metrics(problem.target_points(out_pos), problem.source_points(src_pos), problem.ratio, problem.pi,
-                         problem.tau1, problem.tau2, problem.counts)
+                         problem.tau1, problem.tau2, problem.counts, fixed=problem.fixed)
     metrics = {
         "bone_error": bone_error(out_pos, output.skeleton.parents, tgt_len, side.info.bones),
         "distance_error": pairs["distance_error"],
