@@ -12,10 +12,12 @@
 from __future__ import annotations
 
 import argparse
+import json
 import re
 import shlex
 import shutil
 import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -201,3 +203,41 @@ def test_readme_python_example_runs(tmp_path, monkeypatch):
     assert written.n_frames == namespace["walk"].n_frames
     assert type(namespace["rig"]).__name__ == "RigTarget"
     assert namespace["on_rig"].motion.skeleton.names == read_bvh("tests/data/cmu_12_01_walk.bvh").skeleton.names
+
+
+def _numbers(text: str) -> list[float]:
+    return [float(x) for x in re.findall(r"-?\d+\.\d+(?:e-?\d+)?", text)]
+
+
+def test_table2_page_is_what_its_script_writes_now(tmp_path):
+    """docs/table2.md (linked from README) is scripts/reproduce_table2.py's output on today's code,
+    to its printed digits (it once stayed as an older version of the method left it: foot skating
+    0.0008 where the code gave 0.0048)."""
+    subprocess.run([sys.executable, str(ROOT / "scripts" / "reproduce_table2.py"), "--out", str(tmp_path)],
+                   check=True, capture_output=True, timeout=300)
+    fresh = (tmp_path / "table2.md").read_text().splitlines()
+    shown = (ROOT / "docs" / "table2.md").read_text().splitlines()
+    assert [r.split("|")[1] for r in fresh] == [r.split("|")[1] for r in shown]
+    for a, b in zip(fresh, shown):
+        x, y = _numbers(a), _numbers(b)
+        assert len(x) == len(y), (a, b)
+        # one unit of the last printed digit (4 decimals), or 2% of a value printed in e-notation
+        assert all(abs(u - v) <= max(1.5e-4, 0.02 * abs(v)) for u, v in zip(x, y)), (a, b)
+
+
+def test_sample_walk_figures_in_readme_are_the_reports(tmp_path):
+    """The quick start's figures README quotes (distance error median, contact skating means, the
+    method's and rotation copy's) are those its report gives."""
+    text = _prose((ROOT / "README.md").read_text())
+    m = re.search(r"distance error median ([\d.]+) against copy's ([\d.]+), contact skating ([\d.]+) against ([\d.]+)",
+                  text)
+    assert m, "README no longer quotes the sample walk's figures"
+    report = tmp_path / "w.json"
+    subprocess.run([sys.executable, "-m", "mocap_retarget", "retarget", str(ROOT / "data" / "table1_walk.bvh"), "-o",
+                    str(tmp_path / "w.bvh"), "--scale", "legs=1.3", "--report", str(report)],
+                   check=True, capture_output=True, timeout=300)
+    r = json.loads(report.read_text())
+    got = (r["summary"]["distance_error"]["median"], r["baseline"]["summary"]["distance_error"]["median"],
+           r["summary"]["contact_skating"]["mean"], r["baseline"]["summary"]["contact_skating"]["mean"])
+    for shown, value in zip(m.groups(), got):
+        assert abs(float(shown) - value) <= 0.6e-4, (shown, value)
