@@ -134,6 +134,48 @@ def test_movable_joints_are_above_a_shared_joint_and_carry_no_leg():
     assert movable_joints(parents, points, legs=[2, 3, 4], free=hinge).tolist() == [5, 7, 9]
 
 
+def test_normal_equations_are_those_of_the_residuals_finite_differences_give():
+    """J^T J and J^T r of :func:`normal_equations` against the Jacobian of the pair residuals taken
+    by central differences of :func:`turn` (world-frame turns about each mover), on the tree of
+    the test above with random rotations: 2 frames, every pair of the shared joints."""
+    from mocap_retarget.core.kinematics import forward_kinematics
+    from mocap_retarget.method.refine import below, normal_equations, turn
+    from scipy.spatial.transform import Rotation
+
+    rng = np.random.default_rng(3)
+    parents = np.array([-1, 0, 1, 2, 3, 1, 5, 6, 7, 6, 9, 10])
+    points = np.array([1, 2, 3, 4, 5, 6, 8, 10])
+    movers = movable_joints(parents, points, legs=[2, 3, 4])
+    f, J = 2, parents.size
+    L = Rotation.random(f * J, random_state=4).as_matrix().reshape(f, J, 3, 3)
+    T = rng.normal(size=(f, J, 3))
+    a, b = np.triu_indices(points.size, 1)
+    under = below(parents)
+    Du, Dv = under[np.ix_(movers, points[a])], under[np.ix_(movers, points[b])]
+    sw = np.sqrt(rng.uniform(0.2, 1.0, size=(f, a.size)))
+    delta = rng.uniform(0.5, 3.0, size=(f, a.size))
+
+    def residuals(steps):
+        Lt = L.copy()
+        W = forward_kinematics(parents, L, T)[0]
+        turn(Lt, W, parents, movers, steps)
+        P = forward_kinematics(parents, Lt, T)[1][:, points]
+        return sw * (np.linalg.norm(P[:, a] - P[:, b], axis=-1) - delta)
+
+    h = 1e-6
+    Jac = np.empty((f, a.size, 3 * movers.size))
+    for c in range(3 * movers.size):
+        e = np.zeros((f, movers.size, 3))
+        e[:, c // 3, c % 3] = h
+        Jac[:, :, c] = (residuals(e) - residuals(-e)) / (2 * h)
+    r = residuals(np.zeros((f, movers.size, 3)))
+    X = forward_kinematics(parents, L, T)[1]
+    JtJ, Jtr = normal_equations(X, points, movers, a, b, Du, Dv, sw, delta)
+    assert np.abs(Jac).max() > 0.1  # the turns move the pairs
+    assert np.allclose(JtJ, np.swapaxes(Jac, 1, 2) @ Jac, atol=1e-7 * np.abs(JtJ).max())
+    assert np.allclose(Jtr[..., 0], (np.swapaxes(Jac, 1, 2) @ r[..., None])[..., 0], atol=1e-7 * np.abs(Jtr).max())
+
+
 @pytest.mark.parametrize("bad", [-1, 1.5, True])
 def test_a_bad_refine_is_a_one_line_error(bad):
     with pytest.raises(TargetError, match="refine"):

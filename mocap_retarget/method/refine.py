@@ -232,22 +232,19 @@ def normal_equations(X: np.ndarray, points: np.ndarray, movers: np.ndarray, a: n
     dist = np.linalg.norm(diff, axis=-1)
     unit = diff / np.maximum(dist, 1e-12)[..., None]
     r = sw * (dist - delta)
-    xj = X[:, movers]  # (f, q, 3)
+    x = X[:, movers]  # (f, q, 3)
     # a turn w about joint j moves every point below it by w x (x - x_j): the pair's distance
-    # changes by w . ((x_u - x_j) x e) for u below j, minus the same for v, that is
-    # w . (Du (x_u x e) - Dv (x_v x e) - (Du - Dv) (x_j x e))
-    ua, ub = np.cross(P[:, a], unit), np.cross(P[:, b], unit)  # (f, m, 3)
-    Dd = (Du ^ Dv).astype(np.float64) * np.where(Du, 1.0, -1.0)  # Du - Dv, (q, m)
-    Duf, Dvf = Du.astype(np.float64), Dv.astype(np.float64)
-    Jac = np.empty((f, a.size, movers.size, 3))
-    e = [unit[:, None, :, k] for k in range(3)]  # (f, 1, m)
-    x = [xj[:, :, None, k] for k in range(3)]  # (f, q, 1)
+    # changes by w . ((x_u - x_j) x e) for u below j, minus the same for v. As e is along
+    # x_a - x_b, x_a x e = x_b x e (the pair line's moment c), so the row of mover j is
+    # (Du - Dv) (c - x_j x e), written straight into J^T, (f, q, 3, m)
+    c = np.cross(P[:, a], unit)  # (f, m, 3)
+    scale = ((Du ^ Dv) * np.where(Du, 1.0, -1.0))[None] * sw[:, None, :]  # (Du - Dv) sqrt(w), (f, q, m)
+    Jt = np.empty((f, movers.size, 3, a.size))
     for k, (i1, i2) in enumerate(((1, 2), (2, 0), (0, 1))):
-        xe = x[i1] * e[i2] - x[i2] * e[i1]  # (x_j x e)_k, (f, q, m)
-        gk = (Duf[None] * ua[:, None, :, k] - Dvf[None] * ub[:, None, :, k] - Dd[None] * xe)
-        Jac[..., k] = np.swapaxes(gk, 1, 2) * sw[:, :, None]
-    Jac = Jac.reshape(f, a.size, -1)
-    return np.swapaxes(Jac, 1, 2) @ Jac, np.swapaxes(Jac, 1, 2) @ r[..., None]
+        xe = x[:, :, None, i1] * unit[:, None, :, i2] - x[:, :, None, i2] * unit[:, None, :, i1]  # (x_j x e)_k
+        np.multiply(c[:, None, :, k] - xe, scale, out=Jt[:, :, k])
+    Jt = Jt.reshape(f, 3 * movers.size, a.size)
+    return Jt @ np.swapaxes(Jt, 1, 2), Jt @ r[..., None]
 
 
 def _step(X: np.ndarray, points: np.ndarray, movers: np.ndarray, a: np.ndarray, b: np.ndarray, Du: np.ndarray,
