@@ -205,8 +205,14 @@ def test_readme_python_example_runs(tmp_path, monkeypatch):
     assert namespace["on_rig"].motion.skeleton.names == read_bvh("tests/data/cmu_12_01_walk.bvh").skeleton.names
 
 
-def _numbers(text: str) -> list[float]:
-    return [float(x) for x in re.findall(r"-?\d+\.\d+(?:e-?\d+)?", text)]
+def _numbers(text: str) -> list[tuple[float, float]]:
+    """Each number of a table row with the tolerance of its printing: one unit of its last digit,
+    or 2% of a value printed in e-notation."""
+    out = []
+    for x in re.findall(r"-?\d+\.\d+(?:e-?\d+)?", text):
+        v = float(x)
+        out.append((v, 0.02 * abs(v) if "e" in x else 10.0 ** -len(x.split(".")[1])))
+    return out
 
 
 def test_table2_page_is_what_its_script_writes_now(tmp_path):
@@ -221,14 +227,16 @@ def test_table2_page_is_what_its_script_writes_now(tmp_path):
     for a, b in zip(fresh, shown):
         x, y = _numbers(a), _numbers(b)
         assert len(x) == len(y), (a, b)
-        # one unit of the last printed digit (4 decimals), or 2% of a value printed in e-notation
-        assert all(abs(u - v) <= max(1.5e-4, 0.02 * abs(v)) for u, v in zip(x, y)), (a, b)
+        assert all(abs(u - v) <= 1.0001 * tol for (u, _), (v, tol) in zip(x, y)), (a, b)
 
 
 def test_sample_walk_figures_in_readme_are_the_reports(tmp_path):
     """The quick start's figures README quotes (distance error median, contact skating means, the
-    method's and rotation copy's) are those its report gives."""
-    text = _prose((ROOT / "README.md").read_text())
+    method's and rotation copy's; the median the command prints) are those its report gives."""
+    raw = (ROOT / "README.md").read_text()
+    printed = re.search(r"distance error median (0\.\d+), bone error max", raw)
+    assert printed, "README no longer quotes what the quick start prints"
+    text = _prose(raw)
     m = re.search(r"distance error median ([\d.]+) against copy's ([\d.]+), contact skating ([\d.]+) against ([\d.]+)",
                   text)
     assert m, "README no longer quotes the sample walk's figures"
@@ -241,3 +249,4 @@ def test_sample_walk_figures_in_readme_are_the_reports(tmp_path):
            r["summary"]["contact_skating"]["mean"], r["baseline"]["summary"]["contact_skating"]["mean"])
     for shown, value in zip(m.groups(), got):
         assert abs(float(shown) - value) <= 0.6e-4, (shown, value)
+    assert abs(float(printed.group(1)) - got[0]) <= 0.6e-5, (printed.group(1), got[0])

@@ -57,7 +57,7 @@ def bone_error(positions: np.ndarray, parents: np.ndarray, target_lengths: np.nd
 
 
 def distance_error(out_points: np.ndarray, src_points: np.ndarray, ratio: np.ndarray,
-                   weights: np.ndarray) -> np.ndarray:
+                   weights: np.ndarray, fixed: np.ndarray | None = None) -> np.ndarray:
     """Weighted relative distance error per frame.
 
     Parameters
@@ -68,18 +68,23 @@ def distance_error(out_points: np.ndarray, src_points: np.ndarray, ratio: np.nda
         tau2 / tau1, so that delta = ratio * ||src_u - src_v||.
     weights : ndarray, shape (n, n)
         Priorities pi (0 for pairs outside the problem).
+    fixed : ndarray, shape (n, n), optional
+        The target's own distances of the pairs it holds rigid (NaN elsewhere): their delta
+        (see :func:`pair_metrics`).
 
     Returns
     -------
     ndarray, shape (F,)
         sqrt(sum pi (d - delta)^2 / sum pi delta^2); 0 where sum pi delta^2 is 0.
     """
-    return pair_metrics(out_points, src_points, ratio, weights)["distance_error"]
+    return pair_metrics(out_points, src_points, ratio, weights, fixed=fixed)["distance_error"]
 
 
-def stress(out_points: np.ndarray, src_points: np.ndarray, ratio: np.ndarray, weights: np.ndarray) -> np.ndarray:
-    """The weighted stress 1/2 sum_{u<v} pi (d - delta)^2 of each output frame, shape (F,)."""
-    return pair_metrics(out_points, src_points, ratio, weights)["stress"]
+def stress(out_points: np.ndarray, src_points: np.ndarray, ratio: np.ndarray, weights: np.ndarray,
+           fixed: np.ndarray | None = None) -> np.ndarray:
+    """The weighted stress 1/2 sum_{u<v} pi (d - delta)^2 of each output frame, shape (F,)
+    (``fixed`` as in :func:`distance_error`)."""
+    return pair_metrics(out_points, src_points, ratio, weights, fixed=fixed)["stress"]
 
 
 def summarize(values: np.ndarray) -> dict[str, float]:
@@ -324,9 +329,12 @@ def pair_metrics(out_points: np.ndarray, src_points: np.ndarray, ratio: np.ndarr
 
     ``fixed`` (n, n), NaN elsewhere, gives the target distances of the pairs the target skeleton
     holds rigid (``DistanceProblem.fixed``: a bone, two bones from one joint): their delta is the
-    target's own distance, the one the solve is given and the only one any posture of the target
-    has, rather than ``ratio * ||src_u - src_v||``. Without it (and on a target that is the
-    source's skeleton rescaled, where the two agree) every pair follows the source.
+    target's own distance, the one the solve is given and the only one a posture of the target's
+    exact bones has (rotations mode; solved positions written as they are may break it, and that
+    counts), rather than ``ratio * ||src_u - src_v||``. The two agree on a bone and on siblings
+    scaled alike; they differ on siblings of two body parts scaled apart (a neck and a collar with
+    the spine scaled) and on another rig's rigid pairs. Without ``fixed`` every pair follows the
+    source (the literal measure).
 
     Returns
     -------
