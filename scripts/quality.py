@@ -87,6 +87,7 @@ def measure(clip: str, kind: str, value) -> dict:
         target = make_target(motion, {kind: 1 + value / 100}, analysis=info)
         label = f"{kind} {value:+d}%"
     row = {"clip": path.stem, "scenario": label}
+    src_pos = motion.positions()
     for name, opts in (("method", RetargetOptions(n_jobs=1)), ("copy", RetargetOptions(method="copy"))):
         t0 = time.perf_counter()
         res = retarget(motion, target, options=opts, analysis=info)
@@ -98,7 +99,7 @@ def measure(clip: str, kind: str, value) -> dict:
         # the literal measure: every pair against ratio x the source's distance, those the target
         # holds rigid too (whose error is the same in every output the target can hold)
         pr = res.problem if res.problem is not None else res.side.problem()
-        literal = pair_metrics(pr.target_points(written.positions()), pr.source_points(motion.positions()),
+        literal = pair_metrics(pr.target_points(written.positions()), pr.source_points(src_pos),
                                pr.ratio, pr.pi)["distance_error"]
         row[f"{name}_distance_all"] = float(np.median(literal))
         row[f"{name}_skating"] = m["clip_foot_skating"]

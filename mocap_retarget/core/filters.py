@@ -6,7 +6,19 @@ import os
 
 import numpy as np
 
-__all__ = ["gaussian_smooth"]
+__all__ = ["gaussian_smooth", "smoothstep"]
+
+
+def smoothstep(u):
+    """3u^2 - 2u^3: 0 at 0, 1 at 1, flat at both (``u`` in [0, 1], a float or an array).
+
+    The ramp of every fade in the method: the foot clean-up's strength, the lock's hold strength and
+    release, the contact weight (the solver's compiled loop writes it out).
+
+    >>> float(smoothstep(0.5)), float(smoothstep(1.0))
+    (0.5, 1.0)
+    """
+    return u * u * (3.0 - 2.0 * u)
 
 
 def gaussian_smooth(x: np.ndarray, sigma: float, n_jobs: int | None = None) -> np.ndarray:

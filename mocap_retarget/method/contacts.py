@@ -30,6 +30,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..core.filters import smoothstep
+
 __all__ = ["PLANT_HEIGHT", "PLANT_SPEED", "heights", "floor_level", "planted", "runs", "frame_speeds", "hysteresis",
            "clean_runs", "detect_contacts", "hold_strength", "FootContacts", "toe_guide", "foot_contacts"]
 
@@ -203,7 +205,7 @@ def hold_strength(speeds: np.ndarray, leg: float) -> np.ndarray:
     1 below ``HOLD_SPEED`` x leg per second, 0 from ``FOLLOW_SPEED`` x leg, smoothstep between.
     """
     u = np.clip((speeds / max(leg, 1e-300) - HOLD_SPEED) / (FOLLOW_SPEED - HOLD_SPEED), 0.0, 1.0)
-    return 1.0 - u * u * (3.0 - 2.0 * u)
+    return 1.0 - smoothstep(u)
 
 
 @dataclass

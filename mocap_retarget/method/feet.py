@@ -28,7 +28,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..core.body import foot_joints, leg_length, toe_joints
-from ..core.filters import gaussian_smooth
+from ..core.filters import gaussian_smooth, smoothstep
 from ..core.kinematics import (
     _matmul,
     _matvec,
@@ -73,8 +73,7 @@ def cleanup_strength(src_lengths: np.ndarray, tgt_lengths: np.ndarray) -> float:
         return 0.0
     ratios = tgt_lengths[ok] / src_lengths[ok]
     change = float(np.max(np.abs(ratios / np.median(ratios) - 1.0)))
-    u = min(change / CLEANUP_CHANGE, 1.0)
-    return u * u * (3.0 - 2.0 * u)
+    return smoothstep(min(change / CLEANUP_CHANGE, 1.0))
 
 
 def lock_strength(info: SourceAnalysis, target: Skeleton, n_frames: int, *, foot_lock: bool,
@@ -300,13 +299,9 @@ def flat_feet(parents: np.ndarray, local_r: np.ndarray, trans: np.ndarray, pivot
     return local_r
 
 
-def _smoothstep(u: np.ndarray) -> np.ndarray:
-    return u * u * (3.0 - 2.0 * u)
-
-
 def release_weights(n: int) -> np.ndarray:
     """Weights (n,) of the n frames after a contact: from near 1 down to near 0 (smoothstep)."""
-    return _smoothstep(1.0 - np.arange(1, n + 1) / (n + 1.0))
+    return smoothstep(1.0 - np.arange(1, n + 1) / (n + 1.0))
 
 
 def _flat(v: np.ndarray, up: np.ndarray) -> np.ndarray:

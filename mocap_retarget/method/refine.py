@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..core.filters import gaussian_smooth
+from ..core.filters import gaussian_smooth, smoothstep
 from ..core.kinematics import forward_kinematics
 from ..core.motion import Motion, frame_blocks
 from .channels import put_angles
@@ -185,8 +185,7 @@ def refine_on_bones(out: Motion, source: Motion, problem: DistanceProblem, legs:
         tau1 = problem.tau1[iu][use]
         D = ds / np.where(tau1 > 0, tau1, 1.0)
         lo, hi = CONTACT_RANGE
-        u = np.clip((hi - D) / (hi - lo), 0.0, 1.0)
-        w += far * contact_weight * u * u * (3.0 - 2.0 * u)
+        w += far * contact_weight * smoothstep(np.clip((hi - D) / (hi - lo), 0.0, 1.0))
     sw = np.sqrt(w)
     under = below(parents)
     Du, Dv = under[np.ix_(movers, points[a])], under[np.ix_(movers, points[b])]  # (q, m)
