@@ -3,8 +3,10 @@
 Runs ``python -m mocap_retarget`` (so it works on any layout of the package) over a matrix:
 every real file (``tests/data/``, ``../shared/bvh``), of ``data/`` and ``tests/fixtures/``, both modes, both
 methods, several scale groups, ``--target``, short and long clips, ``--jobs 1`` and the default,
-and one ``batch`` run. For each run it records the SHA-256 of the BVH written and of the report's
-measured content (``per_frame`` and ``summary`` without the wall-clock keys).
+every real file onto a rig of another family (``--target``, both modes, both methods, and the
+``map`` it prints), ``info`` of every file, and one ``batch`` run. For each run it records the
+SHA-256 of the BVH written and of the report's measured content (``per_frame`` and ``summary``
+without the wall-clock keys); for ``info`` and ``map``, of what they print.
 
 Usage::
 
@@ -35,6 +37,14 @@ LONG = "cmu_01_01_jumps_long.bvh"
 #: report keys that hold wall-clock times (not part of the result)
 TIMED = {"solve_seconds", "total_seconds", "frames_per_second"}
 SCALES = [["legs=1.3"], ["spine=1.6", "arms=0.85"], ["all=1.1"], ["legs=0.8", "head=1.2"]]
+#: (source, rig) of other families: every real file is the source once and the rig once or twice
+RIGS = [("cmu_02_01_walk.bvh", "bandai_bow_old_001.bvh"), ("bandai_bow_old_001.bvh", "xsens_style_test2_yxz.bvh"),
+        ("xsens_style_test2_yxz.bvh", "cmu_02_01_walk.bvh"), ("pymo_av_8walk_xyz.bvh", "pybvh_test3_60j_mixed_orders.bvh"),
+        ("pybvh_test3_60j_mixed_orders.bvh", "bvhtoolbox_walk01_exp3.bvh"),
+        ("bvhtoolbox_walk01_exp3.bvh", "pymo_av_8walk_xyz.bvh"), ("bvhio_biovision_example.bvh", "cmu_12_01_walk.bvh"),
+        ("cmu_12_01_walk.bvh", "bvhio_biovision_example.bvh"),
+        ("SYNTHETIC_pybvh_rotation_first_root.bvh", "xsens_style_test2_yxz.bvh"),
+        ("cmu_01_01_jumps_long.bvh", "pymo_av_8walk_xyz.bvh")]
 
 
 def _inputs() -> list[Path]:
@@ -56,7 +66,8 @@ def repeated(src: Path, times: int, dst: Path) -> Path:
 
 
 def cases(quick: bool, work: Path) -> list[tuple[str, list[str]]]:
-    """(name, arguments after ``retarget SRC -o OUT``) of every run; SRC is the first argument."""
+    """(name, arguments after ``retarget SRC -o OUT``) of every run; SRC is the first argument
+    (or the command and its arguments, for ``info`` and ``map``)."""
     out: list[tuple[str, list[str]]] = []
     if not quick and real_path(LONG) is not None:
         longer = repeated(real_path(LONG), 10, work / "long_x10.bvh")
@@ -87,6 +98,18 @@ def cases(quick: bool, work: Path) -> list[tuple[str, list[str]]]:
             for method in ("distance", "copy"):
                 out.append((f"{a.name} --target {b.name} {mode} {method}",
                             [str(a), "--target", str(b), "--mode", mode, "--method", method]))
+    rigs = [(real_path(a), real_path(b)) for a, b in RIGS] + [(ROOT / "data" / "table1_walk.bvh",
+                                                                real_path("cmu_02_01_walk.bvh"))]
+    for a, b in rigs:
+        if a is None or b is None or (quick and a.name == LONG):
+            continue
+        for mode in ("rotations", "positions"):
+            for method in ("distance", "copy"):
+                out.append((f"{a.name} --target rig {b.name} {mode} {method}",
+                            [str(a), "--target", str(b), "--mode", mode, "--method", method]))
+        out.append((f"map {a.name} {b.name}", ["map", str(a), str(b), "--json"]))
+    for src in _inputs():
+        out.append((f"info {src.name}", ["info", str(src), "--json"]))
     # options of the quality parts and solvers, on one short walk
     walk = ROOT / "data" / "table1_walk.bvh"
     for extra in (["--anchor", "0", "--bone-weight", "1", "--contact-weight", "0", "--smooth", "0", "--no-foot-lock"],
@@ -105,7 +128,25 @@ def _report_digest(path: Path) -> str:
     return _digest(json.dumps({"per_frame": rep.get("per_frame"), "summary": summary}, sort_keys=True).encode())
 
 
+def _clean(text: str, work: Path) -> str:
+    """``text`` with the checkout's and the work folder's paths left out (recordings of two
+    checkouts compare)."""
+    return text.replace(str(ROOT), "<root>").replace(str(SHARED_BVH), "<shared>").replace(
+        str(DATA), "<shared>").replace(str(work), "<work>")
+
+
+def run_printed(args: list[str], work: Path) -> dict:
+    """``info`` or ``map``: the digest of what it prints."""
+    r = subprocess.run([sys.executable, "-m", "mocap_retarget", *args], capture_output=True, cwd=ROOT)
+    res = {"exit": r.returncode, "stdout": _digest(_clean(r.stdout.decode(errors="replace"), work).encode())}
+    if r.returncode != 0:
+        res["stderr"] = _clean(r.stderr.decode(errors="replace").strip(), work)
+    return res
+
+
 def run_case(args: list[str], work: Path) -> dict:
+    if args[0] in ("info", "map"):
+        return run_printed(args, work)
     out, rep = work / "out.bvh", work / "out.json"
     cmd = [sys.executable, "-m", "mocap_retarget", "retarget", args[0], "-o", str(out), "--report", str(rep),
            "--quiet", *args[1:]]
@@ -115,8 +156,7 @@ def run_case(args: list[str], work: Path) -> dict:
         res["bvh"] = _digest(out.read_bytes())
         res["report"] = _report_digest(rep)
     else:  # the error line, with the checkout's paths left out (recordings of two checkouts compare)
-        res["stderr"] = r.stderr.decode(errors="replace").strip().replace(str(ROOT), "<root>").replace(
-            str(SHARED_BVH), "<shared>").replace(str(DATA), "<shared>").replace(str(work), "<work>")
+        res["stderr"] = _clean(r.stderr.decode(errors="replace").strip(), work)
     return res
 
 
