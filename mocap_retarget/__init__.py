@@ -26,7 +26,7 @@ __version__ = "0.1.0"
 _EXPORTS = {
     "read_bvh": "bvh", "write_bvh": "bvh", "parse_bvh": "bvh", "format_bvh": "bvh",
     "Motion": "core.motion", "Skeleton": "core.skeleton",
-    "make_target": "method.target", "retarget": "method.pipeline", "RetargetOptions": "method.options",
+    "make_target": "rig.target", "retarget": "method.pipeline", "RetargetOptions": "method.options",
     "RetargetResult": "method.pipeline",
     "MocapError": "errors", "BVHError": "errors", "TargetError": "errors", "MapError": "errors",
 }

@@ -139,10 +139,10 @@ def child_retarget(path: str, solver: str, reps: int, out: str, heap: bool = Tru
     from mocap_retarget.bvh import parse_bvh, read_bvh, write_bvh
     from mocap_retarget.cli.heap import heap_kept
     from mocap_retarget.method import solver as _solver  # noqa: F401 - numba loaded as in any retarget run
-    from mocap_retarget.method.analysis import analyse
+    from mocap_retarget.rig.analysis import analyse
     from mocap_retarget.method.options import RetargetOptions
     from mocap_retarget.method.pipeline import retarget
-    from mocap_retarget.method.target import make_target
+    from mocap_retarget.rig.target import make_target
 
     # warm-up: the numba kernels are loaded (or compiled) on a 300-frame clip of the same file
     head, ftime, frames = split_bvh(Path(path))

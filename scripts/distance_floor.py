@@ -37,7 +37,7 @@ from real_files import real_path  # noqa: E402
 
 from mocap_retarget import RetargetOptions, make_target, read_bvh, retarget  # noqa: E402
 from mocap_retarget.core.kinematics import forward_kinematics  # noqa: E402
-from mocap_retarget.method.analysis import analyse  # noqa: E402
+from mocap_retarget.rig.analysis import analyse  # noqa: E402
 from mocap_retarget.method.refine import below, normal_equations, turn  # noqa: E402
 
 

@@ -70,10 +70,10 @@ def measure(clip: str, kind: str, value) -> dict:
     from mocap_retarget.bvh import format_bvh, parse_bvh, read_bvh
     from mocap_retarget.measures.metrics import pair_metrics
     from mocap_retarget.measures.report import evaluate
-    from mocap_retarget.method.analysis import analyse
+    from mocap_retarget.rig.analysis import analyse
     from mocap_retarget.method.options import RetargetOptions
     from mocap_retarget.method.pipeline import retarget
-    from mocap_retarget.method.target import make_target
+    from mocap_retarget.rig.target import make_target
 
     path = Path(clip) if Path(clip).is_absolute() else real_path(clip)
     motion = read_bvh(path)

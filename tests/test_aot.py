@@ -26,7 +26,7 @@ _RUN = textwrap.dedent("""
         import numba  # noqa: F401  (loaded from the start: the same kernels run from the first call)
     from mocap_retarget import _jit
     from mocap_retarget.bvh import format_bvh, read_bvh
-    from mocap_retarget.method.target import make_target
+    from mocap_retarget.rig.target import make_target
     from mocap_retarget.method.pipeline import retarget
     from mocap_retarget.core import kinematics
     src, out = sys.argv[1], sys.argv[2]

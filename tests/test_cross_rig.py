@@ -13,13 +13,13 @@ import pytest
 from conftest import Cache, ROOT, bvhio_positions, shared
 from mocap_retarget import RetargetOptions, make_target, parse_bvh, read_bvh, retarget
 from mocap_retarget.bvh import format_bvh
-from mocap_retarget.core.body import axis_vector
+from mocap_retarget.rig.parts import axis_vector
 from mocap_retarget.core.motion import Motion
 from mocap_retarget.core.skeleton import Skeleton
 from mocap_retarget.measures.report import evaluate
-from mocap_retarget.method.analysis import analyse
-from mocap_retarget.method.rig import rig_copy
-from mocap_retarget.method.targets import RigTarget
+from mocap_retarget.rig.analysis import analyse
+from mocap_retarget.rig.alignment import rig_copy
+from mocap_retarget.rig.sides import RigTarget
 
 WALKS = ["cmu_02_01_walk.bvh", "pymo_av_8walk_xyz.bvh", "bvhtoolbox_walk01_exp3.bvh"]
 RIGS = ["bandai_bow_old_001.bvh", "xsens_style_test2_yxz.bvh", "pybvh_test3_60j_mixed_orders.bvh",
@@ -197,7 +197,7 @@ def test_a_source_without_toes_keeps_the_rigs_whole_foot_still(rig_name, runs, c
     still (the foot is flat, not rolling about a held toe). Over the source's ankle contacts each
     moves at most half as fast as rotation copy's, and the planted-foot measure (the rig's ankle)
     is at most 0.8x copy's (before: the toe held, the ankle rolling, 1.34x copy's onto Bandai's)."""
-    from mocap_retarget.core.body import foot_joints, leg_length, toe_joints
+    from mocap_retarget.rig.parts import foot_joints, leg_length, toe_joints
     from mocap_retarget.measures import metrics as mt
 
     walk = "bvhtoolbox_walk01_exp3.bvh"

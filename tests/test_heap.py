@@ -80,7 +80,7 @@ def test_real_glibc_conversion_inside(tmp_path):
 
     from mocap_retarget.bvh import format_bvh, read_bvh
     from mocap_retarget.method.pipeline import retarget
-    from mocap_retarget.method.target import make_target
+    from mocap_retarget.rig.target import make_target
 
     m = read_bvh(shared("cmu_02_01_walk.bvh"))
     t = make_target(m, {"legs": 1.3})

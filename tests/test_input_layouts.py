@@ -112,7 +112,7 @@ def test_z_up_rest_pose():
     zup, yup = read_bvh(FIXTURES / "z_up.bvh"), read_bvh(FIXTURES / "colon_names.bvh")
     p = yup.positions()
     np.testing.assert_allclose(zup.positions(), np.stack([p[..., 0], -p[..., 2], p[..., 1]], axis=-1), atol=2e-4)
-    from mocap_retarget.method.analysis import analyse
+    from mocap_retarget.rig.analysis import analyse
 
     parts = analyse(zup).parts
     np.testing.assert_array_equal(parts.up, [0, 0, 1])
@@ -124,7 +124,7 @@ def test_z_up_rest_pose():
 def test_many_joints():
     m = read_bvh(FIXTURES / "many_joints.bvh")
     assert m.skeleton.n_joints >= 100
-    from mocap_retarget.method.analysis import analyse
+    from mocap_retarget.rig.analysis import analyse
 
     parts = analyse(m).parts
     assert len(parts.groups["arms"]) > 20 and len(parts.groups["legs"]) > 20
@@ -156,7 +156,7 @@ def test_retarget_every_fixture(name, mode, tmp_path):
     """The API run of the command line on every fixture: finite output, FK of the written file
     has the right shape, and the report has no NaN."""
     motion = read_bvh(FIXTURES / name)
-    from mocap_retarget.method.analysis import analyse
+    from mocap_retarget.rig.analysis import analyse
 
     legs = motion.skeleton.n_joints > 1 and analyse(motion).parts.groups["legs"]
     groups = {"legs": 1.3} if legs else ({"all": 1.1} if motion.skeleton.n_joints > 1 else {})

@@ -115,7 +115,7 @@ def test_blockwise_positions_and_retarget_match_whole_clip(monkeypatch):
     from mocap_retarget.core import motion as motion_mod
     from mocap_retarget.core.kinematics import fk_positions
     from mocap_retarget.method.pipeline import retarget
-    from mocap_retarget.method.target import make_target
+    from mocap_retarget.rig.target import make_target
 
     path = shared("bandai_bow_old_001.bvh")  # moving links (position channels on every joint)
     m = read_bvh(path)
@@ -152,9 +152,9 @@ def test_blockwise_retarget_with_a_moving_link_among_siblings(monkeypatch, mode)
     from mocap_retarget.bvh import read_bvh
     from mocap_retarget.core import motion as motion_mod
     from mocap_retarget.core.skeleton import Skeleton
-    from mocap_retarget.method.analysis import analyse
+    from mocap_retarget.rig.analysis import analyse
     from mocap_retarget.method.pipeline import retarget
-    from mocap_retarget.method.target import make_target
+    from mocap_retarget.rig.target import make_target
 
     m = read_bvh(shared("pymo_av_8walk_xyz.bvh"))
     sk = m.skeleton
@@ -202,7 +202,7 @@ def test_threaded_stages_match_one_thread(monkeypatch):
     from mocap_retarget.method import solver
     from mocap_retarget.method.options import RetargetOptions
     from mocap_retarget.method.pipeline import retarget
-    from mocap_retarget.method.target import make_target
+    from mocap_retarget.rig.target import make_target
 
     m = read_bvh(shared("cmu_01_01_jumps_long.bvh"))  # 2752 frames: threaded by default
     target = make_target(m, scales={"legs": 1.3})

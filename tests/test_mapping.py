@@ -20,7 +20,7 @@ from conftest import Cache, shared
 
 from mocap_retarget.bvh import read_bvh
 from mocap_retarget.errors import MapError
-from mocap_retarget.method.mapping import (
+from mocap_retarget.rig.joint_map import (
     find_body,
     find_map,
     load_map,

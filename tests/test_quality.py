@@ -15,7 +15,7 @@ from mocap_retarget.measures.report import evaluate
 from mocap_retarget.method.feet import two_bone_ik
 from mocap_retarget.method.options import RetargetOptions
 from mocap_retarget.method.pipeline import retarget
-from mocap_retarget.method.target import make_target
+from mocap_retarget.rig.target import make_target
 
 DATA = Path(__file__).resolve().parents[1] / "data"
 ALL_ON = RetargetOptions(anchor=0.2, bone_weight=5.0, contact_weight=5.0, smooth=0.1, foot_lock=True)
@@ -56,7 +56,7 @@ def test_planted_foot_stays_planted():
     assert e_out["clip_contact_skating"] <= e_out["source_contact_skating"]
     assert e_out["worst_toe_catch_up"] <= 0.05
     # and over a whole stance, a planted toe drifts less than 1% of the leg
-    from mocap_retarget.core.body import foot_joints
+    from mocap_retarget.rig.parts import foot_joints
     from mocap_retarget.method.contacts import planted
     from mocap_retarget.method.contacts import runs as _runs
     info = res.analysis

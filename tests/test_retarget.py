@@ -11,7 +11,7 @@ from mocap_retarget.measures.metrics import bone_error
 from mocap_retarget.measures.report import evaluate, make_report
 from mocap_retarget.method.options import RetargetOptions
 from mocap_retarget.method.pipeline import retarget
-from mocap_retarget.method.target import make_target
+from mocap_retarget.rig.target import make_target
 
 TABLE2 = [("spine", f) for f in (0.8, 0.9, 1.1, 1.2, 1.3, 1.4, 1.6)] + \
          [("legs", f) for f in (0.8, 0.85, 0.9, 1.1, 1.15, 1.2, 1.3)] + \

@@ -30,11 +30,11 @@ from mocap_retarget.core.kinematics import (
 )
 from mocap_retarget.core.motion import Motion
 from mocap_retarget.core.skeleton import Skeleton
-from mocap_retarget.method.mapping import find_body
+from mocap_retarget.rig.joint_map import find_body
 from mocap_retarget.method.pipeline import rotation_copy as same_tree_copy
-from mocap_retarget.method.rig import continuous_euler, up_axis
-from mocap_retarget.method.rig import rig_copy as rotation_copy
-from mocap_retarget.method.target import make_target
+from mocap_retarget.rig.alignment import continuous_euler, up_axis
+from mocap_retarget.rig.alignment import rig_copy as rotation_copy
+from mocap_retarget.rig.target import make_target
 
 HUMANOIDS = ["bandai_bow_old_001.bvh", "bvhio_biovision_example.bvh", "bvhtoolbox_walk01_exp3.bvh",
              "cmu_01_01_jumps_long.bvh", "cmu_02_01_walk.bvh", "cmu_12_01_walk.bvh",

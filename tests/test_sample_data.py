@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from mocap_retarget.bvh import read_bvh
-from mocap_retarget.method.analysis import analyse
+from mocap_retarget.rig.analysis import analyse
 
 REPO = Path(__file__).resolve().parents[1]
 SCRIPT = REPO / "scripts" / "make_sample_data.py"

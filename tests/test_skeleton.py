@@ -7,10 +7,10 @@ import pytest
 from conftest import shared
 
 from mocap_retarget.bvh import read_bvh
-from mocap_retarget.method.targets import RigTarget
+from mocap_retarget.rig.sides import RigTarget
 from mocap_retarget.errors import TargetError
-from mocap_retarget.method.analysis import analyse
-from mocap_retarget.method.target import make_target
+from mocap_retarget.rig.analysis import analyse
+from mocap_retarget.rig.target import make_target
 
 EXPECTED = {
     "cmu_02_01_walk.bvh": {

@@ -10,14 +10,14 @@ from conftest import ROOT, shared
 from mocap_retarget import make_target, parse_bvh, read_bvh, retarget
 from mocap_retarget.core.kinematics import euler_to_matrix
 from mocap_retarget.core.motion import Motion
-from mocap_retarget.method.analysis import analyse, leg_ratio
+from mocap_retarget.rig.analysis import analyse, leg_ratio
 from mocap_retarget.method.channels import channel_values
 from mocap_retarget.method.feet import body_shift, hold_feet, lock_strength, planted_feet
 from mocap_retarget.method.fit import body_joint, fit_target
 from mocap_retarget.method.options import RetargetOptions
 from mocap_retarget.method.placement import place
 from mocap_retarget.method.problem import Solution, distance_problem, solve, solve_input
-from mocap_retarget.method.reference import copy_motion, reference_postures
+from mocap_retarget.rig.reference import copy_motion, reference_postures
 
 WALK = ROOT / "data" / "table1_walk.bvh"
 

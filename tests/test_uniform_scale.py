@@ -13,12 +13,12 @@ import pytest
 from conftest import REAL_FILES, TESTS, shared
 
 from mocap_retarget.bvh import format_bvh, parse_bvh, read_bvh
-from mocap_retarget.core.body import leg_length
+from mocap_retarget.rig.parts import leg_length
 from mocap_retarget.measures.metrics import bone_error
-from mocap_retarget.method.analysis import analyse
+from mocap_retarget.rig.analysis import analyse
 from mocap_retarget.method.options import RetargetOptions
 from mocap_retarget.method.pipeline import retarget
-from mocap_retarget.method.target import make_target
+from mocap_retarget.rig.target import make_target
 
 FIXTURES = TESTS / "fixtures"
 QUADRUPED = FIXTURES / "quadruped_tail.bvh"

@@ -278,7 +278,7 @@ def cmd_info(args: argparse.Namespace) -> int:
 def cmd_map(args: argparse.Namespace) -> int:
     from ..bvh import read_bvh
     from ..files import atomic_write_text
-    from ..method.mapping import find_map
+    from ..rig.joint_map import find_map
 
     if args.output:
         _check_output(args.output, [args.source, args.rig] + ([args.user_map] if args.user_map else []), "map")

@@ -59,11 +59,11 @@ def run_retarget(source_path: str, output_path: str, *, scales: dict[str, str] |
     from ..errors import MapError, TargetError
     from ..files import atomic_write_bytes, atomic_write_text
     from ..measures.report import copy_baseline, dumps, evaluate, make_report
-    from ..method.analysis import analyse
-    from ..method.mapping import find_map
+    from ..rig.analysis import analyse
+    from ..rig.joint_map import find_map
     from ..method.options import RetargetOptions
     from ..method.pipeline import retarget
-    from ..method.target import make_target, same_tree
+    from ..rig.target import make_target, same_tree
 
     t0 = time.perf_counter()
     at("read", 0.0)
@@ -134,7 +134,7 @@ def run_retarget(source_path: str, output_path: str, *, scales: dict[str, str] |
 
 def check_target(motion, target, info) -> list[str]:
     """Warnings about results that may not be meaningful."""
-    from ..method.targets import RigTarget
+    from ..rig.sides import RigTarget
 
     warnings = []
     if motion.n_frames == 0:
@@ -163,7 +163,7 @@ def check_target(motion, target, info) -> list[str]:
 def describe(path: str, up: str | None = None) -> dict[str, Any]:
     """The structure of a BVH file as a JSON-ready dict (what ``info`` prints)."""
     from ..bvh import read_bvh
-    from ..method.analysis import analyse
+    from ..rig.analysis import analyse
 
     motion = read_bvh(path)
     sk = motion.skeleton

@@ -36,18 +36,18 @@ from pathlib import Path
 import numpy as np
 
 from ..bvh import read_bvh
-from ..core.body import axis_vector, foot_joints
+from ..rig.parts import axis_vector, foot_joints
 from ..core.filters import gaussian_smooth
 from ..core.motion import Motion
 from ..core.skeleton import Skeleton
 from ..errors import MapError, MocapError
 from ..files import atomic_path
 from ..method import distances
-from ..method.analysis import analyse, bone_lengths
+from ..rig.analysis import analyse, bone_lengths
 from ..method.contacts import floor_level
 from ..method.feet import planted_feet
 from ..method.pipeline import rotation_copy
-from ..method.target import make_target
+from ..rig.target import make_target
 from . import metrics
 
 __all__ = ["VIEWS", "SUFFIXES", "baseline_for", "preview_frames", "build_preview", "write_preview",

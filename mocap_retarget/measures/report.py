@@ -13,10 +13,10 @@ import numpy as np
 
 from .. import __version__
 from ..bvh import format_bvh_bytes, parse_bvh
-from ..core.body import foot_joints, leg_length, toe_joints
+from ..rig.parts import foot_joints, leg_length, toe_joints
 from ..core.motion import Motion
 from ..method import contacts
-from ..method.analysis import bone_lengths
+from ..rig.analysis import bone_lengths
 from . import metrics as mt
 from .metrics import bone_error, pair_metrics, summarize
 

@@ -27,7 +27,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..core.body import foot_joints, leg_length, toe_joints
+from ..rig.parts import foot_joints, leg_length, toe_joints
 from ..core.filters import gaussian_smooth, smoothstep
 from ..core.kinematics import (
     _matmul,
@@ -39,7 +39,7 @@ from ..core.kinematics import (
 from ..core.motion import Motion
 from ..core.skeleton import Skeleton
 from . import contacts
-from .analysis import SourceAnalysis, bone_lengths
+from ..rig.analysis import SourceAnalysis, bone_lengths
 from .contacts import FootContacts, runs
 from .fit import Fitted, body_joint
 

@@ -17,7 +17,7 @@ import numpy as np
 from ..core.kinematics import fit_children, fit_rotations, world_rotation
 from ..core.motion import Motion, frame_blocks, run_blocks
 from ..core.skeleton import POSITION_CHANNELS, Skeleton
-from .analysis import SourceAnalysis
+from ..rig.analysis import SourceAnalysis
 from .channels import put_angles
 
 __all__ = ["Fitted", "fit_target", "sub_tree", "body_joint", "output_skeleton"]

@@ -36,7 +36,7 @@ import numpy as np
 from .. import _jit
 from ..core.motion import Motion
 from ..core.skeleton import Skeleton
-from .analysis import SourceAnalysis, analyse
+from ..rig.analysis import SourceAnalysis, analyse
 from .channels import channel_values
 from .distances import DistanceProblem
 from .feet import body_shift, hold_feet, planted_feet
@@ -44,7 +44,7 @@ from .fit import body_joint, fit_target
 from .options import RetargetOptions
 from .placement import place
 from .problem import solve, solve_input
-from .targets import RigTarget, target_side
+from ..rig.sides import RigTarget, target_side
 
 __all__ = ["RetargetResult", "retarget", "rotation_copy"]
 

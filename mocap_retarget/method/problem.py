@@ -15,10 +15,10 @@ import numpy as np
 
 from ..core.skeleton import Skeleton
 from . import distances, solver
-from .analysis import SourceAnalysis, bone_lengths
+from ..rig.analysis import SourceAnalysis, bone_lengths
 from .contacts import FootContacts
 from .feet import planted_anchors
-from .reference import Postures
+from ..rig.reference import Postures
 
 __all__ = ["distance_problem", "SolveInput", "solve_input", "Solution", "solve", "RIGID_WEIGHT"]
 

@@ -12,13 +12,13 @@ import math
 
 import numpy as np
 
-from ..core.body import GROUP_NAMES
+from .parts import GROUP_NAMES
 from ..core.motion import Motion
 from ..core.skeleton import Skeleton
 from ..errors import TargetError
 from .analysis import SourceAnalysis, analyse
-from .mapping import JointMap
-from .targets import RigTarget
+from .joint_map import JointMap
+from .sides import RigTarget
 
 __all__ = ["make_target", "same_tree"]
 

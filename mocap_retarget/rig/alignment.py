@@ -49,7 +49,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..core.body import AXES, axis_vector, find_body_parts
+from .parts import AXES, axis_vector, find_body_parts
 from ..core.kinematics import (
     _matmul,
     euler_to_matrix,
@@ -59,7 +59,7 @@ from ..core.kinematics import (
 )
 from ..core.motion import Motion
 from ..core.skeleton import POSITION_CHANNELS, Skeleton
-from .mapping import JointMap, _View, find_body, find_map, rest_stands
+from .joint_map import JointMap, _View, find_body, find_map, rest_stands
 
 __all__ = ["RigCopy", "up_axis", "rig_copy", "continuous_euler"]
 

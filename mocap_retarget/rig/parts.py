@@ -11,7 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .skeleton import Skeleton
+from ..core.skeleton import Skeleton
 
 GROUP_NAMES = ("spine", "legs", "arms", "head", "hips", "shoulders", "all")
 

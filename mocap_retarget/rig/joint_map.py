@@ -36,7 +36,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..core.body import _main_chain, axis_vector
+from .parts import _main_chain, axis_vector
 from ..core.motion import Motion
 from ..core.skeleton import Skeleton
 from ..errors import MapError

@@ -11,7 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..core.body import BodyParts, find_body_parts, leg_length
+from .parts import BodyParts, find_body_parts, leg_length
 from ..core.motion import Motion
 from ..core.skeleton import Skeleton
 

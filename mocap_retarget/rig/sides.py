@@ -31,19 +31,19 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..core.body import foot_joints, leg_length, toe_joints
+from .parts import foot_joints, leg_length, toe_joints
 from ..core.motion import Motion
 from ..core.skeleton import Skeleton
-from . import distances
+from ..method import distances
 from .analysis import SourceAnalysis, analyse, bone_lengths, leg_ratio
-from .contacts import FootContacts, foot_contacts
-from .feet import cleanup_strength, lock_strength
-from .mapping import JointMap, find_map
-from .problem import distance_problem
+from ..method.contacts import FootContacts, foot_contacts
+from ..method.feet import cleanup_strength, lock_strength
+from .joint_map import JointMap, find_map
+from ..method.problem import distance_problem
 from .reference import Postures, copy_motion, reference_postures
-from .mapping import _View
-from .refine import refine_on_bones
-from .rig import _kinds, rig_copy
+from .joint_map import _View
+from ..method.refine import refine_on_bones
+from .alignment import _kinds, rig_copy
 
 __all__ = ["RigTarget", "SameSkeleton", "OtherRig", "target_side"]
 
