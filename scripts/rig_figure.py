@@ -68,7 +68,7 @@ def main(argv=None) -> int:
     from mocap_retarget.bvh import format_bvh, parse_bvh, read_bvh
     from mocap_retarget.measures.report import evaluate
     from mocap_retarget.rig.analysis import analyse
-    from mocap_retarget.rig.joint_map import find_body
+    from mocap_retarget.rig.body import find_body
     from mocap_retarget.method.options import RetargetOptions
     from mocap_retarget.method.pipeline import retarget
     from mocap_retarget.rig.target import make_target

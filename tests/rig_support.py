@@ -12,7 +12,7 @@ import numpy as np
 from mocap_retarget.core.kinematics import axis_matrices
 from mocap_retarget.core.motion import Motion
 from mocap_retarget.core.skeleton import Skeleton
-from mocap_retarget.rig.joint_map import find_body
+from mocap_retarget.rig.body import find_body
 
 
 def zero_frames(sk: Skeleton, frame_time: float = 1 / 30) -> Motion:

@@ -30,7 +30,7 @@ from mocap_retarget.core.kinematics import (
 )
 from mocap_retarget.core.motion import Motion
 from mocap_retarget.core.skeleton import Skeleton
-from mocap_retarget.rig.joint_map import find_body
+from mocap_retarget.rig.body import find_body
 from mocap_retarget.method.pipeline import rotation_copy as same_tree_copy
 from mocap_retarget.rig.alignment import continuous_euler, up_axis
 from mocap_retarget.rig.alignment import rig_copy as rotation_copy

@@ -59,7 +59,8 @@ from ..core.kinematics import (
 )
 from ..core.motion import Motion
 from ..core.skeleton import POSITION_CHANNELS, Skeleton
-from .joint_map import JointMap, _View, find_body, find_map, rest_stands
+from .body import _View, find_body, rest_stands
+from .joint_map import JointMap, find_map
 
 __all__ = ["RigCopy", "up_axis", "rig_copy", "continuous_euler"]
 

@@ -41,7 +41,7 @@ from ..method.feet import cleanup_strength, lock_strength
 from .joint_map import JointMap, find_map
 from ..method.problem import distance_problem
 from .reference import Postures, copy_motion, reference_postures
-from .joint_map import _View
+from .body import _View
 from ..method.refine import refine_on_bones
 from .alignment import _kinds, rig_copy
 
