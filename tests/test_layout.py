@@ -4,6 +4,7 @@ after a function it exports, a public API that names what a user needs."""
 from __future__ import annotations
 
 import ast
+import importlib
 import subprocess
 import sys
 from pathlib import Path
@@ -14,7 +15,20 @@ from conftest import ROOT
 PKG = ROOT / "mocap_retarget"
 #: each layer may import the layers after it, never those before (the front ends import all)
 LAYERS = ["cli", "measures", "method", "bvh", "core", "errors"]
-SHARED = {"_jit", "_aot_build", "files", "errors"}  # infrastructure any layer may use
+SHARED = {"_jit", "_aot_build", "_moved", "files", "errors"}  # infrastructure any layer may use
+#: old import paths kept for one release (:mod:`mocap_retarget._moved`): (old module, a name, its new module)
+MOVED = [("mocap_retarget.method.mapping", "find_map", "mocap_retarget.rig.joint_map"),
+         ("mocap_retarget.method.mapping", "find_body", "mocap_retarget.rig.body"),
+         ("mocap_retarget.method.mapping", "JointMap", "mocap_retarget.rig.joint_map"),
+         ("mocap_retarget.method.mapping", "name_side", "mocap_retarget.rig.names"),
+         ("mocap_retarget.method.targets", "RigTarget", "mocap_retarget.rig.sides"),
+         ("mocap_retarget.method.targets", "target_side", "mocap_retarget.rig.sides"),
+         ("mocap_retarget.method.target", "make_target", "mocap_retarget.rig.target"),
+         ("mocap_retarget.method.rig", "rig_copy", "mocap_retarget.rig.alignment"),
+         ("mocap_retarget.method.analysis", "analyse", "mocap_retarget.rig.analysis"),
+         ("mocap_retarget.method.reference", "copy_motion", "mocap_retarget.rig.reference"),
+         ("mocap_retarget.core.body", "find_body_parts", "mocap_retarget.rig.parts"),
+         ("mocap_retarget.core.body", "leg_length", "mocap_retarget.rig.parts")]
 
 
 def _modules() -> dict[str, Path]:
@@ -138,3 +152,24 @@ def test_import_is_lazy_and_quick():
 def test_modules_import_on_their_own(module):
     r = subprocess.run([sys.executable, "-c", f"import {module}"], capture_output=True, text=True, cwd=ROOT)
     assert r.returncode == 0, r.stderr
+
+
+@pytest.mark.parametrize("old, name, new", MOVED)
+def test_old_import_paths_warn_and_give_the_new_names(old, name, new):
+    module = importlib.import_module(old)
+    with pytest.warns(DeprecationWarning, match=f"{old} moved: import {name} from {new}"):
+        value = getattr(module, name)
+    assert value is getattr(importlib.import_module(new), name)
+    code = f"import warnings; warnings.simplefilter('error'); from {old} import {name}"
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT)
+    assert r.returncode != 0 and "DeprecationWarning" in r.stderr and f"from {new}" in r.stderr
+
+
+def test_the_package_uses_no_old_import_path():
+    """Only users' code goes through the moved paths: the package, its scripts and tests import
+    the new homes (a name taken from an old path warns)."""
+    old = {m for m, _, _ in MOVED}
+    files = list(_modules().items()) + [(f"scripts.{p.stem}", p) for p in (ROOT / "scripts").glob("*.py")] + [
+        (f"tests.{p.stem}", p) for p in (ROOT / "tests").glob("*.py") if p.name != "test_layout.py"]
+    bad = [f"{m} imports {i}" for m, path in files for i in _imports(m, path) if i in old]
+    assert not bad, "; ".join(sorted(bad))

@@ -8,3 +8,15 @@ normalized distance matrices and priorities) and :mod:`.solver` (the per-frame c
 :class:`~.targets.OtherRig`), :mod:`.mapping` matches a rig's joints to the source's and
 :mod:`.rig` is rotation copy onto a rig; :mod:`.options` holds the options.
 """
+
+from .._moved import moved as _moved
+
+# the target side's modules moved to mocap_retarget.rig (kept here for one release)
+_moved(globals(), __name__ + ".mapping", "mocap_retarget.rig.joint_map", "mocap_retarget.rig.body",
+       "mocap_retarget.rig.names")
+_moved(globals(), __name__ + ".targets", "mocap_retarget.rig.sides")
+_moved(globals(), __name__ + ".target", "mocap_retarget.rig.target")
+_moved(globals(), __name__ + ".rig", "mocap_retarget.rig.alignment")
+_moved(globals(), __name__ + ".analysis", "mocap_retarget.rig.analysis")
+_moved(globals(), __name__ + ".reference", "mocap_retarget.rig.reference")
+del _moved
