@@ -13,8 +13,11 @@ import pytest
 from conftest import ROOT
 
 PKG = ROOT / "mocap_retarget"
-#: each layer may import the layers after it, never those before (the front ends import all)
-LAYERS = ["cli", "measures", "method", "bvh", "core", "errors"]
+#: each layer may import the layers after it, never those before (the front ends import all).
+#: rig (the target side: body finder, joint map, rest alignment, rotation copy, the kinds of
+#: target) sits below method: the method's stages ask the target side, which needs nothing of
+#: the method (its distance problem is posed by the builder the pipeline hands it)
+LAYERS = ["cli", "measures", "method", "rig", "bvh", "core", "errors"]
 SHARED = {"_jit", "_aot_build", "_moved", "files", "errors"}  # infrastructure any layer may use
 #: old import paths kept for one release (:mod:`mocap_retarget._moved`): (old module, a name, its new module)
 MOVED = [("mocap_retarget.method.mapping", "find_map", "mocap_retarget.rig.joint_map"),

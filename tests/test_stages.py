@@ -16,8 +16,9 @@ from mocap_retarget.method.feet import body_shift, hold_feet, lock_strength, pla
 from mocap_retarget.method.fit import body_joint, fit_target
 from mocap_retarget.method.options import RetargetOptions
 from mocap_retarget.method.placement import place
-from mocap_retarget.method.problem import Solution, distance_problem, solve, solve_input
+from mocap_retarget.method.problem import Solution, distance_problem, pose_problem, solve, solve_input
 from mocap_retarget.rig.reference import copy_motion, reference_postures
+from mocap_retarget.rig.sides import target_side
 
 WALK = ROOT / "data" / "table1_walk.bvh"
 
@@ -96,11 +97,12 @@ def test_reference_postures(walk):
 # ------------------------------------------------------------------------------ 4. planted feet
 def test_planted_feet_on_the_sample_walk(walk):
     m, info, target = walk
-    strength = lock_strength(info, target, m.n_frames, foot_lock=True, foot_strength=1.0)
+    strength = lock_strength(target_side(m, info, target, pose_problem), None, m.n_frames, foot_lock=True,
+                             foot_strength=1.0)
     assert strength == 1.0
     # a uniform scale asks for no clean-up (bone ratios equal but for rounding)
-    assert lock_strength(info, make_target(m, {"all": 1.2}, analysis=info), m.n_frames, foot_lock=True,
-                         foot_strength=1.0) < 1e-20
+    uniform = target_side(m, info, make_target(m, {"all": 1.2}, analysis=info), pose_problem)
+    assert lock_strength(uniform, None, m.n_frames, foot_lock=True, foot_strength=1.0) < 1e-20
     plant = planted_feet(m, info, m.positions(), leg_ratio(m, info, target))
     assert plant.contacts.shape == (m.n_frames, 2)
     assert 0.3 < plant.contacts.mean() < 0.9  # a walk: each foot in contact for part of the cycle
@@ -223,7 +225,8 @@ def test_pipeline_is_the_list_of_stages(walk):
     copy = copy_motion(m, info, target, ratio)
     problem = distance_problem(info, target)
     post = reference_postures(m, info, target, ratio)
-    strength = lock_strength(info, target, m.n_frames, foot_lock=True, foot_strength=1.0)
+    strength = lock_strength(target_side(m, info, target, pose_problem), problem, m.n_frames, foot_lock=True,
+                             foot_strength=1.0)
     plant = planted_feet(m, info, post.source, ratio)
     post.copy[:, m.skeleton.subtree(body_joint(info))] += body_shift(
         post.copy, plant, strength=strength, blend_frames=opts.foot_blend / m.frame_time,

@@ -114,7 +114,7 @@ def motion_quality(source: Motion, src_pos: np.ndarray, out_pos: np.ndarray, res
     _, out["source_contact_skating"] = mt.contact_skating(src_pos, in_contact, toes, up, leg_src, source.frame_time)
     out["toe_catch_up"], out["worst_toe_catch_up"], out["worst_toe_catch_up_frame"] = mt.toe_catch_up(
         out_pos, src_pos, in_contact, toes, up, leg_tgt, leg_src, source.frame_time, out_toes=toes_t, out_up=up_t,
-        ratio=None if side.kind == "same" else result.leg_ratio)
+        ratio=side.step_ratio)
     out["contact_fraction"] = float(in_contact.mean()) if in_contact.size else 0.0
     return out
 

@@ -37,9 +37,9 @@ from ..core.kinematics import (
     world_rotation,
 )
 from ..core.motion import Motion
-from ..core.skeleton import Skeleton
 from . import contacts
 from ..rig.analysis import SourceAnalysis, bone_lengths
+from ..rig.sides import TargetSide
 from .contacts import FootContacts, runs
 from .fit import Fitted, body_joint
 
@@ -76,16 +76,18 @@ def cleanup_strength(src_lengths: np.ndarray, tgt_lengths: np.ndarray) -> float:
     return smoothstep(min(change / CLEANUP_CHANGE, 1.0))
 
 
-def lock_strength(info: SourceAnalysis, target: Skeleton, n_frames: int, *, foot_lock: bool,
-                  foot_strength: float) -> float:
-    """How strongly the feet are held: ``foot_strength`` times :func:`cleanup_strength`; 0 when
-    the lock is off, the skeleton has no legs or the clip has fewer than 2 frames."""
-    if not foot_lock or not info.parts.leg_chains or n_frames < 2:
+def lock_strength(side: TargetSide, problem, n_frames: int, *, foot_lock: bool, foot_strength: float) -> float:
+    """How strongly the feet are held: ``foot_strength`` times :func:`cleanup_strength` of the
+    bones the source and the target share (:meth:`~mocap_retarget.rig.sides.TargetSide.shared_bones`
+    of the distance problem ``problem``); 0 when the lock is off, either skeleton has no legs or
+    the clip has fewer than 2 frames."""
+    if not foot_lock or not side.info.parts.leg_chains or not side.source_info.parts.leg_chains or n_frames < 2:
         return 0.0
-    return foot_strength * cleanup_strength(bone_lengths(info, info.offsets), bone_lengths(info, target.offsets))
+    return foot_strength * cleanup_strength(*side.shared_bones(problem))
 
 
-def planted_feet(motion: Motion, info: SourceAnalysis, source_positions: np.ndarray, ratio: float) -> FootContacts:
+def planted_feet(motion: Motion, info: SourceAnalysis, source_positions: np.ndarray, ratio: float,
+                 toes: list[int] | None = None) -> FootContacts:
     """The source's foot contacts as the lock uses them (:func:`~.contacts.foot_contacts`).
 
     Parameters
@@ -95,17 +97,22 @@ def planted_feet(motion: Motion, info: SourceAnalysis, source_positions: np.ndar
     source_positions : ndarray, shape (F, J, 3)
     ratio : float
         Target / source leg length: how far the target's toes may move in a step.
+    toes : list of int, optional
+        For each foot, the source joint that makes its contacts (default: its toe; a target side
+        gives its own, :meth:`~mocap_retarget.rig.sides.TargetSide.toe_sources`).
 
     Returns
     -------
     FootContacts
+        On the source's feet (a target side puts them on the target's:
+        :meth:`~mocap_retarget.rig.sides.TargetSide.feet`).
     """
     sk = motion.skeleton
     foot = foot_joints(sk, info.parts)
     leg_src = leg_length(sk, info.parts, info.offsets, info.bones)
     floor_src = contacts.floor_level(source_positions, foot, info.parts.up)
-    return contacts.foot_contacts(source_positions, foot, toe_joints(foot), info.parts.up, leg_src,
-                                  motion.frame_time, floor_src, ratio)
+    return contacts.foot_contacts(source_positions, foot, toe_joints(foot) if toes is None else toes, info.parts.up,
+                                  leg_src, motion.frame_time, floor_src, ratio)
 
 
 def body_shift(positions: np.ndarray, plant: FootContacts, *, strength: float, blend_frames: float,

@@ -39,11 +39,12 @@ from ..core.skeleton import Skeleton
 from ..rig.analysis import SourceAnalysis, analyse
 from .channels import channel_values
 from .distances import DistanceProblem
-from .feet import body_shift, hold_feet, planted_feet
+from .feet import body_shift, hold_feet, lock_strength, planted_feet
 from .fit import body_joint, fit_target
 from .options import RetargetOptions
 from .placement import place
-from .problem import solve, solve_input
+from .problem import pose_problem, solve, solve_input
+from .refine import refine_target
 from ..rig.sides import RigTarget, target_side
 
 __all__ = ["RetargetResult", "retarget", "rotation_copy"]
@@ -134,7 +135,7 @@ def retarget(motion: Motion, target: Skeleton, mode: str | None = None,
     info = analysis or analyse(motion, up=opts.up)
     # 3. rotation copy on the target: the baseline, and the fit's reference rotations (the
     #    target's side: the source's skeleton rescaled, or another rig through a joint map)
-    side = target_side(motion, info, target)
+    side = target_side(motion, info, target, pose_problem)
     if opts.method == "copy":
         if progress:
             progress(F)
@@ -143,7 +144,7 @@ def retarget(motion: Motion, target: Skeleton, mode: str | None = None,
     jobs = int(opts.n_jobs) if opts.n_jobs is not None else _jit.default_jobs(F)
     # 2. the distance problem of the two skeletons
     problem = side.problem()
-    strength = side.lock_strength(problem, F, foot_lock=opts.foot_lock, foot_strength=opts.foot_strength)
+    strength = lock_strength(side, problem, F, foot_lock=opts.foot_lock, foot_strength=opts.foot_strength)
     # 3-5. reference postures (FK of source and copy), planted feet, the weighted problem solved
     #    (the solve's problem may hold more points: the source's fingers a rig lacks)
     solve_problem = side.solve_problem()
@@ -166,7 +167,7 @@ def retarget(motion: Motion, target: Skeleton, mode: str | None = None,
         out = channel_values(fitted, side.copy, solved, mode=opts.mode, body=body_joint(side.info), shift=shift,
                              n_jobs=jobs)
     with _timed(clock, "refine"):  # 10. onto another rig: its upper body re-solved on its own bones
-        out = side.refine(out, motion, problem, opts)
+        out = refine_target(out, motion, problem, side.info, opts)
     return RetargetResult(out, solution.iterations, solution.stress, solution.converged, clock, problem, side.ratio,
                           info, side.skeleton, side)
 
@@ -182,8 +183,8 @@ def _solve(motion, side, problem, strength, opts, jobs, clock, t0):
     clock["fk"] = time.perf_counter() - t0
     planted = None
     if strength > 0:
-        planted = side.feet(planted_feet(motion, side.source_info, postures.source, side.ratio), motion,
-                            postures.source)
+        planted = side.feet(planted_feet(motion, side.source_info, postures.source, side.ratio,
+                                         toes=side.toe_sources()))
         # the reference (and so the solution) walks on feet that stand still
         postures.copy[:, side.skeleton.subtree(body_joint(side.info))] += body_shift(
             postures.copy, planted, strength=strength, blend_frames=opts.foot_blend / motion.frame_time,

@@ -19,8 +19,9 @@ from ..rig.analysis import SourceAnalysis, bone_lengths
 from .contacts import FootContacts
 from .feet import planted_anchors
 from ..rig.reference import Postures
+from ..rig.sides import ProblemTrees
 
-__all__ = ["distance_problem", "SolveInput", "solve_input", "Solution", "solve", "RIGID_WEIGHT"]
+__all__ = ["distance_problem", "pose_problem", "SolveInput", "solve_input", "Solution", "solve", "RIGID_WEIGHT"]
 
 #: the pairs the target holds rigid (bones, two bones from one joint) weigh this many times a
 #: bone: no posture of the target changes them
@@ -46,14 +47,57 @@ def distance_problem(info: SourceAnalysis, target: Skeleton) -> distances.Distan
         joint, as a pelvis's hips) have the target's own distance as a fixed target
         (``problem.fixed``), so the solved posture is one the exact-bone fit can reach.
     """
-    parents = np.where(info.bones, target.parents, -1)
-    tgt_lengths = bone_lengths(info, target.offsets)
-    problem = distances.build_problem(parents, bone_lengths(info, info.offsets), tgt_lengths)
+    return _one_tree(np.where(info.bones, target.parents, -1), bone_lengths(info, info.offsets),
+                     bone_lengths(info, target.offsets), target.offsets)
+
+
+def _one_tree(parents: np.ndarray, src_lengths: np.ndarray, tgt_lengths: np.ndarray,
+              offsets: np.ndarray) -> distances.DistanceProblem:
+    problem = distances.build_problem(parents, src_lengths, tgt_lengths)
     # what the target holds rigid (a bone, two bones from one joint) keeps the target's distance
-    fixed = distances.rigid_distances(parents, tgt_lengths, problem.points.point_joint, target.offsets)
+    fixed = distances.rigid_distances(parents, tgt_lengths, problem.points.point_joint, offsets)
     fixed[problem.pi <= 0] = np.nan
     problem.fixed = fixed
     return problem
+
+
+def pose_problem(trees: ProblemTrees) -> distances.DistanceProblem:
+    """Stage 2: the distance problem of the two trees a target side gives
+    (:attr:`~mocap_retarget.rig.sides.TargetSide.trees`).
+
+    On one tree (``trees.pairs`` None: the source's skeleton rescaled) it is
+    :func:`distance_problem`'s, on every joint; on two trees, the problem of the joints they
+    share, with each tree's own path lengths (:func:`~.distances.build_mapped_problem`, pair
+    ratios from ``trees.poses`` where a pair is well apart). Either way, what the target holds
+    rigid keeps the target's distance (``problem.fixed``).
+
+    Parameters
+    ----------
+    trees : ProblemTrees
+
+    Returns
+    -------
+    DistanceProblem
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from mocap_retarget.rig.sides import ProblemTrees
+    >>> chain = np.array([-1, 0, 1])
+    >>> one = pose_problem(ProblemTrees(chain, np.array([0.0, 1, 1]), chain, np.array([0.0, 2, 2]), np.eye(3)))
+    >>> float(one.ratio[0, 2]), one.target_joints is None
+    (2.0, True)
+    >>> two = pose_problem(ProblemTrees(chain, np.array([0.0, 1, 1]), np.array([-1, 0]), np.array([0.0, 3]),
+    ...                                 np.eye(2, 3), pairs=(np.array([0, 2]), np.array([0, 1]))))
+    >>> float(two.ratio[0, 1]), two.target_joints.tolist()
+    (1.5, [0, 1])
+    """
+    if trees.pairs is None:
+        return _one_tree(trees.target_parents, trees.source_bones, trees.target_bones, trees.target_offsets)
+    src_poses, tgt_poses = trees.poses if trees.poses is not None else (None, None)
+    return distances.build_mapped_problem(trees.source_parents, trees.source_bones, trees.target_parents,
+                                          trees.target_bones, trees.pairs[0], trees.pairs[1],
+                                          tgt_offsets=trees.target_offsets, src_poses=src_poses, tgt_poses=tgt_poses)
 
 
 @dataclass

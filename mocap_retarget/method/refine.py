@@ -25,12 +25,14 @@ import numpy as np
 from ..core.filters import gaussian_smooth, smoothstep
 from ..core.kinematics import forward_kinematics
 from ..core.motion import Motion, frame_blocks
+from ..rig.analysis import SourceAnalysis
 from .channels import put_angles
 from .distances import DistanceProblem, ancestor_matrix
+from .options import RetargetOptions
 from .solver import CONTACT_RANGE
 
 __all__ = ["RATE", "SMOOTH", "DAMPING", "movable_joints", "below", "normal_equations", "turn",
-           "refine_on_bones"]
+           "refine_on_bones", "refine_target"]
 
 #: keyframes per second the steps are taken on
 RATE = 10.0
@@ -134,6 +136,39 @@ def _bspline(c: np.ndarray, t: np.ndarray) -> np.ndarray:
     w0, w1 = (1 - u) ** 3 / 6, (3 * u ** 3 - 6 * u ** 2 + 4) / 6
     w2, w3 = (-3 * u ** 3 + 3 * u ** 2 + 3 * u + 1) / 6, u ** 3 / 6
     return w0 * ext[i] + w1 * ext[i + 1] + w2 * ext[i + 2] + w3 * ext[i + 3]
+
+
+def refine_target(out: Motion, source: Motion, problem: DistanceProblem, info: SourceAnalysis,
+                  options: RetargetOptions) -> Motion:
+    """Stage 10: the target's upper body re-solved on its own bones (:func:`refine_on_bones`,
+    ``options.refine`` steps), its legs (``info``'s leg chains), pelvis and root as the feet left them.
+
+    Only where the problem is posed on the joints two trees share (``problem.target_joints``: a
+    rig's own joints are placed by the fit, and pointing its bones along solved directions gives
+    back part of what the solve gained) and is no rescaled copy of one tree (``problem.rescaled``:
+    it gives what the same tree gives); on one tree the solve's bones are the target's already.
+    Rotations mode only.
+
+    Parameters
+    ----------
+    out : Motion
+        The clip as the channel stage wrote it.
+    source : Motion
+    problem : DistanceProblem
+        The target side's (:meth:`~mocap_retarget.rig.sides.TargetSide.problem`).
+    info : SourceAnalysis
+        The target skeleton's.
+    options : RetargetOptions
+
+    Returns
+    -------
+    Motion
+        ``out`` itself where nothing is re-solved.
+    """
+    if options.mode != "rotations" or options.refine <= 0 or problem.target_joints is None or problem.rescaled:
+        return out
+    legs = sorted({int(j) for chain in info.parts.leg_chains for j in chain})
+    return refine_on_bones(out, source, problem, legs, iterations=options.refine, contact_weight=options.contact_weight)
 
 
 def refine_on_bones(out: Motion, source: Motion, problem: DistanceProblem, legs: list[int], *, iterations: int = 2,

@@ -1,51 +1,233 @@
-"""The target's side of the pipeline: the source's own skeleton rescaled, or another character's rig.
+"""The target side: what the stages of the method ask of a target, for each kind of target.
 
-The pipeline (:mod:`.pipeline`) is the same list of stages for both; what differs between them is
-handed to it by a target side, which provides those stages:
+The pipeline (:mod:`mocap_retarget.method.pipeline`) is one list of stages for every target; what
+differs between targets it asks of a :class:`TargetSide` (:func:`target_side` makes it), never of
+the target's kind:
 
 =====================  ====================================  ==================================
-stage                  :class:`SameSkeleton`                 :class:`OtherRig`
+asked                  :class:`SameSkeleton`                 :class:`OtherRig`
 =====================  ====================================  ==================================
-rotation copy (3)      the source's channels on the target   :func:`~.rig.rig_copy` through the
-                       (:func:`~.reference.copy_motion`)     joint map, rest poses aligned
-distance problem (2)   every joint (:func:`~.problem.        the joints the two share
-                       distance_problem`)                    (:func:`~.distances.build_mapped_problem`;
-                                                             the solve's also the source's fingers
-                                                             a rescaled copy of it lacks)
+rotation copy (3)      the source's channels on the target   :func:`~.alignment.rig_copy` through
+:attr:`~TargetSide.    (:func:`~.reference.copy_motion`)     the joint map, rest poses aligned
+copy`
+distance problem (2)   one tree: every joint                 the joints the two share, their
+:attr:`~TargetSide.                                          paths on each tree (the solve's also
+trees`                                                       the source's fingers a rescaled copy
+                                                             of it lacks)
 reference postures     FK of source and copy together        FK of the source; the copy's own
 feet (4)               the source's feet                     the rig's feet of the same legs
 placement (6)          points to joints                      shared joints solved, the rig's
                                                              own joints placed by the fit
-refine (10)            none                                  the upper body re-solved on the
-                                                             rig's own rotations
-                                                             (:func:`~.refine.refine_on_bones`)
 =====================  ====================================  ==================================
 
-Both give the fit, feet and channel stages the same things: rotation copy's clip on the target
-skeleton (:attr:`copy`) and the target skeleton's analysis (:attr:`info`).
+The side holds data and geometry only: the method poses its problems (``pose``, given by the
+pipeline), holds its feet, and re-solves a rig's upper body (stage 10, on any problem posed on
+two trees); this subpackage imports nothing of :mod:`mocap_retarget.method`.
 """
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
+from typing import Callable
 
 import numpy as np
 
-from .parts import foot_joints, leg_length, toe_joints
 from ..core.motion import Motion
 from ..core.skeleton import Skeleton
-from ..method import distances
-from .analysis import SourceAnalysis, analyse, bone_lengths, leg_ratio
-from ..method.contacts import FootContacts, foot_contacts
-from ..method.feet import cleanup_strength, lock_strength
-from .joint_map import JointMap, find_map
-from ..method.problem import distance_problem
-from .reference import Postures, copy_motion, reference_postures
-from .body import _View
-from ..method.refine import refine_on_bones
 from .alignment import _kinds, rig_copy
+from .analysis import SourceAnalysis, analyse, bone_lengths, leg_ratio
+from .body import _View
+from .joint_map import JointMap, find_map
+from .parts import foot_joints, toe_joints
+from .reference import Postures, copy_motion, reference_postures
 
-__all__ = ["RigTarget", "SameSkeleton", "OtherRig", "target_side"]
+__all__ = ["ProblemTrees", "TargetSide", "RigTarget", "SameSkeleton", "OtherRig", "target_side"]
+
+
+@dataclass
+class ProblemTrees:
+    """The two trees the distance problem compares, as a target side gives them to the method
+    (:func:`mocap_retarget.method.problem.pose_problem` poses their problem).
+
+    Attributes
+    ----------
+    source_parents : ndarray, shape (J_s,), int
+        The source's tree, links that move over time cut (-1).
+    source_bones : ndarray, shape (J_s,)
+        Length of the bone ending at each source joint (0: a root, a moving link).
+    target_parents : ndarray, shape (J_t,), int
+    target_bones : ndarray, shape (J_t,)
+    target_offsets : ndarray, shape (J_t, 3)
+        The target's offsets: what it holds rigid (a bone, two bones from one joint).
+    pairs : tuple of two ndarrays of shape (K,), int, or None
+        The source and the target joint of each pair the two share; None: one tree (the target
+        has the source's joints and tree, ``J_t == J_s``, every joint its own pair).
+    poses : tuple of ndarrays of shape (P, J_s, 3) and (P, J_t, 3), or None
+        Frames of the source and the same frames of its rotation copy on the target: with them a
+        pair's target ratio is that of its two distances where it is well apart in the source.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> chain = np.array([-1, 0, 1])
+    >>> trees = ProblemTrees(chain, np.array([0.0, 1, 1]), chain, np.array([0.0, 2, 2]), np.zeros((3, 3)))
+    >>> trees.pairs is None  # one tree
+    True
+    """
+
+    source_parents: np.ndarray
+    source_bones: np.ndarray
+    target_parents: np.ndarray
+    target_bones: np.ndarray
+    target_offsets: np.ndarray
+    pairs: tuple[np.ndarray, np.ndarray] | None = None
+    poses: tuple[np.ndarray, np.ndarray] | None = None
+
+
+class TargetSide:
+    """What the stages ask of a target: one interface for every kind of target (a new kind is one
+    more subclass; the stages are not edited).
+
+    F frames, J_s source joints, J_t target joints.
+
+    Attributes
+    ----------
+    skeleton : Skeleton
+        The output's skeleton (J_t joints).
+    source_skeleton : Skeleton
+        The source's (J_s joints).
+    copy : Motion
+        Rotation copy on :attr:`skeleton`, (F, C_t) values: the baseline (``--method copy``) and
+        the reference of the fit, the feet and the channel stages.
+    info : SourceAnalysis
+        The target skeleton's bones, moving links and body parts (:attr:`copy`'s).
+    source_info : SourceAnalysis
+        The source's.
+    ratio : float
+        Target / source leg length: the scale of the root's path.
+    G : ndarray, shape (3, 3)
+        Source world -> target world.
+    pairs : tuple of two ndarrays of shape (K,), int
+        The source and the target joint of each joint the two share (source file order).
+    trees : ProblemTrees
+        What the distance problem compares.
+    fit_targets : ndarray, shape (J_t,), bool, or None
+        The joints the fit points bones at (None: every joint).
+    step_ratio : float or None
+        The leg ratio a target toe's steps are measured against, where the two legs are not
+        measured alike (a rig's, hip to ankle); None: the target's leg length over the source's.
+
+    Methods
+    -------
+    problem, solve_problem
+        The distance problem (posed with ``pose``), and the one the solve poses (more points).
+    postures(motion, n_jobs) -> Postures
+        FK of the source (F, J_s, 3) and of :attr:`copy` (F, J_t, 3).
+    solve_postures(postures) -> Postures
+        The postures of :meth:`solve_problem` (the copy with the points it adds).
+    joints(points, problem) -> ndarray (F, J_t, 3)
+        Placed points (F, n, 3) of ``problem`` -> the target's joints.
+    shared_bones(problem) -> (ndarray (B,), ndarray (B,))
+        Source and target lengths of the bones the two share (the feet's clean-up strength).
+    leg_pairs, foot_joint_map, toe_sources, feet
+        The source's legs and feet on the target's.
+    """
+
+    skeleton: Skeleton
+    source_skeleton: Skeleton
+    copy: Motion
+    info: SourceAnalysis
+    source_info: SourceAnalysis
+    ratio: float
+    G: np.ndarray
+    pairs: tuple[np.ndarray, np.ndarray]
+    trees: ProblemTrees
+    #: joints the fit points bones at (None: every joint)
+    fit_targets = None
+    _pose: Callable
+
+    @property
+    def step_ratio(self) -> float | None:
+        return self.ratio
+
+    def problem(self):
+        """The distance problem of :attr:`trees` (a ``DistanceProblem``)."""
+        raise NotImplementedError
+
+    def solve_problem(self):
+        """The problem the solve poses: :meth:`problem`'s."""
+        return self.problem()
+
+    def postures(self, motion: Motion, n_jobs: int = 1) -> Postures:
+        raise NotImplementedError
+
+    def solve_postures(self, postures: Postures) -> Postures:
+        """The postures of :meth:`solve_problem`: ``postures``."""
+        return postures
+
+    def joints(self, points: np.ndarray, problem) -> np.ndarray:
+        """Placed point positions (F, n, 3) -> target joint positions (F, J_t, 3): every target
+        joint is a point's."""
+        return problem.points.to_joints(points)
+
+    def shared_bones(self, problem) -> tuple[np.ndarray, np.ndarray]:
+        raise NotImplementedError
+
+    def _to_target(self) -> dict[int, int]:
+        return dict(zip(self.pairs[0].tolist(), self.pairs[1].tolist()))
+
+    def leg_pairs(self) -> list[tuple[int, int]]:
+        """(source leg, target leg) indices: the target leg holding the joints paired with the source leg's."""
+        to_rig = self._to_target()
+        rig_legs = self.info.parts.leg_chains
+        out = []
+        for k, chain in enumerate(self.source_info.parts.leg_chains):
+            mapped = [to_rig[j] for j in chain if j in to_rig]
+            for kk, rchain in enumerate(rig_legs):
+                if mapped and set(mapped) & set(rchain):
+                    out.append((k, kk))
+                    break
+        return out
+
+    def foot_joint_map(self, source_feet: list[list[int]]) -> dict[int, int]:
+        """Target joint of each source foot joint: its pair, else the target leg's toe."""
+        to_rig = self._to_target()
+        rig_toes = toe_joints(foot_joints(self.skeleton, self.info.parts))
+        out = {}
+        for k, kk in self.leg_pairs():
+            for j in source_feet[k]:
+                out[j] = to_rig.get(j, rig_toes[kk])
+        return out
+
+    def toe_sources(self, source_feet: list[list[int]] | None = None) -> list[int]:
+        """For each shared leg, the source joint the target's toe is compared with: the one paired
+        with it (a rig without toes has its ankle paired), else the source's toe. ``source_feet``:
+        the source's feet (default :func:`~.parts.foot_joints` of the source)."""
+        if source_feet is None:
+            source_feet = foot_joints(self.source_skeleton, self.source_info.parts)
+        to_source = dict(zip(self.pairs[1].tolist(), self.pairs[0].tolist()))
+        rig_toes = toe_joints(foot_joints(self.skeleton, self.info.parts))
+        return [to_source.get(rig_toes[kk], int(source_feet[k][-1])) for k, kk in self.leg_pairs()]
+
+    def feet(self, planted):
+        """The source's foot contacts (a ``FootContacts`` made by the source joints
+        :meth:`toe_sources` names, which also give the path the held joints follow) on the
+        target's feet of the same legs, in the target's world.
+
+        The lock holds the target joint paired with the source joint that makes the contact. A
+        source whose foot is its ankle alone onto a target with toes: the target's ankle is held
+        (the source says the foot is planted when its ankle is still), and its toe with it by
+        turning the foot about the ankle (``flat``: the foot stays flat rather than rolling about
+        its toe)."""
+        rig_feet = foot_joints(self.skeleton, self.info.parts)
+        feet = [rig_feet[kk] for _, kk in self.leg_pairs()]
+        to_rig = self._to_target()
+        toes = toe_joints(feet)
+        held = [to_rig[j] if to_rig.get(j, -1) in foot else t for j, t, foot in zip(planted.toes, toes, feet)]
+        flat = [t if h != t else -1 for h, t in zip(held, toes)]
+        return dataclasses.replace(planted, feet=feet, toes=held, up=self.info.parts.up, guide=planted.guide @ self.G.T,
+                                   flat=flat if any(t >= 0 for t in flat) else None)
 
 
 @dataclass
@@ -59,7 +241,7 @@ class RigTarget:
         The rig's file: its hierarchy and rest pose are used, its frames (if any) only to tell its
         up axis.
     joint_map : JointMap
-        Source joint -> rig joint (:func:`~.mapping.find_map`, a user's map applied).
+        Source joint -> rig joint (:func:`~.joint_map.find_map`, a user's map applied).
     up : str or None
         The rig's up axis ('y', 'z', '-y'...) when given; else found from the rig.
     """
@@ -76,83 +258,87 @@ class RigTarget:
     def of(cls, motion: Motion, rig: Motion | Skeleton, joint_map: JointMap | dict | str | None = None,
            up: str | None = None) -> RigTarget:
         """``rig`` (a file, or a skeleton alone: a rig without frames) as the target of ``motion``,
-        with ``joint_map`` if it is a :class:`~.mapping.JointMap`, else the automatic map with the
-        user's map (its JSON object or file) applied (:func:`~.mapping.find_map`)."""
+        with ``joint_map`` if it is a :class:`~.joint_map.JointMap`, else the automatic map with the
+        user's map (its JSON object or file) applied (:func:`~.joint_map.find_map`)."""
         if not isinstance(rig, Motion):
             rig = Motion(rig, np.zeros((0, rig.n_channels)), motion.frame_time)
         jm = joint_map if isinstance(joint_map, JointMap) else find_map(motion, rig, joint_map, rig_up=up)
         return cls(rig, jm, up)
 
 
-class SameSkeleton:
+class SameSkeleton(TargetSide):
     """A target with the source's joints and tree, other bone lengths (:func:`~.target.make_target`).
 
     Attributes
     ----------
-    skeleton : Skeleton
-    copy : Motion
-        Rotation copy on ``skeleton``: the source's rotation channels, moving links scaled.
     info : SourceAnalysis
         The source's (the target has its bones, moving links and body parts).
-    ratio : float
-        Target / source leg length.
     G : ndarray, shape (3, 3)
-        Source world -> target world: the identity.
+        The identity.
+    pairs : tuple of two ndarrays of shape (J,)
+        Every joint with itself.
+    step_ratio : None
+        The two legs are measured alike.
+
+    Examples
+    --------
+    >>> from mocap_retarget import make_target, read_bvh
+    >>> from mocap_retarget.method.problem import pose_problem
+    >>> from mocap_retarget.rig.analysis import analyse
+    >>> walk = read_bvh("data/table1_walk.bvh")
+    >>> info = analyse(walk)
+    >>> side = SameSkeleton(walk, info, make_target(walk, {"arms": 0.8}, analysis=info), pose_problem)
+    >>> side.leg_pairs(), side.problem().n_points <= walk.skeleton.n_joints
+    ([(0, 0), (1, 1)], True)
     """
 
-    kind = "same"
+    step_ratio = None
 
-    def __init__(self, motion: Motion, info: SourceAnalysis, target: Skeleton):
+    def __init__(self, motion: Motion, info: SourceAnalysis, target: Skeleton, pose: Callable):
         self.skeleton = target
+        self.source_skeleton = motion.skeleton
         self.info = self.source_info = info
         self.ratio = leg_ratio(motion, info, target)
         self.copy = copy_motion(motion, info, target, self.ratio)
         self.G = np.eye(3)
+        every = np.arange(target.n_joints)
+        self.pairs = (every, every)
+        parents = np.where(info.bones, target.parents, -1)
+        self.trees = ProblemTrees(parents, bone_lengths(info, info.offsets), parents,
+                                  bone_lengths(info, target.offsets), target.offsets)
+        self._pose = pose
 
-    def problem(self) -> distances.DistanceProblem:
-        return distance_problem(self.info, self.skeleton)
+    def problem(self):
+        """The paper's problem, on every joint (points: joints joined by zero-length bones merged)."""
+        return self._pose(self.trees)
 
     def postures(self, motion: Motion, n_jobs: int = 1) -> Postures:
         return reference_postures(motion, self.info, self.skeleton, self.ratio, n_jobs=n_jobs)
 
-    def solve_problem(self) -> distances.DistanceProblem:
-        """The problem the solve poses: :meth:`problem`'s (every joint is the target's)."""
-        return self.problem()
-
-    def solve_postures(self, postures: Postures) -> Postures:
-        return postures
-
-    def refine(self, out: Motion, motion: Motion, problem, options) -> Motion:
-        """The clip as written: the solve's bones are nearly the target's (no re-solve)."""
-        return out
-
-    def lock_strength(self, problem, n_frames: int, *, foot_lock: bool, foot_strength: float) -> float:
-        return lock_strength(self.info, self.skeleton, n_frames, foot_lock=foot_lock, foot_strength=foot_strength)
-
-    def feet(self, planted: FootContacts, motion: Motion, source_positions: np.ndarray) -> FootContacts:
-        return planted
-
-    def joints(self, points: np.ndarray, problem: distances.DistanceProblem) -> np.ndarray:
-        """Placed point positions (F, n, 3) -> target joint positions (F, J, 3)."""
-        return problem.points.to_joints(points)
-
-    #: joints the fit points bones at (None: every joint)
-    fit_targets = None
+    def shared_bones(self, problem) -> tuple[np.ndarray, np.ndarray]:
+        """Every bone's length, the source's and the target's (J,) each."""
+        return bone_lengths(self.info, self.info.offsets), bone_lengths(self.info, self.skeleton.offsets)
 
     def leg_pairs(self) -> list[tuple[int, int]]:
-        """(source leg, target leg) indices of the legs the two share."""
+        """(source leg, target leg) indices of the legs the two share: each with itself."""
         return [(k, k) for k in range(len(self.info.parts.leg_chains))]
 
     def foot_joint_map(self, source_feet: list[list[int]]) -> dict[int, int]:
-        """Target joint of each source foot joint."""
+        """Target joint of each source foot joint: itself."""
         return {j: j for foot in source_feet for j in foot}
 
-    def toe_sources(self, source_feet: list[list[int]]) -> list[int]:
+    def toe_sources(self, source_feet: list[list[int]] | None = None) -> list[int]:
         """For each shared leg, the source joint the target's toe is compared with: the source's toe."""
+        if source_feet is None:
+            source_feet = foot_joints(self.source_skeleton, self.source_info.parts)
         return [int(f[-1]) for f in source_feet]
 
+    def feet(self, planted):
+        """The source's foot contacts as they are (the same feet, the same world)."""
+        return planted
 
-class OtherRig:
+
+class OtherRig(TargetSide):
     """Another character's rig: other joint names, counts, tree, rest pose or up axis.
 
     Attributes
@@ -160,9 +346,10 @@ class OtherRig:
     skeleton : Skeleton
         The rig's, exactly (names, tree, OFFSETs, CHANNELS, End Sites).
     copy : Motion
-        :func:`~.rig.rig_copy`'s clip on the rig (the rest-aligned rotation copy).
+        :func:`~.alignment.rig_copy`'s clip on the rig (the rest-aligned rotation copy).
     rig_copy : RigCopy
         With the joint map, G, the alignments and the copy's positions (F, J_rig, 3).
+    joint_map : JointMap
     info : SourceAnalysis
         The rig's bones, moving links (the joint carrying the translation) and body parts, from
         the copy's motion, on the rig's up axis.
@@ -170,16 +357,32 @@ class OtherRig:
         Rig / source leg length (hip to ankle).
     G : ndarray, shape (3, 3)
         Source world -> rig world.
+    pairs : tuple of two ndarrays of shape (K,)
+        The joint map's pairs (source, rig).
+    fit_targets : ndarray, shape (J_rig,), bool
+        All but the rig's joints that follow their parent (eyes, twist leaves, a floor root).
+
+    Examples
+    --------
+    >>> from mocap_retarget import read_bvh
+    >>> from mocap_retarget.method.problem import pose_problem
+    >>> from mocap_retarget.rig.analysis import analyse
+    >>> walk, rig = read_bvh("data/table1_walk.bvh"), read_bvh("tests/data/cmu_02_01_walk.bvh")
+    >>> side = OtherRig(walk, analyse(walk), RigTarget.of(walk, rig), pose_problem)
+    >>> side.skeleton.n_joints, side.copy.values.shape == (walk.n_frames, rig.skeleton.n_channels)
+    (31, True)
+    >>> side.joint_map.pairs["LeftHip"]
+    'LeftUpLeg'
     """
 
-    kind = "rig"
-
-    def __init__(self, motion: Motion, info: SourceAnalysis, target: RigTarget):
+    def __init__(self, motion: Motion, info: SourceAnalysis, target: RigTarget, pose: Callable):
         rc = rig_copy(motion, target.rig, target.joint_map, source_up=_axis_name(info.parts.up), rig_up=target.up)
         self.rig_copy = rc
+        self.source_skeleton = motion.skeleton
         self.source_parents = motion.skeleton.parents
         self.skeleton = target.skeleton
         self.joint_map = target.joint_map
+        self.pairs = (self.joint_map.source_index, self.joint_map.rig_index)
         self.copy = rc.motion
         self.ratio = rc.leg_ratio
         self.G = rc.G
@@ -190,15 +393,15 @@ class OtherRig:
         src_parents, src_bones = np.where(s.bones, self.source_parents, -1), bone_lengths(s, s.offsets)
         rig_parents, rig_bones = np.where(t.bones, self.skeleton.parents, -1), bone_lengths(t, self.skeleton.offsets)
         src_poses = Motion(motion.skeleton, motion.values[idx], motion.frame_time).positions()
-        self._problem = distances.build_mapped_problem(
-            src_parents, src_bones, rig_parents, rig_bones, self.joint_map.source_index, self.joint_map.rig_index,
-            tgt_offsets=self.skeleton.offsets, src_poses=src_poses, tgt_poses=rc.positions[idx])
+        self.trees = ProblemTrees(src_parents, src_bones, rig_parents, rig_bones, self.skeleton.offsets, self.pairs,
+                                  (src_poses, rc.positions[idx]))
+        self._problem = pose(self.trees)
         # a rig that is the source's skeleton re-expressed and rescaled (renamed, rest swung, split
-        # bones, body parts scaled: :func:`~.distances.build_mapped_problem` kept the path ratios)
-        # poses the same-tree problem: the source's joints it lacks below a shared one (fingers)
-        # are points of the solve too. Not on other rigs: there they made the distance error over
-        # the joints the two share worse on 12 of the 13 quality rows they changed (CMU 12 onto
-        # PyMO: 0.93x of rotation copy's became 1.01x), since the rig's hand is no scaled source hand
+        # bones, body parts scaled: the mapped problem kept the path ratios) poses the same-tree
+        # problem: the source's joints it lacks below a shared one (fingers) are points of the
+        # solve too. Not on other rigs: there they made the distance error over the joints the two
+        # share worse on 12 of the 13 quality rows they changed (CMU 12 onto PyMO: 0.93x of
+        # rotation copy's became 1.01x), since the rig's hand is no scaled source hand
         self._leaves = None
         if self._problem.rescaled:
             self._leaves = _SourceLeaves.of(src_parents, src_bones, s.offsets, self.joint_map, self._problem,
@@ -206,13 +409,12 @@ class OtherRig:
         self._solve_problem = self._problem
         if self._leaves is not None:
             lv = self._leaves
-            self._solve_problem = distances.build_mapped_problem(
-                src_parents, src_bones, np.concatenate([rig_parents, lv.parents]),
-                np.concatenate([rig_bones, lv.bones]),
-                np.concatenate([self.joint_map.source_index, lv.joints]),
-                np.concatenate([self.joint_map.rig_index, self.skeleton.n_joints + np.arange(lv.joints.size)]),
-                tgt_offsets=np.concatenate([self.skeleton.offsets, lv.offsets]), src_poses=src_poses,
-                tgt_poses=lv.extend(rc.positions[idx], src_poses))
+            self._solve_problem = pose(ProblemTrees(
+                src_parents, src_bones, np.concatenate([rig_parents, lv.parents]), np.concatenate([rig_bones, lv.bones]),
+                np.concatenate([self.skeleton.offsets, lv.offsets]),
+                (np.concatenate([self.joint_map.source_index, lv.joints]),
+                 np.concatenate([self.joint_map.rig_index, self.skeleton.n_joints + np.arange(lv.joints.size)])),
+                (src_poses, lv.extend(rc.positions[idx], src_poses))))
             lv.unfix(self._solve_problem, self.skeleton.n_joints)
         # the rig's joints outside the problem (its own, and pairs the source cannot place): a
         # chain joint between two solved ones takes their corrections in proportion; any other
@@ -224,8 +426,8 @@ class OtherRig:
         self._chains = {j: (above[j], below[j], float(frac[j])) for j, k in enumerate(self._kinds) if k == "chain"}
         self.fit_targets = np.array([k != "follow" for k in self._kinds])
 
-    def problem(self) -> distances.DistanceProblem:
-        """On the pairs of the joint map the source can place (:func:`~.distances.build_mapped_problem`)."""
+    def problem(self):
+        """On the pairs of the joint map the source can place (the mapped problem)."""
         return self._problem
 
     def postures(self, motion: Motion, n_jobs: int = 1) -> Postures:
@@ -233,24 +435,14 @@ class OtherRig:
         ``rig_copy.positions``: the feet stage's shift of the reference moves both)."""
         return Postures(motion.positions(), self.rig_copy.positions)
 
-    def solve_problem(self) -> distances.DistanceProblem:
+    def solve_problem(self):
         """The problem the solve poses: :meth:`problem`'s, and on a rig that is the source's
-        skeleton re-expressed and rescaled (:attr:`~.distances.DistanceProblem.rescaled`) the
-        source's joints the rig lacks below a shared joint too (its fingers onto the rig without
-        them), on the source's bones scaled as the shared bone they hang from: the solve is then
-        the same-tree method's, and the shared joints stand where the whole source body puts
-        them. The placement drops those points."""
+        skeleton re-expressed and rescaled (the problem's ``rescaled``) the source's joints the rig
+        lacks below a shared joint too (its fingers onto the rig without them), on the source's
+        bones scaled as the shared bone they hang from: the solve is then the same-tree method's,
+        and the shared joints stand where the whole source body puts them. The placement drops
+        those points."""
         return self._solve_problem
-
-    def refine(self, out: Motion, motion: Motion, problem, options) -> Motion:
-        """Stage 10: the rig's upper body re-solved on its own rotations (:func:`~.refine.refine_on_bones`,
-        ``options.refine`` steps, rotations mode), its legs, pelvis and root as the feet left them.
-        Not on a rig that is the source's skeleton re-expressed and rescaled: it poses the
-        same-tree problem, and gives what the same tree gives."""
-        if options.mode != "rotations" or options.refine <= 0 or self._problem.rescaled:
-            return out
-        legs = sorted({int(j) for chain in self.info.parts.leg_chains for j in chain})
-        return refine_on_bones(out, motion, problem, legs, iterations=options.refine, contact_weight=options.contact_weight)
 
     def solve_postures(self, postures: Postures) -> Postures:
         """The postures of :meth:`solve_problem`: the copy, (F, J_rig + V, 3), carries the
@@ -259,69 +451,14 @@ class OtherRig:
             return postures
         return Postures(postures.source, self._leaves.extend(postures.copy, postures.source))
 
-    def lock_strength(self, problem, n_frames: int, *, foot_lock: bool, foot_strength: float) -> float:
-        """As for the same skeleton, with the lengths of the shared skeleton's bones (the paths
-        between a shared joint and its shared parent): a rig that is the source renamed (or
-        uniformly scaled) asks for no clean-up."""
-        if not foot_lock or not self.info.parts.leg_chains or not self.source_info.parts.leg_chains or n_frames < 2:
-            return 0.0
+    def shared_bones(self, problem) -> tuple[np.ndarray, np.ndarray]:
+        """The lengths of the shared skeleton's bones (the paths between a shared joint and its
+        shared parent) on each: a rig that is the source renamed (or uniformly scaled) asks for no
+        clean-up of the feet."""
         bones = problem.counts == 2
-        return foot_strength * cleanup_strength(problem.tau1[bones], problem.tau2[bones])
+        return problem.tau1[bones], problem.tau2[bones]
 
-    def leg_pairs(self) -> list[tuple[int, int]]:
-        """(source leg, rig leg) indices: the rig leg holding the joints paired with the source leg's."""
-        to_rig = dict(zip(self.joint_map.source_index.tolist(), self.joint_map.rig_index.tolist()))
-        rig_legs = self.info.parts.leg_chains
-        out = []
-        for k, chain in enumerate(self.source_info.parts.leg_chains):
-            mapped = [to_rig[j] for j in chain if j in to_rig]
-            for kk, rchain in enumerate(rig_legs):
-                if mapped and set(mapped) & set(rchain):
-                    out.append((k, kk))
-                    break
-        return out
-
-    def foot_joint_map(self, source_feet: list[list[int]]) -> dict[int, int]:
-        """Rig joint of each source foot joint: its pair, else the rig leg's toe."""
-        to_rig = dict(zip(self.joint_map.source_index.tolist(), self.joint_map.rig_index.tolist()))
-        rig_toes = toe_joints(foot_joints(self.skeleton, self.info.parts))
-        out = {}
-        for k, kk in self.leg_pairs():
-            for j in source_feet[k]:
-                out[j] = to_rig.get(j, rig_toes[kk])
-        return out
-
-    def toe_sources(self, source_feet: list[list[int]]) -> list[int]:
-        """For each shared leg, the source joint the rig's toe is compared with: the one paired with
-        it (a rig without toes has its ankle paired), else the source's toe."""
-        to_source = dict(zip(self.joint_map.rig_index.tolist(), self.joint_map.source_index.tolist()))
-        rig_toes = toe_joints(foot_joints(self.skeleton, self.info.parts))
-        return [to_source.get(rig_toes[kk], int(source_feet[k][-1])) for k, kk in self.leg_pairs()]
-
-    def feet(self, planted: FootContacts, motion: Motion, source_positions: np.ndarray) -> FootContacts:
-        """The source's foot contacts on the rig's feet of the same legs, in the rig's world, made by
-        the source joints the rig's toes stand for (:meth:`toe_sources`: the source's toes, or its
-        ankles on a rig without toes), which also give the path the held joints follow.
-
-        The lock holds the rig joint paired with the source joint that makes the contact. A source
-        whose foot is its ankle alone onto a rig with toes: the rig's ankle is held (the source
-        says the foot is planted when its ankle is still), and the rig's toe with it by turning the
-        foot about the ankle (``flat``: the foot stays flat rather than rolling about its toe)."""
-        rig_feet = foot_joints(self.skeleton, self.info.parts)
-        feet = [rig_feet[kk] for _, kk in self.leg_pairs()]
-        s = self.source_info
-        leg = leg_length(motion.skeleton, s.parts, s.offsets, s.bones)
-        sources = self.toe_sources(planted.feet)
-        fc = foot_contacts(source_positions, feet, sources, s.parts.up, leg, motion.frame_time, planted.floor,
-                           self.ratio)
-        to_rig = dict(zip(self.joint_map.source_index.tolist(), self.joint_map.rig_index.tolist()))
-        toes = toe_joints(feet)
-        held = [to_rig[j] if to_rig.get(j, -1) in foot else t for j, t, foot in zip(sources, toes, feet)]
-        flat = [t if h != t else -1 for h, t in zip(held, toes)]
-        return FootContacts(feet, held, fc.contacts, fc.floor, self.info.parts.up, fc.guide @ self.G.T,
-                            fc.hold, flat if any(t >= 0 for t in flat) else None)
-
-    def joints(self, points: np.ndarray, problem: distances.DistanceProblem) -> np.ndarray:
+    def joints(self, points: np.ndarray, problem) -> np.ndarray:
         """Placed point positions (F, n, 3) -> rig joint positions (F, J_rig, 3).
 
         The shared joints take their solved positions; the rig's own joints move with them:
@@ -383,13 +520,17 @@ class _SourceLeaves:
     G: np.ndarray
 
     @classmethod
-    def of(cls, parents: np.ndarray, bones: np.ndarray, offsets: np.ndarray, joint_map: JointMap,
-           problem: distances.DistanceProblem, G: np.ndarray, n_rig: int) -> _SourceLeaves | None:
+    def of(cls, parents: np.ndarray, bones: np.ndarray, offsets: np.ndarray, joint_map: JointMap, problem,
+           G: np.ndarray, n_rig: int) -> _SourceLeaves | None:
         """From the source's ``parents`` (J,) (moving links cut), ``bones`` (J,), ``offsets`` (J, 3),
-        the map and the shared problem (None when the rig lacks no such joint)."""
+        the map and the shared problem (a ``DistanceProblem``; None when the rig lacks no such joint)."""
         J = parents.size
         to_rig = dict(zip(joint_map.source_index.tolist(), joint_map.rig_index.tolist()))
-        shared_below = distances.ancestor_matrix(parents)[list(to_rig)].any(axis=0)  # a shared joint in its subtree
+        shared_below = np.zeros(J, dtype=bool)  # a shared joint in its subtree (itself included)
+        for u in to_rig:
+            while u >= 0 and not shared_below[u]:
+                shared_below[u] = True
+                u = int(parents[u])
         # each shared pair's edge factor: rig over source length to its shared parent (a rescaled
         # copy's body part factor)
         pm = problem.points
@@ -429,7 +570,7 @@ class _SourceLeaves:
         leaves = rig_positions[:, self.anchor_rig] + self.factor[:, None] * rel
         return np.concatenate([rig_positions, leaves], axis=1)
 
-    def unfix(self, problem: distances.DistanceProblem, n_rig: int) -> None:
+    def unfix(self, problem, n_rig: int) -> None:
         """A leaf and a rig joint hanging from one joint are two rest frames apart: the distance
         between them is no rigid one (their bones are)."""
         if problem.fixed is None:
@@ -450,15 +591,43 @@ def _axis_name(v: np.ndarray) -> str:
     return ("-" if v[k] < 0 else "") + "xyz"[k]
 
 
-def target_side(motion: Motion, info: SourceAnalysis, target: Skeleton | RigTarget):
-    """The side object for a target: :class:`SameSkeleton` or :class:`OtherRig`.
+def target_side(motion: Motion, info: SourceAnalysis, target: Skeleton | RigTarget, pose) -> TargetSide:
+    """The side of a target: :class:`SameSkeleton` or :class:`OtherRig`.
 
-    A :class:`Skeleton` with other joints than the source's (another run's ``result.target``, a
-    rig's skeleton read by hand) is taken as a rig, its joints matched automatically."""
+    Parameters
+    ----------
+    motion : Motion
+        The source clip.
+    info : SourceAnalysis
+        The source's (:func:`~.analysis.analyse`).
+    target : Skeleton or RigTarget
+        From :func:`~.target.make_target`. A :class:`Skeleton` with other joints than the
+        source's (another run's ``result.target``, a rig's skeleton read by hand) is taken as a
+        rig, its joints matched automatically.
+    pose : callable
+        :class:`ProblemTrees` -> the distance problem of those trees: the method's
+        (:func:`mocap_retarget.method.problem.pose_problem`), which the side poses its
+        :meth:`~TargetSide.problem` with.
+
+    Returns
+    -------
+    TargetSide
+
+    Examples
+    --------
+    >>> from mocap_retarget import make_target, read_bvh
+    >>> from mocap_retarget.method.problem import pose_problem
+    >>> from mocap_retarget.rig.analysis import analyse
+    >>> walk = read_bvh("data/table1_walk.bvh")
+    >>> info = analyse(walk)
+    >>> side = target_side(walk, info, make_target(walk, {"legs": 1.3}, analysis=info), pose_problem)
+    >>> type(side).__name__, side.copy.values.shape == walk.values.shape, round(side.ratio, 6)
+    ('SameSkeleton', True, 1.3)
+    """
     if isinstance(target, Skeleton) and not (
             list(target.names) == list(motion.skeleton.names)
             and np.array_equal(target.parents, motion.skeleton.parents)):
         target = RigTarget.of(motion, target)
     if isinstance(target, RigTarget):
-        return OtherRig(motion, info, target)
-    return SameSkeleton(motion, info, target)
+        return OtherRig(motion, info, target, pose)
+    return SameSkeleton(motion, info, target, pose)
