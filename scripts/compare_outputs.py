@@ -4,7 +4,8 @@ Runs ``python -m mocap_retarget`` (so it works on any layout of the package) ove
 every real file (``tests/data/``, ``../shared/bvh``), of ``data/`` and ``tests/fixtures/``, both modes, both
 methods, several scale groups, ``--target``, short and long clips, ``--jobs 1`` and the default,
 every real file onto a rig of another family (``--target``, both modes, both methods, and the
-``map`` it prints), ``info`` of every file, and one ``batch`` run. For each run it records the
+``map`` it prints), ``info`` of every file (also with ``--up x``, an axis most do not stand on),
+a quadruped's ``map``, and one ``batch`` run. For each run it records the
 SHA-256 of the BVH written and of the report's measured content (``per_frame`` and ``summary``
 without the wall-clock keys); for ``info`` and ``map``, of what they print.
 
@@ -110,6 +111,14 @@ def cases(quick: bool, work: Path) -> list[tuple[str, list[str]]]:
         out.append((f"map {a.name} {b.name}", ["map", str(a), str(b), "--json"]))
     for src in _inputs():
         out.append((f"info {src.name}", ["info", str(src), "--json"]))
+        out.append((f"info {src.name} --up x", ["info", str(src), "--json", "--up", "x"]))
+    # the body found where the clip does not stand on the axis named, and on a quadruped
+    walk, quadruped = real_path("cmu_02_01_walk.bvh"), ROOT / "tests" / "fixtures" / "quadruped_tail.bvh"
+    if walk is not None:
+        for method in ("distance", "copy"):
+            out.append((f"{walk.name} legs=1.3 --up z {method}", [str(walk), "--scale", "legs=1.3", "--up", "z",
+                                                                  "--method", method]))
+        out.append((f"map {quadruped.name} {walk.name}", ["map", str(quadruped), str(walk), "--json"]))
     # options of the quality parts and solvers, on one short walk
     walk = ROOT / "data" / "table1_walk.bvh"
     for extra in (["--anchor", "0", "--bone-weight", "1", "--contact-weight", "0", "--smooth", "0", "--no-foot-lock"],
