@@ -49,7 +49,6 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .parts import AXES, axis_vector, find_body_parts
 from ..core.kinematics import (
     _matmul,
     euler_to_matrix,
@@ -59,8 +58,9 @@ from ..core.kinematics import (
 )
 from ..core.motion import Motion
 from ..core.skeleton import POSITION_CHANNELS, Skeleton
-from .body import _View, find_body, rest_stands
+from .body import AXES, _View, axis_vector, find_body, rest_stands
 from .joint_map import JointMap, find_map
+from .parts import body_parts
 
 __all__ = ["RigCopy", "up_axis", "rig_copy", "continuous_euler"]
 
@@ -85,8 +85,8 @@ def up_axis(x: Motion | Skeleton, override: str | None = None, body=None,
     In the middle frame of its motion where it has frames (Bandai's rest pose lies along x yet
     its clips are Y-up; the 60-joint file stands Y-up at rest and is Z-up in motion), else in its
     rest pose. ``override`` ('y', '-z'...) wins. Without a head and two legs, the direction from
-    the legs to the spine branch (:func:`skeleton.find_body_parts`). ``body``: an earlier
-    :func:`mapping.find_body` of ``x``.
+    the legs to the spine branch (:func:`~.parts.body_parts`). ``body``: an earlier
+    :func:`~.body.find_body` of ``x``.
 
     A rest pose says an axis when its head-over-feet direction is within :data:`CLEAR_UP`
     degrees of it; a crooked one (bones swung at rest) that does not, takes ``prior`` (the
@@ -106,7 +106,7 @@ def up_axis(x: Motion | Skeleton, override: str | None = None, body=None,
         pose, offsets = None, sk.offsets
     body = body or find_body(x)
     if body.head is None or len(body.legs) != 2:
-        return find_body_parts(sk, offsets, pose=pose).up
+        return body_parts(body, sk, offsets, pose=pose).up
     p = pose if pose is not None else sk.rest_positions(offsets)
     if pose is None and _lying(p, body):  # the rest tells nothing of the world
         return np.asarray(prior, dtype=np.float64).copy() if prior is not None else _lying_axis(p, body)

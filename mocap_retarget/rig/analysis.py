@@ -11,7 +11,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .parts import BodyParts, find_body_parts, leg_length
+from .body import Body, _find_in, _View
+from .parts import BodyParts, body_parts, leg_length
 from ..core.motion import Motion
 from ..core.skeleton import Skeleton
 
@@ -31,16 +32,21 @@ class SourceAnalysis:
     moving : ndarray, shape (J,), bool
         Roots and joints whose position channels change over time.
     parts : BodyParts
+        The groups, leg chains and up axis (:func:`~.parts.body_parts` of ``body``).
+    body : Body or None
+        The body found (:func:`~.body.find_body`): pelvis, chest, head, limbs and their roles.
     """
 
     offsets: np.ndarray
     bones: np.ndarray
     moving: np.ndarray
     parts: BodyParts
+    body: Body | None = None
 
 
 def analyse(motion: Motion, up: str | None = None) -> SourceAnalysis:
-    """Realised offsets, real bones and body parts of a clip.
+    """Realised offsets, real bones, the body and its parts of a clip (the body found once, by
+    :func:`~.body.find_body`: the groups of ``--scale``, ``info`` and the joint map read the same).
 
     Parameters
     ----------
@@ -60,8 +66,8 @@ def analyse(motion: Motion, up: str | None = None) -> SourceAnalysis:
     if motion.n_frames:
         f = 0 if motion.n_frames < 3 else motion.n_frames // 2  # FK of that frame alone
         pose = Motion(motion.skeleton, motion.values[f:f + 1], motion.frame_time).positions()[0]
-    parts = find_body_parts(sk, offsets, up=up, bones=bones, pose=pose)
-    return SourceAnalysis(offsets, bones, moving, parts)
+    body = _find_in(_View.of(motion, offsets, moving))  # find_body(motion), the offsets and links read once
+    return SourceAnalysis(offsets, bones, moving, body_parts(body, sk, offsets, up=up, bones=bones, pose=pose), body)
 
 
 def bone_lengths(info: SourceAnalysis, offsets: np.ndarray) -> np.ndarray:

@@ -23,9 +23,27 @@ import numpy as np
 from ..core.motion import Motion
 from ..core.skeleton import Skeleton
 from .names import FINGERS, _finger_name, _is_tip, _is_twist, name_side
-from .parts import _main_chain, axis_vector
 
-__all__ = ["Body", "Limb", "find_body", "rest_stands"]
+__all__ = ["AXES", "axis_vector", "Body", "Limb", "find_body", "rest_stands"]
+
+AXES = {"x": np.array([1.0, 0, 0]), "y": np.array([0, 1.0, 0]), "z": np.array([0, 0, 1.0])}
+
+
+def axis_vector(up: str) -> np.ndarray:
+    """``'y'``, ``'+z'``, ``'-y'`` ... -> unit vector, shape (3,).
+
+    Examples
+    --------
+    >>> axis_vector("-z").tolist()
+    [-0.0, -0.0, -1.0]
+    """
+    s = up.strip().lower()
+    sign = -1.0 if s.startswith("-") else 1.0
+    s = s.lstrip("+-")
+    if s not in AXES:
+        raise ValueError(f"up axis {up!r}: use x, y, z, optionally with a sign")
+    return sign * AXES[s]
+
 
 #: poses sampled from a clip to find its body (sides, heights)
 N_POSES = 32
@@ -58,13 +76,17 @@ class _View:
     size: np.ndarray = None      # (J,) joints in each subtree
     frame: np.ndarray = None     # (3, 3) rest body frame (forward, left, up), once the legs are found
     moving_clip: bool = False    # the poses are frames of a clip (else the rest pose)
+    reach: np.ndarray = None     # (J,) longest path of bones below each joint
 
     @classmethod
-    def of(cls, x: Motion | Skeleton) -> "_View":
+    def of(cls, x: Motion | Skeleton, offsets: np.ndarray | None = None, moving: np.ndarray | None = None) -> "_View":
+        """The view of a clip (its realised ``offsets`` (J, 3) and ``moving`` links (J,), where the
+        caller has them) or of a skeleton at rest."""
         motion = x if isinstance(x, Motion) else None
         sk = x.skeleton if motion is not None else x
         if motion is not None and motion.n_frames:
-            offsets, moving = motion.realised_offsets(), motion.moving_links()
+            if offsets is None or moving is None:
+                offsets, moving = motion.realised_offsets(), motion.moving_links()
         else:
             offsets, moving = sk.offsets.copy(), sk.parents < 0
         lengths = np.where(moving, 0.0, sk.bone_lengths(offsets))
@@ -84,8 +106,12 @@ class _View:
         for j in range(sk.n_joints - 1, 0, -1):
             if sk.parents[j] >= 0:
                 size[sk.parents[j]] += size[j]
+        reach = np.zeros(sk.n_joints)
+        for j in range(sk.n_joints - 1, -1, -1):
+            if children[j]:
+                reach[j] = max(reach[c] + lengths[c] for c in children[j])
         return cls(sk, offsets, lengths, rest, rest_sites, poses, pose_sites, children, size,
-                   moving_clip=motion is not None and motion.n_frames > 0)
+                   moving_clip=motion is not None and motion.n_frames > 0, reach=reach)
 
     @property
     def scale(self) -> float:
@@ -95,8 +121,12 @@ class _View:
         return self.sk.names[j]
 
     def chain(self, start: int) -> list[int]:
-        """From ``start``, the child reaching farthest at each step (:func:`skeleton._main_chain`)."""
-        return _main_chain(self.sk, start, self.lengths)
+        """From ``start``, the child whose subtree reaches farthest (sum of bone lengths) at each
+        step, down to a leaf."""
+        out = [start]
+        while self.children[out[-1]]:
+            out.append(max(self.children[out[-1]], key=lambda c: self.reach[c] + self.lengths[c]))
+        return out
 
     def n_bones(self, chain: list[int]) -> int:
         return int(sum(self.lengths[j] > 1e-9 * self.scale for j in chain))
@@ -192,6 +222,9 @@ class Body:
         Joints between the chest and the head.
     legs, arms : dict of str to Limb
         By side, ``'L'`` and ``'R'``.
+    leg_limbs, arm_limbs : list of Limb
+        Every leg and arm found, in the order of the trunk's child each starts from (whether or
+        not their sides could be told): what the groups of :func:`~.parts.body_parts` hold.
     frame : ndarray, shape (3, 3)
         Rest-pose body frame: columns forward, left, up (from the rest pose itself, so a rest
         pose lying along x has its own frame).
@@ -209,6 +242,8 @@ class Body:
     neck: list[int] = field(default_factory=list)
     legs: dict[str, Limb] = field(default_factory=dict)
     arms: dict[str, Limb] = field(default_factory=dict)
+    leg_limbs: list[Limb] = field(default_factory=list)
+    arm_limbs: list[Limb] = field(default_factory=list)
     frame: np.ndarray = field(default_factory=lambda: np.eye(3))
     missing: list[str] = field(default_factory=list)
     notes: list[str] = field(default_factory=list)
@@ -216,13 +251,15 @@ class Body:
 
 def _find_pelvis(v: _View) -> tuple[int, int, list[int]] | None:
     """(pelvis, spine child, leg candidates): going down the largest subtree from the root, the
-    first joint with two or more other children whose chains hold two bones or more."""
+    first joint with two or more other children whose chains hold two bones or more, each of
+    them a smaller subtree than the spine's (which carries the chest, the arms and the head: at a
+    quadruped's chest a front leg is as large as the other, and no branch is a pelvis)."""
     j = 0
     while v.children[j]:
         kids = v.children[j]
         big = max(kids, key=lambda c: v.size[c])
         legs = [c for c in kids if c != big and v.n_bones(v.chain(c)) >= 2]
-        if len(legs) >= 2:
+        if len(legs) >= 2 and all(v.size[c] < v.size[big] for c in legs):
             return j, big, legs
         j = big
     return None
@@ -516,6 +553,13 @@ def _head_chain(v: _View, pelvis: int, chest: int, arms: list[int]) -> list[int]
     return chain
 
 
+def _arm_children(v: _View, chest: int) -> list[int]:
+    """The chest's two children whose chains (three bones or more) reach farthest: the arms."""
+    kids = [c for c in v.children[chest] if v.n_bones(v.chain(c)) >= 3]
+    reach = {c: float(v.lengths[v.chain(c)].sum()) for c in kids}
+    return sorted(sorted(kids, key=lambda c: -reach[c])[:2])
+
+
 def find_body(x: Motion | Skeleton, up: np.ndarray | str | None = None) -> Body:
     """Find a skeleton's body: pelvis, spine, chest, neck, head, legs, arms, fingers, sides.
 
@@ -536,16 +580,21 @@ def find_body(x: Motion | Skeleton, up: np.ndarray | str | None = None) -> Body:
     Notes
     -----
     * The pelvis: going down the largest subtree from the root, the first joint with at least
-      two other children whose chains hold two bones or more (static roots, a floor root and
-      one-bone helpers such as IK targets are skipped); its largest child starts the spine, the
-      two other chains reaching lowest are the legs.
+      two other children whose chains hold two bones or more, each a smaller subtree than its
+      largest child's (static roots, a floor root and one-bone helpers such as IK targets are
+      skipped; a quadruped has no such joint); its largest child starts the spine, the two
+      other chains reaching lowest are the legs.
     * The chest: up the spine, the first joint with two children of three bones or more (the
       arms); the head branch is its other child whose chain ends highest.
     * Hip, knee, ankle: where the longest pair of consecutive leg bones starts, bends and ends.
       Shoulder, elbow, wrist: the last two consecutive long bones before the fingers branch.
     * Left and right: see :func:`_side_cue`; arms by which side of the body they are on.
     """
-    v = _View.of(x)
+    return _find_in(_View.of(x), up)
+
+
+def _find_in(v: _View, up: np.ndarray | str | None = None) -> Body:
+    """:func:`find_body` on a skeleton's view."""
     body = Body()
     found = _find_pelvis(v)
     if found is None:
@@ -558,20 +607,14 @@ def find_body(x: Motion | Skeleton, up: np.ndarray | str | None = None) -> Body:
             if (limb := _make_limb(v, pelvis, c, arm=False)) is not None]
     chest = _find_chest(v, spine_child)
     body.chest = chest
-    arms: list[Limb] = []
-    arm_kids: list[int] = []
+    arm_kids = _arm_children(v, chest) if chest is not None else []
     if chest is not None:
         body.spine = _between(v.sk, pelvis, chest)
-        kids = [c for c in v.children[chest] if v.n_bones(v.chain(c)) >= 3]
-        reach = {c: float(v.lengths[v.chain(c)].sum()) for c in kids}
-        arm_kids = sorted(sorted(kids, key=lambda c: -reach[c])[:2])
     if len(legs) == 2 and chest is not None:
         left0, right0 = legs[0].root, legs[1].root  # provisional frame: fingers are ordered along forward
         v.frame = _rest_frame(v, pelvis, chest, left0, right0)
-    for c in arm_kids:
-        limb = _make_limb(v, chest, c, arm=True)
-        if limb is not None:
-            arms.append(limb)
+    arms = [limb for c in arm_kids if (limb := _make_limb(v, chest, c, arm=True)) is not None]
+    body.leg_limbs, body.arm_limbs = legs, arms
     if len(legs) == 2 and chest is not None:
         if isinstance(up, str):
             up = axis_vector(up)

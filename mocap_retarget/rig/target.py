@@ -1,9 +1,9 @@
 """The target: the source's joints with other bone lengths, or another character's rig.
 
-:func:`make_target` scales body-part groups (found from the tree, see
-:func:`~mocap_retarget.core.body.find_body_parts`) or single bones, or takes the bones of another
-file with the same joints; a file with other joint names, counts or tree is a rig
-(:class:`~.targets.RigTarget`), its joints matched to the source's by :func:`~.mapping.find_map`.
+:func:`make_target` scales body-part groups (of the body found from the tree and a pose, see
+:func:`~.parts.body_parts`) or single bones, or takes the bones of another file with the same
+joints; a file with other joint names, counts or tree is a rig (:class:`~.sides.RigTarget`), its
+joints matched to the source's by :func:`~.joint_map.find_map`.
 """
 
 from __future__ import annotations
