@@ -89,6 +89,10 @@ class TargetSide:
     """What the stages ask of a target: one interface for every kind of target (a new kind is one
     more subclass; the stages are not edited).
 
+    A kind sets the attributes below and says :meth:`postures`; everything else has a default
+    read off them (the problem posed from :attr:`trees`, the legs and feet from :attr:`pairs`),
+    which a kind overrides where it knows better (:class:`SameSkeleton`: every joint its own;
+    :class:`OtherRig`: the solve's extra points, the placement of the rig's own joints).
     F frames, J_s source joints, J_t target joints.
 
     Attributes
@@ -152,14 +156,16 @@ class TargetSide:
         return self.ratio
 
     def problem(self):
-        """The distance problem of :attr:`trees` (a ``DistanceProblem``)."""
-        raise NotImplementedError
+        """The distance problem of :attr:`trees` (a ``DistanceProblem``, posed by the ``pose``
+        the pipeline gave :func:`target_side`)."""
+        return self._pose(self.trees)
 
     def solve_problem(self):
         """The problem the solve poses: :meth:`problem`'s."""
         return self.problem()
 
     def postures(self, motion: Motion, n_jobs: int = 1) -> Postures:
+        """FK of the source (F, J_s, 3) and of :attr:`copy` (F, J_t, 3)."""
         raise NotImplementedError
 
     def solve_postures(self, postures: Postures) -> Postures:
@@ -172,7 +178,12 @@ class TargetSide:
         return problem.points.to_joints(points)
 
     def shared_bones(self, problem) -> tuple[np.ndarray, np.ndarray]:
-        raise NotImplementedError
+        """The lengths of the shared skeleton's bones (the paths between a shared joint and its
+        shared parent: ``problem``'s pairs one bone apart) on the source and on the target, (B,)
+        each: a target that is the source renamed (or uniformly scaled) asks for no clean-up of
+        the feet."""
+        bones = problem.counts == 2
+        return problem.tau1[bones], problem.tau2[bones]
 
     def _to_target(self) -> dict[int, int]:
         return dict(zip(self.pairs[0].tolist(), self.pairs[1].tolist()))
@@ -308,11 +319,8 @@ class SameSkeleton(TargetSide):
                                   bone_lengths(info, target.offsets), target.offsets)
         self._pose = pose
 
-    def problem(self):
-        """The paper's problem, on every joint (points: joints joined by zero-length bones merged)."""
-        return self._pose(self.trees)
-
     def postures(self, motion: Motion, n_jobs: int = 1) -> Postures:
+        """FK of the source and of the copy, block by block (:func:`~.reference.reference_postures`)."""
         return reference_postures(motion, self.info, self.skeleton, self.ratio, n_jobs=n_jobs)
 
     def shared_bones(self, problem) -> tuple[np.ndarray, np.ndarray]:
@@ -450,13 +458,6 @@ class OtherRig(TargetSide):
         if self._leaves is None:
             return postures
         return Postures(postures.source, self._leaves.extend(postures.copy, postures.source))
-
-    def shared_bones(self, problem) -> tuple[np.ndarray, np.ndarray]:
-        """The lengths of the shared skeleton's bones (the paths between a shared joint and its
-        shared parent) on each: a rig that is the source renamed (or uniformly scaled) asks for no
-        clean-up of the feet."""
-        bones = problem.counts == 2
-        return problem.tau1[bones], problem.tau2[bones]
 
     def joints(self, points: np.ndarray, problem) -> np.ndarray:
         """Placed point positions (F, n, 3) -> rig joint positions (F, J_rig, 3).
