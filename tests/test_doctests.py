@@ -12,7 +12,11 @@ from conftest import ROOT
 MODULES = ["mocap_retarget", "mocap_retarget._moved", "mocap_retarget.bvh", "mocap_retarget.bvh.reader", "mocap_retarget.bvh.writer",
            "mocap_retarget.core.motion", "mocap_retarget.core.skeleton", "mocap_retarget.core.filters",
            "mocap_retarget.rig.target", "mocap_retarget.method.options", "mocap_retarget.method.pipeline",
-           "mocap_retarget.method.feet", "mocap_retarget.method.distances"]
+           "mocap_retarget.method.feet", "mocap_retarget.method.distances", "mocap_retarget.method.problem"]
+#: the target side (mocap_retarget.rig): a doctest example for every public function and class
+RIG = ["mocap_retarget.rig." + m for m in ("names", "body", "parts", "analysis", "reference", "joint_map",
+                                           "alignment", "sides")]
+MODULES += RIG
 
 
 @pytest.mark.parametrize("name", MODULES)
@@ -21,3 +25,11 @@ def test_examples_run(name, monkeypatch):
     result = doctest.testmod(importlib.import_module(name), optionflags=doctest.ELLIPSIS, verbose=False)
     assert result.attempted > 0, f"{name} has no examples"
     assert result.failed == 0
+
+
+@pytest.mark.parametrize("name", RIG + ["mocap_retarget.rig.target"])
+def test_every_public_name_has_an_example(name):
+    module = importlib.import_module(name)
+    public = [getattr(module, n) for n in module.__all__]
+    missing = [obj.__name__ for obj in public if callable(obj) and "Examples" not in (obj.__doc__ or "")]
+    assert not missing, f"{name}: no example for {missing}"

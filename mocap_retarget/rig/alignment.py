@@ -93,6 +93,13 @@ def up_axis(x: Motion | Skeleton, override: str | None = None, body=None,
     source's up axis) if within :data:`PRIOR_UP` degrees of it, else the nearest axis. A rest
     that does not stand (:func:`mapping.rest_stands`: an ankle well above the pelvis) takes ``prior``,
     else the axis it lies along (:func:`_lying_axis`).
+
+    Examples
+    --------
+    >>> from mocap_retarget import read_bvh
+    >>> walk = read_bvh("data/table1_walk.bvh")
+    >>> up_axis(walk).tolist(), up_axis(walk, "-z").tolist()
+    ([0.0, 1.0, 0.0], [-0.0, -0.0, -1.0])
     """
     if override:
         return axis_vector(override)
@@ -166,6 +173,14 @@ def continuous_euler(R: np.ndarray, order: str, reference: np.ndarray | None = N
     Returns
     -------
     ndarray, shape (F, 3)
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from mocap_retarget.core.kinematics import euler_to_matrix
+    >>> R = euler_to_matrix(np.array([[170.0, 0, 0], [-170.0, 0, 0]]), "ZXY")  # 20 degrees apart
+    >>> continuous_euler(R, "ZXY").round(6).tolist()
+    [[170.0, 0.0, 0.0], [190.0, 0.0, 0.0]]
     """
     sol = matrix_to_euler(R, order)
     if sol.shape[0] == 0:
@@ -242,6 +257,15 @@ class RigCopy:
         For each chain joint: the paired joint above it, the paired joint below it, and the
         fraction of the rest length between them at which it lies.
     source_up, rig_up : ndarray, shape (3,)
+
+    Examples
+    --------
+    >>> from mocap_retarget import read_bvh
+    >>> walk = read_bvh("data/table1_walk.bvh")
+    >>> cmu = read_bvh("tests/data/cmu_02_01_walk.bvh")
+    >>> rc = rig_copy(walk, cmu)
+    >>> rc.motion.values.shape, rc.positions.shape, rc.align.shape, cmu.skeleton.names[rc.carrier]
+    ((360, 96), (360, 31, 3), (31, 3, 3), 'Hips')
     """
 
     motion: Motion
@@ -548,6 +572,15 @@ def rig_copy(source: Motion, rig: Motion | Skeleton, joint_map: JointMap | None 
     Returns
     -------
     RigCopy
+
+    Examples
+    --------
+    >>> from mocap_retarget import read_bvh
+    >>> walk = read_bvh("data/table1_walk.bvh")
+    >>> cmu = read_bvh("tests/data/cmu_02_01_walk.bvh")
+    >>> rc = rig_copy(walk, cmu)
+    >>> rc.motion.skeleton is cmu.skeleton, bool(abs(rc.G - np.eye(3)).max() == 0)  # both Y-up
+    (True, True)
     """
     rig_sk = rig.skeleton if isinstance(rig, Motion) else rig
     sv, rv = _View.of(source), _View.of(rig)

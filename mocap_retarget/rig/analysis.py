@@ -35,6 +35,14 @@ class SourceAnalysis:
         The groups, leg chains and up axis (:func:`~.parts.body_parts` of ``body``).
     body : Body or None
         The body found (:func:`~.body.find_body`): pelvis, chest, head, limbs and their roles.
+
+    Examples
+    --------
+    >>> from mocap_retarget import read_bvh
+    >>> walk = read_bvh("data/table1_walk.bvh")
+    >>> info = analyse(walk)
+    >>> info.offsets.shape, int(info.bones.sum()), int(info.moving.sum())  # the root moves
+    ((22, 3), 21, 1)
     """
 
     offsets: np.ndarray
@@ -57,6 +65,14 @@ def analyse(motion: Motion, up: str | None = None) -> SourceAnalysis:
     Returns
     -------
     SourceAnalysis
+
+    Examples
+    --------
+    >>> from mocap_retarget import read_bvh
+    >>> walk = read_bvh("data/table1_walk.bvh")
+    >>> info = analyse(walk)
+    >>> info.parts.up.tolist(), walk.skeleton.names[info.body.pelvis]
+    ([0.0, 1.0, 0.0], 'Hips')
     """
     sk = motion.skeleton
     offsets = motion.realised_offsets()
@@ -72,12 +88,31 @@ def analyse(motion: Motion, up: str | None = None) -> SourceAnalysis:
 
 def bone_lengths(info: SourceAnalysis, offsets: np.ndarray) -> np.ndarray:
     """Length of the bone ending at each joint, shape (J,); 0 where the joint ends no real bone
-    (roots, moving links). ``offsets`` (J, 3) are the source's (``info.offsets``) or a target's."""
+    (roots, moving links). ``offsets`` (J, 3) are the source's (``info.offsets``) or a target's.
+
+    Examples
+    --------
+    >>> from mocap_retarget import read_bvh
+    >>> walk = read_bvh("data/table1_walk.bvh")
+    >>> lengths = bone_lengths(analyse(walk), walk.skeleton.offsets)
+    >>> lengths.shape, float(lengths[0])  # the root ends no bone
+    ((22,), 0.0)
+    """
     return np.where(info.bones, np.linalg.norm(offsets, axis=1), 0.0)
 
 
 def leg_ratio(motion: Motion, info: SourceAnalysis, target: Skeleton) -> float:
-    """Target leg length over the source's: the scale of the root trajectory (1 if no legs)."""
+    """Target leg length over the source's: the scale of the root trajectory (1 if no legs).
+
+    Examples
+    --------
+    >>> from mocap_retarget import read_bvh
+    >>> walk = read_bvh("data/table1_walk.bvh")
+    >>> from mocap_retarget import make_target
+    >>> info = analyse(walk)
+    >>> round(leg_ratio(walk, info, make_target(walk, {"legs": 1.3}, analysis=info)), 6)
+    1.3
+    """
     src = leg_length(motion.skeleton, info.parts, info.offsets, info.bones)
     tgt = leg_length(motion.skeleton, info.parts, target.offsets, info.bones)
     return tgt / src if src > 0 else 1.0

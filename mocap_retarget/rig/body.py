@@ -193,6 +193,14 @@ class Limb:
         middle, ring, pinky).
     side_from : str
         How the side was decided: ``geometry``, ``names`` or ``guess``.
+
+    Examples
+    --------
+    >>> from mocap_retarget import read_bvh
+    >>> walk = read_bvh("data/table1_walk.bvh")
+    >>> leg = find_body(walk).legs["L"]
+    >>> [walk.skeleton.names[j] for j in (leg.root, leg.mid, leg.end, *leg.extremity)], leg.side_from
+    (['LeftHip', 'LeftKnee', 'LeftAnkle', 'LeftToe'], 'geometry')
     """
 
     side: str
@@ -232,6 +240,16 @@ class Body:
         Parts not found (``'left leg'``, ``'chest'``...).
     notes : list of str
         How the sides were decided, and where names disagree.
+
+    Examples
+    --------
+    >>> from mocap_retarget import read_bvh
+    >>> walk = read_bvh("data/table1_walk.bvh")
+    >>> body = find_body(walk)
+    >>> [walk.skeleton.names[j] for j in (body.pelvis, body.chest, body.head)], body.missing
+    (['Hips', 'Chest3', 'Head'], [])
+    >>> body.frame.shape  # forward, left, up
+    (3, 3)
     """
 
     pelvis: int | None = None
@@ -445,7 +463,16 @@ def rest_stands(rest: np.ndarray, pelvis: int, chest: int, legs: list[Limb]) -> 
     Bandai's rest (every bone along its joint's x axis) does not: its left leg is folded up beside
     the spine, its right one hangs down, its hips lie along that line's normal and its shoulders
     along another (the chest is turned 90 degrees from the pelvis). Such a rest is no body pose:
-    it tells neither the sides nor the up axis (:func:`rig.up_axis`)."""
+    it tells neither the sides nor the up axis (:func:`rig.up_axis`).
+
+    Examples
+    --------
+    >>> from mocap_retarget import read_bvh
+    >>> walk = read_bvh("data/table1_walk.bvh")
+    >>> body = find_body(walk)
+    >>> rest_stands(walk.skeleton.rest_positions(), body.pelvis, body.chest, list(body.legs.values()))
+    True
+    """
     up = _unit(rest[chest] - rest[pelvis])
     for leg in legs:
         length = np.linalg.norm(rest[leg.mid] - rest[leg.root]) + np.linalg.norm(rest[leg.end] - rest[leg.mid])
@@ -589,6 +616,14 @@ def find_body(x: Motion | Skeleton, up: np.ndarray | str | None = None) -> Body:
     * Hip, knee, ankle: where the longest pair of consecutive leg bones starts, bends and ends.
       Shoulder, elbow, wrist: the last two consecutive long bones before the fingers branch.
     * Left and right: see :func:`_side_cue`; arms by which side of the body they are on.
+
+    Examples
+    --------
+    >>> from mocap_retarget import read_bvh
+    >>> walk = read_bvh("data/table1_walk.bvh")
+    >>> body = find_body(walk)
+    >>> sorted(body.legs), sorted(body.arms), walk.skeleton.names[body.arms["R"].end]
+    (['L', 'R'], ['L', 'R'], 'RightWrist')
     """
     return _find_in(_View.of(x), up)
 

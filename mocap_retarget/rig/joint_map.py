@@ -54,6 +54,15 @@ class JointMap:
         'LowerLeg_L')``; a role found on one side only has None on the other.
     notes : list of str
         How sides were decided, where names disagree with the structure, user-map changes.
+
+    Examples
+    --------
+    >>> from mocap_retarget import read_bvh
+    >>> walk = read_bvh("data/table1_walk.bvh")
+    >>> cmu = read_bvh("tests/data/cmu_02_01_walk.bvh")
+    >>> jm = find_map(walk, cmu)
+    >>> jm.source_index.shape, jm.rig_to_source().shape, sorted(jm.to_json())
+    ((22,), (31,), ['pairs', 'unmatched_source', 'unmatched_target'])
     """
 
     source_names: list[str]
@@ -350,6 +359,15 @@ def find_map(source: Motion | Skeleton, rig: Motion | Skeleton, user_map: dict |
     ------
     MapError
         A body that lacks two legs and two arms (and no user map), or a bad user map.
+
+    Examples
+    --------
+    >>> from mocap_retarget import read_bvh
+    >>> walk = read_bvh("data/table1_walk.bvh")
+    >>> cmu = read_bvh("tests/data/cmu_02_01_walk.bvh")
+    >>> jm = find_map(walk, cmu)
+    >>> len(jm.pairs), jm.pairs["LeftHip"], jm.pairs["RightWrist"], jm.unmatched_target[:2]
+    (22, 'LeftUpLeg', 'RightHand', ['LHipJoint', 'RHipJoint'])
     """
     sv, rv = _View.of(source), _View.of(rig)
     sb, rb = find_body(source), find_body(rig, rig_up)
@@ -389,6 +407,16 @@ def load_map(path: str | Path) -> dict:
     ------
     MapError
         Unreadable, not JSON, or not of that shape; a source joint listed twice.
+
+    Examples
+    --------
+    >>> import json, os, tempfile
+    >>> with tempfile.TemporaryDirectory() as tmp:
+    ...     path = os.path.join(tmp, "map.json")
+    ...     with open(path, "w") as f:
+    ...         json.dump({"pairs": {"LeftHip": "LeftUpLeg"}}, f)
+    ...     load_map(path)
+    {'pairs': {'LeftHip': 'LeftUpLeg'}, 'unmatched_source': [], 'unmatched_target': []}
     """
     label = str(path)
     try:

@@ -21,13 +21,25 @@ _FINGER_WORDS = {"thumb": "thumb", "pollex": "thumb", "index": "index", "pointer
 def name_tokens(name: str) -> list[str]:
     """Lower-case words of a joint name without its namespace: ``mixamorig:LeftUpLeg`` ->
     ``['left', 'up', 'leg']``, ``upperarm.L`` -> ``['upperarm', 'l']``, ``LHipJoint`` ->
-    ``['l', 'hip', 'joint']``."""
+    ``['l', 'hip', 'joint']``.
+
+    Examples
+    --------
+    >>> name_tokens("mixamorig:LeftUpLeg"), name_tokens("upperarm.L"), name_tokens("LHipJoint")
+    (['left', 'up', 'leg'], ['upperarm', 'l'], ['l', 'hip', 'joint'])
+    """
     base = re.split(r"[:|]", name)[-1]
     return [t.lower() for t in _TOKEN.findall(base)]
 
 
 def name_side(name: str) -> str | None:
-    """``'L'``, ``'R'`` or None: the side a joint name says (Left/Right, L/R, _l, .L, l/r prefixes)."""
+    """``'L'``, ``'R'`` or None: the side a joint name says (Left/Right, L/R, _l, .L, l/r prefixes).
+
+    Examples
+    --------
+    >>> name_side("LHipJoint"), name_side("upperarm.R"), name_side("Spine")
+    ('L', 'R', None)
+    """
     sides = {_SIDE_WORDS[t] for t in name_tokens(name) if t in _SIDE_WORDS}
     return sides.pop() if len(sides) == 1 else None
 

@@ -36,6 +36,17 @@ class BodyParts:
         For each leg, the joints from its hip down to its end.
     up : ndarray, shape (3,)
         Up direction of the rest pose.
+
+    Examples
+    --------
+    >>> from mocap_retarget import read_bvh
+    >>> walk = read_bvh("data/table1_walk.bvh")
+    >>> from mocap_retarget.rig.analysis import analyse
+    >>> parts = analyse(walk).parts
+    >>> sorted(g for g, joints in parts.groups.items() if joints)
+    ['all', 'arms', 'head', 'hips', 'legs', 'shoulders', 'spine']
+    >>> [[walk.skeleton.names[j] for j in chain] for chain in parts.leg_chains][0]
+    ['RightHip', 'RightKnee', 'RightAnkle', 'RightToe']
     """
 
     groups: dict[str, list[int]]
@@ -176,6 +187,14 @@ def leg_length(sk: Skeleton, parts: BodyParts, offsets: np.ndarray | None = None
         Joints that end a real bone (default: every non-root joint). Links whose translation
         moves are no bones: their length is not a proportion of the body (a target keeps them
         as written while the source's realise another length), so they are not counted.
+
+    Examples
+    --------
+    >>> from mocap_retarget import read_bvh
+    >>> walk = read_bvh("data/table1_walk.bvh")
+    >>> from mocap_retarget.rig.analysis import analyse
+    >>> round(leg_length(walk.skeleton, analyse(walk).parts), 4)  # metres, hip to toe
+    1.013
     """
     off = sk.offsets if offsets is None else offsets
     lengths = sk.bone_lengths(off)
@@ -187,12 +206,27 @@ def leg_length(sk: Skeleton, parts: BodyParts, offsets: np.ndarray | None = None
 
 
 def toe_joints(feet: list[list[int]]) -> list[int]:
-    """Each foot's toe joint: the last joint of the foot chain (the ankle where there is none)."""
+    """Each foot's toe joint: the last joint of the foot chain (the ankle where there is none).
+
+    Examples
+    --------
+    >>> toe_joints([[16, 17], [20]])
+    [17, 20]
+    """
     return [int(f[-1]) for f in feet]
 
 
 def foot_joints(skeleton: Skeleton, parts: BodyParts) -> list[list[int]]:
-    """For each leg, the joints from the ankle down (ankle, foot, toes)."""
+    """For each leg, the joints from the ankle down (ankle, foot, toes).
+
+    Examples
+    --------
+    >>> from mocap_retarget import read_bvh
+    >>> walk = read_bvh("data/table1_walk.bvh")
+    >>> from mocap_retarget.rig.analysis import analyse
+    >>> [[walk.skeleton.names[j] for j in foot] for foot in foot_joints(walk.skeleton, analyse(walk).parts)]
+    [['RightAnkle', 'RightToe'], ['LeftAnkle', 'LeftToe']]
+    """
     feet = []
     lengths = skeleton.bone_lengths()
     for chain in parts.leg_chains:

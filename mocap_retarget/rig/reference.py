@@ -31,6 +31,17 @@ class Postures:
     copy : ndarray, shape (F, J, 3)
         Forward kinematics of the source's rotations on the target's offsets, moving links
         (roots, Bandai's ``Hips``) translated as the source's scaled by the leg ratio.
+
+    Examples
+    --------
+    >>> from mocap_retarget import read_bvh
+    >>> walk = read_bvh("data/table1_walk.bvh")
+    >>> from mocap_retarget import make_target
+    >>> from mocap_retarget.rig.analysis import analyse
+    >>> info = analyse(walk)
+    >>> post = reference_postures(walk, info, make_target(walk, {"legs": 1.3}, analysis=info), 1.3)
+    >>> post.source.shape, post.copy.shape
+    ((360, 22, 3), (360, 22, 3))
     """
 
     source: np.ndarray
@@ -57,6 +68,16 @@ def reference_postures(motion: Motion, info: SourceAnalysis, target: Skeleton, r
     -------
     Postures
         No (F, J, 3, 3) array of rotations is kept: each block's rotations serve both.
+
+    Examples
+    --------
+    >>> from mocap_retarget import read_bvh
+    >>> walk = read_bvh("data/table1_walk.bvh")
+    >>> from mocap_retarget.rig.analysis import analyse
+    >>> info = analyse(walk)
+    >>> same = reference_postures(walk, info, walk.skeleton, 1.0)  # onto itself: the copy is the source
+    >>> bool(abs(same.copy - same.source).max() < 1e-9)
+    True
     """
     sk = motion.skeleton
     F, J = motion.n_frames, sk.n_joints
@@ -86,6 +107,18 @@ def copy_motion(motion: Motion, info: SourceAnalysis, target: Skeleton, ratio: f
     -------
     Motion
         On ``target``, with the source's frames and frame time.
+
+    Examples
+    --------
+    >>> from mocap_retarget import read_bvh
+    >>> walk = read_bvh("data/table1_walk.bvh")
+    >>> from mocap_retarget import make_target
+    >>> from mocap_retarget.rig.analysis import analyse
+    >>> info = analyse(walk)
+    >>> tall = make_target(walk, {"legs": 1.3}, analysis=info)
+    >>> copy = copy_motion(walk, info, tall, 1.3)
+    >>> copy.skeleton is tall, copy.values.shape == walk.values.shape
+    (True, True)
     """
     values = motion.values.copy()
     sk = motion.skeleton

@@ -136,6 +136,15 @@ class TargetSide:
         Source and target lengths of the bones the two share (the feet's clean-up strength).
     leg_pairs, foot_joint_map, toe_sources, feet
         The source's legs and feet on the target's.
+
+    Examples
+    --------
+    >>> from mocap_retarget import read_bvh
+    >>> walk = read_bvh("data/table1_walk.bvh")
+    >>> from mocap_retarget import make_target, retarget
+    >>> side = retarget(walk, make_target(walk, {"legs": 1.3})).side
+    >>> isinstance(side, TargetSide), side.copy.values.shape, side.pairs[0].shape, side.G.shape
+    (True, (360, 69), (22,), (3, 3))
     """
 
     skeleton: Skeleton
@@ -255,6 +264,15 @@ class RigTarget:
         Source joint -> rig joint (:func:`~.joint_map.find_map`, a user's map applied).
     up : str or None
         The rig's up axis ('y', 'z', '-y'...) when given; else found from the rig.
+
+    Examples
+    --------
+    >>> from mocap_retarget import read_bvh
+    >>> walk = read_bvh("data/table1_walk.bvh")
+    >>> cmu = read_bvh("tests/data/cmu_02_01_walk.bvh")
+    >>> rig = RigTarget.of(walk, cmu)
+    >>> rig.skeleton is cmu.skeleton, rig.joint_map.pairs["LeftKnee"]
+    (True, 'LeftLeg')
     """
 
     rig: Motion

@@ -24,7 +24,16 @@ __all__ = ["make_target", "same_tree"]
 
 
 def same_tree(a: Skeleton, b: Skeleton) -> bool:
-    """Whether two skeletons have the same joint names and the same parent for each."""
+    """Whether two skeletons have the same joint names and the same parent for each.
+
+    Examples
+    --------
+    >>> from mocap_retarget import read_bvh
+    >>> walk = read_bvh("data/table1_walk.bvh")
+    >>> tall = make_target(walk, {"legs": 1.3})
+    >>> same_tree(walk.skeleton, tall), same_tree(walk.skeleton, read_bvh("tests/data/cmu_02_01_walk.bvh").skeleton)
+    (True, False)
+    """
     if set(a.names) != set(b.names) or len(a.names) != len(b.names):
         return False
     for j, name in enumerate(a.names):
