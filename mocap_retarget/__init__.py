@@ -5,7 +5,9 @@ skeleton-independent normalized inter-joint distance matrix, is rescaled to the 
 and re-solved as a weighted distance-geometry problem.
 
 The package is laid out by what each part does: :mod:`.bvh` (the file format), :mod:`.core`
-(skeleton, motion, kinematics), :mod:`.method` (the retargeting stages), :mod:`.measures`
+(skeleton, motion, kinematics), :mod:`.rig` (the target side: the one body finder, the joint map,
+rest alignment and rotation copy, the kinds of target behind one interface, ``make_target``),
+:mod:`.method` (the distance method's stages, which ask the target side), :mod:`.measures`
 (metrics, report, plots) and :mod:`.cli` (command line and batch). This module is the public API;
 its names are imported when first used, so ``import mocap_retarget`` and ``--help`` stay quick.
 

@@ -2,8 +2,8 @@
 
 :mod:`.skeleton` (the HIERARCHY: joints, parents, offsets, channels, End Sites), :mod:`.motion`
 (a skeleton with channel values over time), :mod:`.kinematics` (batched rotations, forward
-kinematics, rotation fitting; compiled kernels in :mod:`._fastkin`), :mod:`.body` (legs, arms,
-spine and head found from the tree and a pose) and :mod:`.filters` (filters along the frames).
+kinematics, rotation fitting; compiled kernels in :mod:`._fastkin`) and :mod:`.filters` (filters
+along the frames). A skeleton's body (legs, arms, spine, head) is found in :mod:`mocap_retarget.rig`.
 """
 
 from .._moved import moved as _moved

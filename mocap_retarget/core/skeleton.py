@@ -1,6 +1,6 @@
 """Skeleton trees: joints, parents, offsets, channel layouts, End Sites.
 
-Body parts (legs, arms, spine, head, found from the tree and a pose) are in :mod:`.body`.
+Body parts (legs, arms, spine, head, found from the tree and a pose) are in :mod:`mocap_retarget.rig.body`.
 
 A :class:`Skeleton` is the HIERARCHY part of a BVH file. Joints are stored in file order
 (depth first), so ``parents[j] < j`` for every non-root joint and the root is joint 0.

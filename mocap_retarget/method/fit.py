@@ -64,7 +64,7 @@ def fit_target(reference: Motion, info: SourceAnalysis, solved: np.ndarray, *, m
     Parameters
     ----------
     reference : Motion
-        Rotation copy on the target skeleton (:func:`~mocap_retarget.method.reference.copy_motion`):
+        Rotation copy on the target skeleton (:func:`~mocap_retarget.rig.reference.copy_motion`):
         its rotations fix each joint's twist, its angles pick the Euler branch, its skeleton is
         the target.
     info : SourceAnalysis

@@ -3,9 +3,9 @@
 ========================  ==============================  ===========================================
 stage                     module                          hands on
 ========================  ==============================  ===========================================
-1. analyse the source     :mod:`.analysis`                realised offsets, bones, body parts
+1. analyse the source     ``rig.analysis``                realised offsets, bones, body parts
 2. distance problem       :mod:`.problem`                 points, tau1/tau2, priorities (n, n)
-3. reference postures     :mod:`.reference`               rotation copy's clip on the target (F, C);
+3. reference postures     ``rig.sides`` (the side)        rotation copy's clip on the target (F, C);
                                                           FK of the source and the copy (F, J, 3)
 4. planted feet           :mod:`.feet` / :mod:`.contacts` planted mask and lowest joint (F, K)
 5. weighted solve         :mod:`.problem` / :mod:`.solver` solved points of the body (F, m, 3)
@@ -21,7 +21,8 @@ fix each joint's twist and its angles the Euler branch) and the target's analysi
 with other joints than the source needs another stage 3 (a copy through a joint map), not other
 fit, feet or channel stages.
 
-``method="copy"`` stops after rotation copy (:func:`~.reference.copy_motion`): the baseline.
+``method="copy"`` stops after rotation copy (the target side's
+:attr:`~mocap_retarget.rig.sides.TargetSide.copy`): the baseline.
 """
 
 from __future__ import annotations
@@ -71,8 +72,9 @@ class RetargetResult:
         The source's.
     target : Skeleton
         The output's skeleton.
-    side : SameSkeleton or OtherRig
-        The target's side (:mod:`.targets`): its analysis, the joints the two share, the copy.
+    side : TargetSide
+        The target's side (:mod:`mocap_retarget.rig.sides`): its analysis, the joints the two
+        share, the copy.
     """
 
     motion: Motion
@@ -98,16 +100,18 @@ def retarget(motion: Motion, target: Skeleton, mode: str | None = None,
     motion : Motion
         Source clip.
     target : Skeleton or RigTarget
-        From :func:`~mocap_retarget.method.target.make_target`: the source's joints and channels
+        From :func:`~mocap_retarget.rig.target.make_target`: the source's joints and channels
         with other offsets, or another character's rig and the joint map (a plain
-        :class:`Skeleton` with other joints is taken as a rig, its joints matched automatically).
+        :class:`Skeleton` with other joints is taken as a rig, its joints matched automatically);
+        or a kind of target of one's own, which gives its side
+        (:func:`~mocap_retarget.rig.sides.target_side`).
     mode : {'rotations', 'positions'}, optional
         Output kind; overrides ``options.mode`` when given (default: ``options.mode``).
     options : RetargetOptions, optional
     progress : callable, optional
         Called with the number of frames finished since the last call.
     analysis : SourceAnalysis, optional
-        Reuse an earlier :func:`~mocap_retarget.method.analysis.analyse` of ``motion``.
+        Reuse an earlier :func:`~mocap_retarget.rig.analysis.analyse` of ``motion``.
 
     Returns
     -------
