@@ -126,115 +126,140 @@ def _parse_float(token: str, path: str, line: int, what: str) -> float:
 
 def _scan_hierarchy(lines: list[str], start: int, stop: int, path: str) -> Skeleton:
     """Check and read lines ``start..stop-1`` (0-based) of the HIERARCHY section."""
-    names: list[str] = []
-    parents: list[int] = []
-    offsets: list[list[float]] = []
-    channels: list[tuple[str, ...]] = []
-    end_sites: dict[int, np.ndarray] = {}
-    seen: dict[str, int] = {}
-    # stack items: joint index, or -2 for an End Site; expect tracks what must come next
-    stack: list[int] = []
-    pending: int | None = None  # joint (or -2 End Site) declared, waiting for its '{'
-    need_offset: int | None = None
-    need_channels: int | None = None
-    roots = 0
+    scan = _HierarchyScan(path)
     last_line = start
     for i in range(start, stop):
         tokens = lines[i].split()
-        if not tokens:
-            continue
-        line = i + 1
-        last_line = line
+        if tokens:
+            last_line = i + 1
+            scan.line(tokens, lines[i], last_line)
+    if scan.pending is not None or scan.need_offset is not None or scan.need_channels is not None:
+        raise BVHError("HIERARCHY ends inside a joint definition", path, last_line)
+    if scan.stack:
+        raise BVHError(f"unbalanced braces: {len(scan.stack)} '{{' not closed before MOTION", path, stop + 1)
+    if not scan.names:
+        raise BVHError("HIERARCHY has no ROOT joint", path, stop + 1)
+    return Skeleton(scan.names, np.array(scan.parents), np.array(scan.offsets), scan.channels, scan.end_sites)
+
+
+class _HierarchyScan:
+    """The HIERARCHY read line by line: what was declared, and what must come next (a ``{``
+    after a joint header, then its OFFSET, then a joint's CHANNELS)."""
+
+    def __init__(self, path: str):
+        self.path = path
+        self.names: list[str] = []
+        self.parents: list[int] = []
+        self.offsets: list[list[float]] = []
+        self.channels: list[tuple[str, ...]] = []
+        self.end_sites: dict[int, np.ndarray] = {}
+        self.seen: dict[str, int] = {}
+        # stack items: joint index, or -2 for an End Site; expect tracks what must come next
+        self.stack: list[int] = []
+        self.pending: int | None = None  # joint (or -2 End Site) declared, waiting for its '{'
+        self.need_offset: int | None = None
+        self.need_channels: int | None = None
+        self.roots = 0
+
+    def line(self, tokens: list[str], text: str, line: int) -> None:
+        """One non-blank line (its ``tokens``, its ``text``, its 1-based number)."""
         key = tokens[0]
-        if pending is not None:
-            if key != "{" or len(tokens) != 1:
-                raise BVHError(f"expected '{{' after the joint header, found '{lines[i].strip()}'", path, line)
-            stack.append(pending)
-            if pending >= 0:
-                need_offset = pending
-            else:
-                need_offset = -2
-            pending = None
-            continue
-        if need_offset is not None:
-            if key != "OFFSET":
-                raise BVHError(f"expected OFFSET, found '{key}'", path, line)
-            if len(tokens) != 4:
-                raise BVHError(f"OFFSET needs 3 numbers, found {len(tokens) - 1}", path, line)
-            vec = [_parse_float(t, path, line, "OFFSET") for t in tokens[1:]]
-            if need_offset >= 0:
-                offsets.append(vec)
-                need_channels = need_offset
-            else:
-                end_sites[stack[-2]] = np.array(vec)
-            need_offset = None
-            continue
-        if need_channels is not None:
-            if key != "CHANNELS":
-                raise BVHError(f"expected CHANNELS, found '{key}'", path, line)
-            if len(tokens) < 2:
-                raise BVHError("CHANNELS needs a count", path, line)
-            try:
-                count = int(tokens[1])
-            except ValueError:
-                raise BVHError(f"CHANNELS count '{tokens[1]}' is not an integer", path, line) from None
-            labels = tokens[2:]
-            if count != len(labels):
-                raise BVHError(f"CHANNELS says {count} but lists {len(labels)} channel names", path, line)
-            canon = []
-            for label in labels:
-                c = canonical_channel(label)
-                if c is None:
-                    raise BVHError(f"unknown channel name '{label}'", path, line)
-                if c in canon:
-                    raise BVHError(f"channel '{label}' listed twice", path, line)
-                canon.append(c)
-            channels.append(tuple(canon))
-            need_channels = None
-            continue
-        if key in ("ROOT", "JOINT"):
-            if len(tokens) < 2:
-                raise BVHError(f"{key} without a name", path, line)
-            if key == "ROOT":
-                if stack:
-                    raise BVHError("ROOT inside another joint", path, line)
-                roots += 1
-                if roots > 1:
-                    raise BVHError("more than one ROOT (only one skeleton per file is supported)", path, line)
-            elif not stack or stack[-1] < 0:
-                raise BVHError("JOINT outside a joint", path, line)
-            name = " ".join(tokens[1:])
-            if name in seen:
-                raise BVHError(f"duplicate joint name '{name}' (first at line {seen[name]})", path, line)
-            seen[name] = line
-            names.append(name)
-            parents.append(stack[-1] if stack else -1)
-            pending = len(names) - 1
+        if self.pending is not None:
+            self._open(key, tokens, text, line)
+        elif self.need_offset is not None:
+            self._offset(key, tokens, line)
+        elif self.need_channels is not None:
+            self._channels(key, tokens, line)
+        elif key in ("ROOT", "JOINT"):
+            self._joint(key, tokens, line)
         elif key == "End":
-            if len(tokens) != 2 or tokens[1] != "Site":
-                raise BVHError(f"expected 'End Site', found '{lines[i].strip()}'", path, line)
-            if not stack or stack[-1] < 0:
-                raise BVHError("End Site outside a joint", path, line)
-            if stack[-1] in end_sites:
-                raise BVHError("second End Site in one joint", path, line)
-            pending = -2
+            self._end_site(tokens, text, line)
         elif key == "}":
             if len(tokens) != 1:
-                raise BVHError(f"unexpected text after '}}': '{lines[i].strip()}'", path, line)
-            if not stack:
-                raise BVHError("unbalanced braces: '}' without a matching '{'", path, line)
-            stack.pop()
+                raise BVHError(f"unexpected text after '}}': '{text.strip()}'", self.path, line)
+            if not self.stack:
+                raise BVHError("unbalanced braces: '}' without a matching '{'", self.path, line)
+            self.stack.pop()
         elif key == "{":
-            raise BVHError("unexpected '{'", path, line)
+            raise BVHError("unexpected '{'", self.path, line)
         else:
-            raise BVHError(f"unexpected '{key}' in HIERARCHY", path, line)
-    if pending is not None or need_offset is not None or need_channels is not None:
-        raise BVHError("HIERARCHY ends inside a joint definition", path, last_line)
-    if stack:
-        raise BVHError(f"unbalanced braces: {len(stack)} '{{' not closed before MOTION", path, stop + 1)
-    if not names:
-        raise BVHError("HIERARCHY has no ROOT joint", path, stop + 1)
-    return Skeleton(names, np.array(parents), np.array(offsets), channels, end_sites)
+            raise BVHError(f"unexpected '{key}' in HIERARCHY", self.path, line)
+
+    def _open(self, key: str, tokens: list[str], text: str, line: int) -> None:
+        if key != "{" or len(tokens) != 1:
+            raise BVHError(f"expected '{{' after the joint header, found '{text.strip()}'", self.path, line)
+        self.stack.append(self.pending)
+        if self.pending >= 0:
+            self.need_offset = self.pending
+        else:
+            self.need_offset = -2
+        self.pending = None
+
+    def _offset(self, key: str, tokens: list[str], line: int) -> None:
+        if key != "OFFSET":
+            raise BVHError(f"expected OFFSET, found '{key}'", self.path, line)
+        if len(tokens) != 4:
+            raise BVHError(f"OFFSET needs 3 numbers, found {len(tokens) - 1}", self.path, line)
+        vec = [_parse_float(t, self.path, line, "OFFSET") for t in tokens[1:]]
+        if self.need_offset >= 0:
+            self.offsets.append(vec)
+            self.need_channels = self.need_offset
+        else:
+            self.end_sites[self.stack[-2]] = np.array(vec)
+        self.need_offset = None
+
+    def _channels(self, key: str, tokens: list[str], line: int) -> None:
+        path = self.path
+        if key != "CHANNELS":
+            raise BVHError(f"expected CHANNELS, found '{key}'", path, line)
+        if len(tokens) < 2:
+            raise BVHError("CHANNELS needs a count", path, line)
+        try:
+            count = int(tokens[1])
+        except ValueError:
+            raise BVHError(f"CHANNELS count '{tokens[1]}' is not an integer", path, line) from None
+        labels = tokens[2:]
+        if count != len(labels):
+            raise BVHError(f"CHANNELS says {count} but lists {len(labels)} channel names", path, line)
+        canon = []
+        for label in labels:
+            c = canonical_channel(label)
+            if c is None:
+                raise BVHError(f"unknown channel name '{label}'", path, line)
+            if c in canon:
+                raise BVHError(f"channel '{label}' listed twice", path, line)
+            canon.append(c)
+        self.channels.append(tuple(canon))
+        self.need_channels = None
+
+    def _joint(self, key: str, tokens: list[str], line: int) -> None:
+        path = self.path
+        if len(tokens) < 2:
+            raise BVHError(f"{key} without a name", path, line)
+        if key == "ROOT":
+            if self.stack:
+                raise BVHError("ROOT inside another joint", path, line)
+            self.roots += 1
+            if self.roots > 1:
+                raise BVHError("more than one ROOT (only one skeleton per file is supported)", path, line)
+        elif not self.stack or self.stack[-1] < 0:
+            raise BVHError("JOINT outside a joint", path, line)
+        name = " ".join(tokens[1:])
+        if name in self.seen:
+            raise BVHError(f"duplicate joint name '{name}' (first at line {self.seen[name]})", path, line)
+        self.seen[name] = line
+        self.names.append(name)
+        self.parents.append(self.stack[-1] if self.stack else -1)
+        self.pending = len(self.names) - 1
+
+    def _end_site(self, tokens: list[str], text: str, line: int) -> None:
+        if len(tokens) != 2 or tokens[1] != "Site":
+            raise BVHError(f"expected 'End Site', found '{text.strip()}'", self.path, line)
+        if not self.stack or self.stack[-1] < 0:
+            raise BVHError("End Site outside a joint", self.path, line)
+        if self.stack[-1] in self.end_sites:
+            raise BVHError("second End Site in one joint", self.path, line)
+        self.pending = -2
 
 
 def _check_with_bvhio(lines: list[str], stop: int, path: str, skeleton: Skeleton) -> None:
