@@ -56,14 +56,11 @@ def run_retarget(source_path: str, output_path: str, *, scales: dict[str, str] |
             stage(name, fraction)
 
     from ..bvh import format_bvh_bytes, parse_bvh, read_bvh
-    from ..errors import MapError, TargetError
     from ..files import atomic_write_bytes, atomic_write_text
     from ..measures.report import copy_baseline, dumps, evaluate, make_report
     from ..rig.analysis import analyse
-    from ..rig.joint_map import find_map
     from ..method.options import RetargetOptions
     from ..method.pipeline import retarget
-    from ..rig.target import make_target, same_tree
 
     t0 = time.perf_counter()
     at("read", 0.0)
@@ -72,22 +69,8 @@ def run_retarget(source_path: str, output_path: str, *, scales: dict[str, str] |
     options = RetargetOptions(mode=mode, method=method, solver=solver, tol=tol, max_iter=max_iter,
                               start=start, n_jobs=n_jobs, up=up, **(extra_options or {}))
     info = analyse(motion, up=up)
-    joint_map = None
-    if other is not None and (map_path or not same_tree(motion.skeleton, other.skeleton)):
-        if scales or bone_scales:
-            raise TargetError(f"{target_path}: --scale and --scale-bone change the source's own skeleton; with "
-                              "another character's rig as --target, its bones are the rig's")
-        # another character's rig: its errors name the files themselves
-        joint_map = find_map(motion, other, map_path, source_label=str(source_path), rig_label=str(target_path),
-                             rig_up=target_up)
-    elif map_path:
-        raise TargetError(f"{map_path}: --map needs --target RIG.bvh (the rig the map pairs the source with)")
-    try:
-        target = make_target(motion, scales=scales, bone_scales=bone_scales, target=other, analysis=info,
-                             joint_map=joint_map, target_up=target_up)
-    except TargetError as exc:  # name the file at fault: the --target file, else the source
-        blamed = target_path if isinstance(exc, MapError) and target_path else source_path
-        raise type(exc)(f"{blamed}: {exc}") from None
+    target, joint_map = _target(motion, other, info, source_path=source_path, target_path=target_path,
+                                map_path=map_path, scales=scales, bone_scales=bone_scales, target_up=target_up)
     warnings = check_target(motion, target, info)
     bar = _progress_bar(motion.n_frames, quiet, Path(source_path).name)
 
@@ -130,6 +113,32 @@ def run_retarget(source_path: str, output_path: str, *, scales: dict[str, str] |
         plot_report(report, plot_path)
     at("done", 1.0)
     return report
+
+
+def _target(motion, other, info, *, source_path, target_path, map_path, scales, bone_scales, target_up):
+    """The target (:func:`~mocap_retarget.rig.target.make_target`) and, onto another character's
+    rig, the joint map; errors name the file at fault."""
+    from ..errors import MapError, TargetError
+    from ..rig.joint_map import find_map
+    from ..rig.target import make_target, same_tree
+
+    joint_map = None
+    if other is not None and (map_path or not same_tree(motion.skeleton, other.skeleton)):
+        if scales or bone_scales:
+            raise TargetError(f"{target_path}: --scale and --scale-bone change the source's own skeleton; with "
+                              "another character's rig as --target, its bones are the rig's")
+        # another character's rig: its errors name the files themselves
+        joint_map = find_map(motion, other, map_path, source_label=str(source_path), rig_label=str(target_path),
+                             rig_up=target_up)
+    elif map_path:
+        raise TargetError(f"{map_path}: --map needs --target RIG.bvh (the rig the map pairs the source with)")
+    try:
+        target = make_target(motion, scales=scales, bone_scales=bone_scales, target=other, analysis=info,
+                             joint_map=joint_map, target_up=target_up)
+    except TargetError as exc:  # name the file at fault: the --target file, else the source
+        blamed = target_path if isinstance(exc, MapError) and target_path else source_path
+        raise type(exc)(f"{blamed}: {exc}") from None
+    return target, joint_map
 
 
 def check_target(motion, target, info) -> list[str]:
