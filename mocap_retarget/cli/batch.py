@@ -599,64 +599,77 @@ class DaskRunner:
             raise MocapError(f"cannot connect to the Dask scheduler {self.address}: {exc}") from None
         try:
             if self.warm:
-                try:
-                    client.run(_warm_quietly)
-                except Exception as exc:  # cannot deserialize: the workers lack the package
-                    text = " ".join(str(exc).split())[:300]
-                    raise MocapError(f"the Dask workers at {self.description.split()[-1]} cannot run "
-                                     f"mocap_retarget ({type(exc).__name__}: {text}); install the same "
-                                     "mocap_retarget on every worker") from None
-            futures = {}  # key -> the jobs of the task
-            attempts = {j.rel: 0 for j in jobs}
-            run = jobs[0].run_id if jobs else uuid.uuid4().hex[:8]
-
-            def submit(job):  # one file (a resubmission)
-                job = replace(job, retry=True)
-                fut = client.submit(convert_many, [job], pure=False,
-                                    key=f"mocap-convert-{run}-{attempts[job.rel]}-{job.rel}")
-                futures[fut.key] = [job]
-                return fut
-
-            def submit_chunk(i, chunk):
-                fut = client.submit(convert_many, chunk, pure=False, key=f"mocap-convert-{run}-chunk{i}")
-                futures[fut.key] = chunk
-                return fut
-
-            try:
-                slots = sum(client.nthreads().values())
-            except Exception:  # pragma: no cover
-                slots = 1
-            ac = as_completed([submit_chunk(i, c) for i, c in enumerate(chunks(jobs, slots))])
-            for fut in ac:
-                task_jobs = futures.pop(fut.key)
-                res = None
-                if fut.status == "finished":
-                    try:
-                        res = fut.result()
-                    except Exception:  # lost between status and result: retry
-                        res = None
-                    if res is not None:
-                        fut.release()
-                        yield from res
-                        continue
-                error = None
-                if fut.status == "error":
-                    try:
-                        exc = fut.exception()
-                        error = f"{type(exc).__name__}: {exc}"
-                    except Exception as exc:
-                        error = f"{type(exc).__name__}: {exc}"
-                fut.release()
-                for job in task_jobs:
-                    attempts[job.rel] += 1
-                    if attempts[job.rel] >= MAX_ATTEMPTS:
-                        yield _result(job, "failed", error=f"{job.source}: task lost {MAX_ATTEMPTS} times "
-                                                            f"({error or fut.status}) on the Dask cluster")
-                    else:  # cancelled (Client.restart), KilledWorker, lost connection: idempotent, resubmit
-                        ac.add(submit(job))
+                self._warm_up(client)
+            yield from self._tasks(client, as_completed, jobs)
         finally:
             if own:
                 client.close()
+
+    def _warm_up(self, client) -> None:
+        """The workers load the kernels before the first file (``Client.run``)."""
+        try:
+            client.run(_warm_quietly)
+        except Exception as exc:  # cannot deserialize: the workers lack the package
+            text = " ".join(str(exc).split())[:300]
+            raise MocapError(f"the Dask workers at {self.description.split()[-1]} cannot run "
+                             f"mocap_retarget ({type(exc).__name__}: {text}); install the same "
+                             "mocap_retarget on every worker") from None
+
+    def _tasks(self, client, as_completed, jobs: list[Job]) -> Iterator[dict]:
+        """The tasks submitted, their results as they complete, a lost task sent again file by file."""
+        futures = {}  # key -> the jobs of the task
+        attempts = {j.rel: 0 for j in jobs}
+        run = jobs[0].run_id if jobs else uuid.uuid4().hex[:8]
+
+        def submit(job):  # one file (a resubmission)
+            job = replace(job, retry=True)
+            fut = client.submit(convert_many, [job], pure=False,
+                                key=f"mocap-convert-{run}-{attempts[job.rel]}-{job.rel}")
+            futures[fut.key] = [job]
+            return fut
+
+        def submit_chunk(i, chunk):
+            fut = client.submit(convert_many, chunk, pure=False, key=f"mocap-convert-{run}-chunk{i}")
+            futures[fut.key] = chunk
+            return fut
+
+        try:
+            slots = sum(client.nthreads().values())
+        except Exception:  # pragma: no cover
+            slots = 1
+        ac = as_completed([submit_chunk(i, c) for i, c in enumerate(chunks(jobs, slots))])
+        for fut in ac:
+            task_jobs = futures.pop(fut.key)
+            res = None
+            if fut.status == "finished":
+                try:
+                    res = fut.result()
+                except Exception:  # lost between status and result: retry
+                    res = None
+                if res is not None:
+                    fut.release()
+                    yield from res
+                    continue
+            error = _task_error(fut)
+            fut.release()
+            for job in task_jobs:
+                attempts[job.rel] += 1
+                if attempts[job.rel] >= MAX_ATTEMPTS:
+                    yield _result(job, "failed", error=f"{job.source}: task lost {MAX_ATTEMPTS} times "
+                                                        f"({error or fut.status}) on the Dask cluster")
+                else:  # cancelled (Client.restart), KilledWorker, lost connection: idempotent, resubmit
+                    ac.add(submit(job))
+
+
+def _task_error(fut) -> str | None:
+    """What a task that failed raised (None for a task lost or cancelled)."""
+    if fut.status != "error":
+        return None
+    try:
+        exc = fut.exception()
+        return f"{type(exc).__name__}: {exc}"
+    except Exception as exc:
+        return f"{type(exc).__name__}: {exc}"
 
 
 # ------------------------------------------------------------------------------ the job
@@ -707,19 +720,12 @@ def run_batch(in_dir: str | os.PathLike, out_dir: str | os.PathLike, *, n_jobs: 
     thread count per file: 1 by default (each worker is one core, so ``workers`` is the number
     of cores used). Returns the entries (one per input file, in path order) and the report.
     """
-    import inspect
-
-    from .jobs import run_retarget
-
-    params = inspect.signature(run_retarget).parameters
-    unknown = set(retarget_options) - set(params) | (set(retarget_options) & set(_NOT_OPTIONS))
-    if unknown:
-        raise TypeError(f"run_batch() got unexpected options {sorted(unknown)}")
     t0 = time.perf_counter()
     target_path = retarget_options.get("target_path")
     target_abs = os.path.abspath(target_path) if target_path else None
     map_path = retarget_options.get("map_path")
     map_abs = os.path.abspath(map_path) if map_path else None
+    options, fp = _options(retarget_options, n_jobs, target_abs, map_abs)
     for given, path in ((target_path, target_abs), (map_path, map_abs)):
         if path and not os.path.isfile(path):
             raise MocapError(f"{given}: cannot read: no such file")
@@ -728,6 +734,42 @@ def run_batch(in_dir: str | os.PathLike, out_dir: str | os.PathLike, *, n_jobs: 
     distributed = scheduler is not None or client is not None
     if workers is None:
         workers = os.cpu_count() or 1
+    run_id = uuid.uuid4().hex[:12]
+    command = list(command) if command is not None else ["mocap-retarget", "batch", *sys.argv[1:]]
+    out_root.mkdir(parents=True, exist_ok=True)
+    entries: dict[str, dict] = {}
+    with _Lock(out_root):
+        removed = clean_partials(out_root, keep_out=in_dir)
+        jobs = [Job(rel=rel, source=str(src), output=str(out), options=options, fingerprint=fp, force=force,
+                    log_path=str(out_root / LOG_NAME), run_id=run_id, command=command)
+                for rel, src, out in planned]
+        todo = _todo(jobs, force, entries)
+        runner = DaskRunner(scheduler, client) if distributed else LocalRunner(min(workers, max(len(todo), 1)))
+        if todo and distributed:
+            runner.warm = True  # the workers load the kernels before the first file (Client.run)
+        _convert(runner, todo, len(jobs), entries, quiet, on_result)
+    ordered = [entries[rel] for rel, _s, _o in planned if rel in entries]
+    report = _report(ordered, time.perf_counter() - t0, runner, removed, command=command, in_dir=in_dir,
+                     out_root=out_root, options={**options, "force": force}, run_id=run_id)
+    if report_path:
+        from ..files import atomic_write_text
+
+        atomic_write_text(report_path, json.dumps(report, indent=1, allow_nan=False) + "\n")
+    return BatchResult(ordered, report)
+
+
+def _options(retarget_options: dict, n_jobs: int | None, target_abs: str | None,
+             map_abs: str | None) -> tuple[dict, str]:
+    """Every file's options (the target and map as absolute paths, ``n_jobs`` 1 by default) and
+    their fingerprint; an option :func:`~.jobs.run_retarget` does not take is refused."""
+    import inspect
+
+    from .jobs import run_retarget
+
+    params = inspect.signature(run_retarget).parameters
+    unknown = set(retarget_options) - set(params) | (set(retarget_options) & set(_NOT_OPTIONS))
+    if unknown:
+        raise TypeError(f"run_batch() got unexpected options {sorted(unknown)}")
     if n_jobs is None:  # a worker is one core: --workers N (or N Dask worker threads) uses N cores
         n_jobs = 1
     options = {**retarget_options, "target_path": target_abs, "map_path": map_abs, "n_jobs": n_jobs}
@@ -738,66 +780,67 @@ def run_batch(in_dir: str | os.PathLike, out_dir: str | os.PathLike, *, n_jobs: 
     effective = {k: v.default for k, v in params.items()
                  if v.default is not inspect.Parameter.empty and k not in _NOT_OPTIONS}
     effective.update(options)
-    fp = fingerprint(effective)
-    run_id = uuid.uuid4().hex[:12]
-    command = list(command) if command is not None else ["mocap-retarget", "batch", *sys.argv[1:]]
-    out_root.mkdir(parents=True, exist_ok=True)
-    entries: dict[str, dict] = {}
-    with _Lock(out_root):
-        removed = clean_partials(out_root, keep_out=in_dir)
-        jobs = [Job(rel=rel, source=str(src), output=str(out), options=options, fingerprint=fp, force=force,
-                    log_path=str(out_root / LOG_NAME), run_id=run_id, command=command)
-                for rel, src, out in planned]
-        todo = []
-        for job in jobs:
-            side = None if force else load_complete(job)
-            if side is not None:
-                rep = side.get("report", {})
-                entries[job.rel] = _result(job, "skipped", frames=int(rep.get("frames", 0)),
-                                           summary=rep.get("summary"), warnings=rep.get("warnings", []),
-                                           worker=None)
-            else:
-                job.frames_hint = count_frames(job.source)
-                todo.append(job)
-        # largest files first, so that no worker is left with a long clip at the end (the entries and
-        # the report keep the path order)
-        sizes = {}
-        for job in todo:
-            try:
-                sizes[job.rel] = os.path.getsize(job.source)
-            except OSError:
-                sizes[job.rel] = 0
-        todo.sort(key=lambda j: -sizes[j.rel])
-        runner = DaskRunner(scheduler, client) if distributed else LocalRunner(min(workers, max(len(todo), 1)))
-        if todo and distributed:
-            runner.warm = True  # the workers load the kernels before the first file (Client.run)
-        bar = None
-        if not quiet:
-            from tqdm import tqdm
+    return options, fingerprint(effective)
 
-            tty = hasattr(sys.stderr, "isatty") and sys.stderr.isatty()
-            bar = tqdm(total=len(jobs), initial=len(entries), desc="batch", unit="file", file=sys.stderr,
-                       dynamic_ncols=True, mininterval=0.1 if tty else 5.0)  # a log gets a line per 5 s
-        frames_done, frames_todo = 0, sum(j.frames_hint for j in todo)
-        t_run = time.perf_counter()
+
+def _todo(jobs: list[Job], force: bool, entries: dict[str, dict]) -> list[Job]:
+    """The jobs to run, largest files first (so that no worker is left with a long clip at the
+    end; the entries and the report keep the path order); those already done are ``entries``."""
+    todo = []
+    for job in jobs:
+        side = None if force else load_complete(job)
+        if side is not None:
+            rep = side.get("report", {})
+            entries[job.rel] = _result(job, "skipped", frames=int(rep.get("frames", 0)),
+                                       summary=rep.get("summary"), warnings=rep.get("warnings", []),
+                                       worker=None)
+        else:
+            job.frames_hint = count_frames(job.source)
+            todo.append(job)
+    sizes = {}
+    for job in todo:
         try:
-            for res in (runner.results(todo) if todo else ()):
-                entries[res["file"]] = res
-                if res["status"] == "ok":
-                    frames_done += res["frames"]
-                if bar is not None:
-                    bar.update(1)
-                    el = max(time.perf_counter() - t_run, 1e-9)
-                    bar.set_postfix(frames=f"{frames_done}/{frames_todo}", fps=f"{frames_done / el:.0f}",
-                                    failed=sum(e["status"] == "failed" for e in entries.values()),
-                                    refresh=False)
-                if on_result is not None:
-                    on_result(res)
-        finally:
+            sizes[job.rel] = os.path.getsize(job.source)
+        except OSError:
+            sizes[job.rel] = 0
+    todo.sort(key=lambda j: -sizes[j.rel])
+    return todo
+
+
+def _convert(runner, todo: list[Job], n_files: int, entries: dict[str, dict], quiet: bool,
+             on_result: Callable[[dict], None] | None) -> None:
+    """Run ``todo``, each result into ``entries`` (and ``on_result``), with a progress bar unless
+    ``quiet``."""
+    bar = None
+    if not quiet:
+        from tqdm import tqdm
+
+        tty = hasattr(sys.stderr, "isatty") and sys.stderr.isatty()
+        bar = tqdm(total=n_files, initial=len(entries), desc="batch", unit="file", file=sys.stderr,
+                   dynamic_ncols=True, mininterval=0.1 if tty else 5.0)  # a log gets a line per 5 s
+    frames_done, frames_todo = 0, sum(j.frames_hint for j in todo)
+    t_run = time.perf_counter()
+    try:
+        for res in (runner.results(todo) if todo else ()):
+            entries[res["file"]] = res
+            if res["status"] == "ok":
+                frames_done += res["frames"]
             if bar is not None:
-                bar.close()
-    wall = time.perf_counter() - t0
-    ordered = [entries[rel] for rel, _s, _o in planned if rel in entries]
+                bar.update(1)
+                el = max(time.perf_counter() - t_run, 1e-9)
+                bar.set_postfix(frames=f"{frames_done}/{frames_todo}", fps=f"{frames_done / el:.0f}",
+                                failed=sum(e["status"] == "failed" for e in entries.values()),
+                                refresh=False)
+            if on_result is not None:
+                on_result(res)
+    finally:
+        if bar is not None:
+            bar.close()
+
+
+def _report(ordered: list[dict], wall: float, runner, removed, *, command: list[str], in_dir, out_root: Path,
+            options: dict, run_id: str) -> dict:
+    """The batch report: the totals, then every file's entry (path order)."""
     ok = [e for e in ordered if e["status"] == "ok"]
     totals = {
         "files": len(ordered),
@@ -813,15 +856,10 @@ def run_batch(in_dir: str | os.PathLike, out_dir: str | os.PathLike, *, n_jobs: 
     }
     from .. import __version__
 
-    report = {"tool": "mocap_retarget", "version": __version__, "command": command,
-              "in_dir": str(Path(in_dir).resolve()), "out_dir": str(out_root),
-              "runner": runner.description, "options": {**options, "force": force}, "run": run_id,
-              "totals": totals, "files": ordered}
-    if report_path:
-        from ..files import atomic_write_text
-
-        atomic_write_text(report_path, json.dumps(report, indent=1, allow_nan=False) + "\n")
-    return BatchResult(ordered, report)
+    return {"tool": "mocap_retarget", "version": __version__, "command": command,
+            "in_dir": str(Path(in_dir).resolve()), "out_dir": str(out_root),
+            "runner": runner.description, "options": options, "run": run_id,
+            "totals": totals, "files": ordered}
 
 
 def summary_line(report: dict) -> str:
