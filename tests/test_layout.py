@@ -5,8 +5,10 @@ from __future__ import annotations
 
 import ast
 import importlib
+import io
 import subprocess
 import sys
+import tokenize
 from pathlib import Path
 
 import pytest
@@ -176,3 +178,62 @@ def test_the_package_uses_no_old_import_path():
         (f"tests.{p.stem}", p) for p in (ROOT / "tests").glob("*.py") if p.name != "test_layout.py"]
     bad = [f"{m} imports {i}" for m, path in files for i in _imports(m, path) if i in old]
     assert not bad, "; ".join(sorted(bad))
+
+
+#: no function longer than this many lines of code (its docstring, blank lines and comments not counted)
+MAX_LINES = 60
+#: the exemptions, by name: the compiled kernels (functions decorated ``@njit``, a loop each that
+#: numba compiles whole, in these modules) and the argparse parser builder (one call per option)
+KERNEL_MODULES = {"mocap_retarget/bvh/_fastio.py", "mocap_retarget/core/_fastkin.py", "mocap_retarget/method/solver.py"}
+LONG_OK = {"mocap_retarget/cli/commands.py:build_parser"}
+
+
+def _lines_of_code(path: Path) -> list[tuple[str, int, bool]]:
+    """(name, lines of code, compiled) of every function and method in ``path``."""
+    src = path.read_text(encoding="utf-8")
+    tree = ast.parse(src)
+    code = set()
+    for tok in tokenize.generate_tokens(io.StringIO(src).readline):
+        if tok.type not in (tokenize.COMMENT, tokenize.NL, tokenize.NEWLINE, tokenize.INDENT, tokenize.DEDENT,
+                            tokenize.ENDMARKER):
+            code.update(range(tok.start[0], tok.end[0] + 1))
+    docs = set()
+    for node in ast.walk(tree):
+        body = getattr(node, "body", None)
+        if isinstance(body, list) and body and isinstance(body[0], ast.Expr) and isinstance(
+                body[0].value, ast.Constant) and isinstance(body[0].value.value, str):
+            docs.update(range(body[0].lineno, body[0].end_lineno + 1))
+    out = []
+    for node in ast.walk(tree):
+        if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
+            n = sum(1 for k in range(node.body[0].lineno, node.end_lineno + 1) if k in code and k not in docs)
+            compiled = any("njit" in ast.unparse(d) for d in node.decorator_list)
+            out.append((node.name, n, compiled))
+    return out
+
+
+def test_no_function_over_60_lines_of_code():
+    long, kernels = [], set()
+    for path in sorted(PKG.rglob("*.py")):
+        rel = str(path.relative_to(ROOT))
+        for name, n, compiled in _lines_of_code(path):
+            if compiled:
+                kernels.add(rel)
+            elif n > MAX_LINES and f"{rel}:{name}" not in LONG_OK:
+                long.append(f"{rel}:{name} ({n} lines)")
+    assert not long, "longer than 60 lines of code: " + "; ".join(long)
+    assert kernels <= KERNEL_MODULES, f"compiled kernels outside the kernel modules: {kernels - KERNEL_MODULES}"
+
+
+def test_the_line_count_counts_code_only(tmp_path):
+    f = tmp_path / "m.py"
+    f.write_text('def f(x):\n    """Doc.\n\n    More doc.\n    """\n    # a comment\n\n    y = (x +\n         1)\n'
+                 '    return y\n')
+    assert _lines_of_code(f) == [("f", 3, False)]
+
+
+def test_no_module_pairs_named_x_and_xs():
+    """``target.py`` beside ``targets.py`` tells a reader nothing about which is which."""
+    stems = {(p.parent, p.stem) for p in PKG.rglob("*.py")}
+    pairs = sorted(f"{d.relative_to(ROOT)}/{s}.py" for d, s in stems if (d, s + "s") in stems)
+    assert not pairs, pairs
