@@ -14,7 +14,7 @@ MODULES = ["mocap_retarget", "mocap_retarget._moved", "mocap_retarget.bvh", "moc
            "mocap_retarget.rig.target", "mocap_retarget.method.options", "mocap_retarget.method.pipeline",
            "mocap_retarget.method.feet", "mocap_retarget.method.distances", "mocap_retarget.method.problem"]
 #: the target side (mocap_retarget.rig): a doctest example for every public function and class
-RIG = ["mocap_retarget.rig." + m for m in ("names", "body", "parts", "analysis", "reference", "joint_map",
+RIG = ["mocap_retarget.rig." + m for m in ("body", "parts", "analysis", "reference", "joint_map",
                                            "alignment", "sides")]
 MODULES += RIG
 

@@ -25,7 +25,7 @@ SHARED = {"_jit", "_aot_build", "_moved", "files", "errors"}  # infrastructure a
 MOVED = [("mocap_retarget.method.mapping", "find_map", "mocap_retarget.rig.joint_map"),
          ("mocap_retarget.method.mapping", "find_body", "mocap_retarget.rig.body"),
          ("mocap_retarget.method.mapping", "JointMap", "mocap_retarget.rig.joint_map"),
-         ("mocap_retarget.method.mapping", "name_side", "mocap_retarget.rig.names"),
+         ("mocap_retarget.method.mapping", "name_side", "mocap_retarget.rig.body"),
          ("mocap_retarget.method.targets", "RigTarget", "mocap_retarget.rig.sides"),
          ("mocap_retarget.method.targets", "target_side", "mocap_retarget.rig.sides"),
          ("mocap_retarget.method.target", "make_target", "mocap_retarget.rig.target"),

@@ -20,9 +20,8 @@ from conftest import Cache, shared
 
 from mocap_retarget.bvh import read_bvh
 from mocap_retarget.errors import MapError
-from mocap_retarget.rig.body import find_body
+from mocap_retarget.rig.body import find_body, name_side, name_tokens
 from mocap_retarget.rig.joint_map import find_map, load_map
-from mocap_retarget.rig.names import name_side, name_tokens
 
 
 def _side(prefix_l, prefix_r, **roles):

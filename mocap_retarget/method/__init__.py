@@ -10,8 +10,7 @@ shares with the source) they ask of the target side, :mod:`mocap_retarget.rig`.
 from .._moved import moved as _moved
 
 # the target side's modules moved to mocap_retarget.rig (kept here for one release)
-_moved(globals(), __name__ + ".mapping", "mocap_retarget.rig.joint_map", "mocap_retarget.rig.body",
-       "mocap_retarget.rig.names")
+_moved(globals(), __name__ + ".mapping", "mocap_retarget.rig.joint_map", "mocap_retarget.rig.body")
 _moved(globals(), __name__ + ".targets", "mocap_retarget.rig.sides")
 _moved(globals(), __name__ + ".target", "mocap_retarget.rig.target")
 _moved(globals(), __name__ + ".rig", "mocap_retarget.rig.alignment")

@@ -4,7 +4,7 @@ One home for everything the method asks of a target (:mod:`mocap_retarget.method
 it imports nothing of the method):
 
 * :mod:`.body` finds a skeleton's body from its tree and a pose (pelvis, spine, chest, head,
-  limbs and their roles, sides; names only break ties, :mod:`.names`); :mod:`.parts` reads the
+  limbs and their roles, sides; names only break ties); :mod:`.parts` reads the
   groups of ``--scale``, the leg chains and the up axis off it, and :mod:`.analysis` is a clip's
   analysis (realised offsets, real bones, moving links, its body and parts): the one body the
   groups, ``info`` and the joint map read;

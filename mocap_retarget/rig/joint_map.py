@@ -28,8 +28,7 @@ import numpy as np
 from ..core.motion import Motion
 from ..core.skeleton import Skeleton
 from ..errors import MapError
-from .body import Body, Limb, _View, find_body
-from .names import FINGERS, _bare, _is_tip
+from .body import FINGERS, Body, Limb, _bare, _is_tip, _View, find_body
 
 __all__ = ["JointMap", "find_map", "load_map"]
 

@@ -294,10 +294,6 @@ class RigTarget:
         jm = joint_map if isinstance(joint_map, JointMap) else find_map(motion, rig, joint_map, rig_up=up)
         return cls(rig, jm, up)
 
-    def side(self, motion: Motion, info: SourceAnalysis, pose: Callable) -> OtherRig:
-        """Its side for ``motion`` (:class:`OtherRig`)."""
-        return OtherRig(motion, info, self, pose)
-
 
 class SameSkeleton(TargetSide):
     """A target with the source's joints and tree, other bone lengths (:func:`~.target.make_target`).
@@ -627,7 +623,7 @@ def target_side(motion: Motion, info: SourceAnalysis, target: Skeleton | RigTarg
         From :func:`~.target.make_target`. A :class:`Skeleton` with other joints than the
         source's (another run's ``result.target``, a rig's skeleton read by hand) is taken as a
         rig, its joints matched automatically. Any other target gives its side itself:
-        ``target.side(motion, info, pose)`` (as :meth:`RigTarget.side` does).
+        ``target.side(motion, info, pose)`` (a kind of target of one's own: one class).
     pose : callable
         :class:`ProblemTrees` -> the distance problem of those trees: the method's
         (:func:`mocap_retarget.method.problem.pose_problem`), which the side poses its
@@ -648,8 +644,11 @@ def target_side(motion: Motion, info: SourceAnalysis, target: Skeleton | RigTarg
     >>> type(side).__name__, side.copy.values.shape == walk.values.shape, round(side.ratio, 6)
     ('SameSkeleton', True, 1.3)
     """
-    if not isinstance(target, Skeleton):
-        return target.side(motion, info, pose)
-    if list(target.names) == list(motion.skeleton.names) and np.array_equal(target.parents, motion.skeleton.parents):
-        return SameSkeleton(motion, info, target, pose)
-    return RigTarget.of(motion, target).side(motion, info, pose)
+    if isinstance(target, Skeleton):
+        if list(target.names) == list(motion.skeleton.names) and np.array_equal(target.parents,
+                                                                                motion.skeleton.parents):
+            return SameSkeleton(motion, info, target, pose)
+        target = RigTarget.of(motion, target)
+    if isinstance(target, RigTarget):
+        return OtherRig(motion, info, target, pose)
+    return target.side(motion, info, pose)  # a kind of target of one's own
