@@ -8,11 +8,10 @@ the target's kind:
 asked                  :class:`SameSkeleton`                 :class:`OtherRig`
 =====================  ====================================  ==================================
 rotation copy (3)      the source's channels on the target   :func:`~.alignment.rig_copy` through
-:attr:`~TargetSide.    (:func:`~.reference.copy_motion`)     the joint map, rest poses aligned
-copy`
+``copy``               (:func:`~.reference.copy_motion`)     the joint map, rest poses aligned
 distance problem (2)   one tree: every joint                 the joints the two share, their
-:attr:`~TargetSide.                                          paths on each tree (the solve's also
-trees`                                                       the source's fingers a rescaled copy
+``trees``                                                    paths on each tree (the solve's also
+                                                             the source's fingers a rescaled copy
                                                              of it lacks)
 reference postures     FK of source and copy together        FK of the source; the copy's own
 feet (4)               the source's feet                     the rig's feet of the same legs
