@@ -75,3 +75,28 @@ def test_a_quadruped_has_no_biped_body():
     assert "pelvis" in body.missing
     with pytest.raises(MapError, match="no pelvis, left leg, right leg"):
         find_map(motion, read_bvh(shared("cmu_02_01_walk.bvh")))
+
+
+def test_arms_of_two_bones_are_arms():
+    """A chest whose arms hold two bones each (no collar, no forearm): the old finder of the groups
+    took any two children of the chest for the arms, the joint map's wanted three bones and found
+    no chest (``--scale arms`` then said the skeleton has none). Where no joint of the spine has
+    two arms of three bones, the one finder takes arms of two."""
+    import sys
+
+    sys.path.insert(0, str(FIXTURES))
+    import make_fixtures as mf
+
+    arm = lambda side, s: mf.J(f"{side}Shoulder", [s * 20.0, 0, 0], [mf.J(f"{side}Hand", [s * 25.0, 0, 0], end=[s * 5, 0, 0])])
+    leg = lambda side, s: mf.J(f"{side}UpLeg", [s * 10, 0, 0], [mf.J(f"{side}Leg", [0, -45, 0], [
+        mf.J(f"{side}Foot", [0, -45, 0], end=[0, -5, 10])])])
+    chest = mf.J("Chest", [0, 30, 0], [mf.J("Head", [0, 20, 0], end=[0, 10, 0]), arm("Left", 1), arm("Right", -1)])
+    from mocap_retarget.bvh import parse_bvh
+
+    motion = parse_bvh(mf.build(mf.J("Hips", [0, 0, 0], [leg("Left", 1), leg("Right", -1), chest]), n_frames=4))
+    names = motion.skeleton.names
+    parts = analyse(motion).parts
+    assert names[parts.chest] == "Chest"
+    assert [names[j] for j in parts.groups["arms"]] == ["LeftHand", "RightHand"]
+    assert [names[j] for j in parts.groups["shoulders"]] == ["LeftShoulder", "RightShoulder"]
+    assert [names[j] for j in parts.groups["head"]] == ["Head"]

@@ -364,16 +364,21 @@ def _pick_legs(v: _View, pelvis: int, spine: int, legs: list[int]) -> list[int]:
     return sorted(sorted(legs, key=lambda c: depth[c])[:2])
 
 
+#: bones an arm's chain holds from the chest (collar, upper arm, forearm); arms of two bones (no
+#: collar, or no forearm) are taken where no joint of the spine has two arms of three
+ARM_BONES = (3, 2)
+
+
 def _find_chest(v: _View, spine: int) -> int | None:
-    """Up the spine (largest subtree), the first joint with two children of three bones or more."""
-    j = spine
-    while True:
-        kids = v.children[j]
-        if not kids:
-            return None
-        if sum(v.n_bones(v.chain(c)) >= 3 for c in kids) >= 2:
-            return j
-        j = max(kids, key=lambda c: v.size[c])
+    """Up the spine (largest subtree), the first joint with two children of :data:`ARM_BONES`
+    bones or more (three; two on a skeleton with no such joint)."""
+    for bones in ARM_BONES:
+        j = spine
+        while v.children[j]:
+            if sum(v.n_bones(v.chain(c)) >= bones for c in v.children[j]) >= 2:
+                return j
+            j = max(v.children[j], key=lambda c: v.size[c])
+    return None
 
 
 def _segments(v: _View, chain: list[int]) -> list[tuple[int, int, float]]:
@@ -647,8 +652,11 @@ def _head_chain(v: _View, pelvis: int, chest: int, arms: list[int]) -> list[int]
 
 
 def _arm_children(v: _View, chest: int) -> list[int]:
-    """The chest's two children whose chains (three bones or more) reach farthest: the arms."""
-    kids = [c for c in v.children[chest] if v.n_bones(v.chain(c)) >= 3]
+    """The chest's two children whose chains (:data:`ARM_BONES` bones or more) reach farthest: the arms."""
+    for bones in ARM_BONES:
+        kids = [c for c in v.children[chest] if v.n_bones(v.chain(c)) >= bones]
+        if len(kids) >= 2:
+            break
     reach = {c: float(v.lengths[v.chain(c)].sum()) for c in kids}
     return sorted(sorted(kids, key=lambda c: -reach[c])[:2])
 
@@ -678,7 +686,8 @@ def find_body(x: Motion | Skeleton, up: np.ndarray | str | None = None) -> Body:
       skipped; a quadruped has no such joint); its largest child starts the spine, the two
       other chains reaching lowest are the legs.
     * The chest: up the spine, the first joint with two children of three bones or more (the
-      arms); the head branch is its other child whose chain ends highest.
+      arms; of two bones where no joint has two of three: arms without a collar or a forearm);
+      the head branch is its other child whose chain ends highest.
     * Hip, knee, ankle: where the longest pair of consecutive leg bones starts, bends and ends.
       Shoulder, elbow, wrist: the last two consecutive long bones before the fingers branch.
     * Left and right: see :func:`_side_cue`; arms by which side of the body they are on.
