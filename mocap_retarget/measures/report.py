@@ -60,7 +60,7 @@ def evaluate(source: Motion, output: Motion, result) -> dict[str, np.ndarray]:
     pairs = pair_metrics(problem.target_points(out_pos), problem.source_points(src_pos), problem.ratio, problem.pi,
                          problem.tau1, problem.tau2, problem.counts, fixed=problem.fixed)
     metrics = {
-        "bone_error": bone_error(out_pos, output.skeleton.parents, tgt_len, side.info.bones),
+        "bone_error": _bone_error(out_pos, output.skeleton.parents, tgt_len, side),
         "distance_error": pairs["distance_error"],
         "iterations": np.asarray(result.iterations, dtype=np.int64),
         "converged": np.asarray(result.converged, dtype=bool),
@@ -71,6 +71,19 @@ def evaluate(source: Motion, output: Motion, result) -> dict[str, np.ndarray]:
         metrics["stress"] = np.asarray(result.stress, dtype=np.float64)
     metrics.update(motion_quality(source, src_pos, out_pos, result, pairs))
     return metrics
+
+
+def _bone_error(out_pos: np.ndarray, parents: np.ndarray, tgt_len: np.ndarray, side) -> np.ndarray:
+    """:func:`~.metrics.bone_error` per frame; a bone the source animates (``info.animated``) is
+    measured against its length in rotation copy's frame, the target's length of that frame."""
+    animated = side.info.animated
+    if animated is None:
+        return bone_error(out_pos, parents, tgt_len, side.info.bones)
+    err = bone_error(out_pos, parents, tgt_len, side.info.bones & ~animated)
+    want = np.linalg.norm(side.copy.local_translations()[:, animated], axis=-1)  # (F, k)
+    got = mt.bone_lengths(out_pos, parents)[:, animated]
+    rel = np.divide(np.abs(got - want), want, out=np.zeros_like(want), where=want > 0)
+    return np.maximum(err, rel.max(axis=1)) if rel.size else err
 
 
 def motion_quality(source: Motion, src_pos: np.ndarray, out_pos: np.ndarray, result, pairs: dict) -> dict:

@@ -31,12 +31,17 @@ class SourceAnalysis:
     moving : ndarray, shape (J,), bool
         Roots and joints whose position channels change over time.
     parts : BodyParts
+    animated : ndarray, shape (J,), bool, optional
+        Bones whose translation the clip animates (position channels that vary, as on every
+        joint of a creature file): ``offsets`` holds their first frame's, and a target scales
+        each frame's (:func:`~.reference.target_translations`). None: no bone is animated.
     """
 
     offsets: np.ndarray
     bones: np.ndarray
     moving: np.ndarray
     parts: BodyParts
+    animated: np.ndarray | None = None
 
 
 def analyse(motion: Motion, up: str | None = None) -> SourceAnalysis:
@@ -61,7 +66,24 @@ def analyse(motion: Motion, up: str | None = None) -> SourceAnalysis:
         f = 0 if motion.n_frames < 3 else motion.n_frames // 2  # FK of that frame alone
         pose = Motion(motion.skeleton, motion.values[f:f + 1], motion.frame_time).positions()[0]
     parts = find_body_parts(sk, offsets, up=up, bones=bones, pose=pose)
-    return SourceAnalysis(offsets, bones, moving, parts)
+    animated = animated_bones(motion, bones)
+    return SourceAnalysis(offsets, bones, moving, parts, animated if animated.any() else None)
+
+
+def animated_bones(motion: Motion, bones: np.ndarray, rtol: float = 1e-6) -> np.ndarray:
+    """Bones whose position channels vary over the clip (by more than ``rtol`` of the largest
+    OFFSET, as :meth:`~mocap_retarget.core.motion.Motion.moving_links` counts a variation), (J,) bool."""
+    sk = motion.skeleton
+    out = np.zeros(sk.n_joints, dtype=bool)
+    if motion.n_frames < 2:
+        return out
+    limit = rtol * max(float(np.abs(sk.offsets).max()) if sk.n_joints else 0.0, 1.0)
+    for j in np.flatnonzero(bones):
+        cols = [c for n, c in sk.channel_columns(int(j)).items() if n.endswith("position")]
+        if cols:
+            v = motion.values[:, cols]
+            out[j] = float((v.max(axis=0) - v.min(axis=0)).max()) > limit
+    return out
 
 
 def bone_lengths(info: SourceAnalysis, offsets: np.ndarray) -> np.ndarray:

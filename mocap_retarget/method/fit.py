@@ -42,7 +42,8 @@ class Fitted:
     local : ndarray, shape (F, k, 3, 3)
         Local rotations of the kept joints.
     translations : ndarray, shape (F, J, 3)
-        Local translations: the target's offsets on bones, roots and moving links as solved.
+        Local translations: the target's offsets on bones (rotation copy's on bones the source
+        animates), roots and moving links as solved.
     moving_links : list of int
         Non-root joints whose translation moves (Bandai's ``Hips``).
     """
@@ -89,6 +90,8 @@ def fit_target(reference: Motion, info: SourceAnalysis, solved: np.ndarray, *, m
     sk = reference.skeleton
     F, J = reference.n_frames, sk.n_joints
     trans = np.broadcast_to(sk.offsets, (F, J, 3)).copy()
+    if info.animated is not None:  # bones the clip animates: the copy's translations, per frame
+        trans[:, info.animated] = reference.local_translations()[:, info.animated]
     moving_links = [j for j in np.flatnonzero(info.moving) if sk.parents[j] >= 0]
     moved = _moving_translations(reference, solved, trans, moving_links)
     children = fit_children(sk.parents, sk.offsets, moved, varying=info.moving)

@@ -52,6 +52,10 @@ def distance_problem(info: SourceAnalysis, target: Skeleton) -> distances.Distan
     # what the target holds rigid (a bone, two bones from one joint) keeps the target's distance
     fixed = distances.rigid_distances(parents, tgt_lengths, problem.points.point_joint, target.offsets)
     fixed[problem.pi <= 0] = np.nan
+    if info.animated is not None:  # a bone the clip animates has no one length: it follows the source
+        moved = info.animated[problem.points.point_joint]
+        fixed[moved, :] = np.nan
+        fixed[:, moved] = np.nan
     problem.fixed = fixed
     return problem
 

@@ -17,7 +17,7 @@ from ..core.motion import Motion, frame_blocks, run_blocks
 from ..core.skeleton import POSITION_CHANNELS, Skeleton
 from .analysis import SourceAnalysis
 
-__all__ = ["Postures", "reference_postures", "copy_motion"]
+__all__ = ["Postures", "reference_postures", "copy_motion", "animated_translations"]
 
 
 @dataclass
@@ -70,6 +70,8 @@ def reference_postures(motion: Motion, info: SourceAnalysis, target: Skeleton, r
         copy_t = src_t_local[a:b].copy()
         copy_t[:, static] = target.offsets[static]
         copy_t[:, info.moving] *= ratio
+        if info.animated is not None:
+            copy_t[:, info.animated] = animated_translations(src_t_local[a:b, info.animated], info, target)
         copy_pos[a:b] = fk_positions(sk.parents, r, copy_t)
 
     run_blocks(fk_block, frame_blocks(F, J, n_jobs=n_jobs), n_jobs)
@@ -80,7 +82,8 @@ def copy_motion(motion: Motion, info: SourceAnalysis, target: Skeleton, ratio: f
     """Rotation copy as a clip: the source's channel values on the target skeleton.
 
     Rotation channels are kept; position channels of moving links (the root, Bandai's ``Hips``)
-    are scaled by ``ratio``, the others restate the target's offsets.
+    are scaled by ``ratio``, those of animated bones follow the source's, scaled as their bone
+    (:func:`animated_translations`), the others restate the target's offsets.
 
     Returns
     -------
@@ -97,4 +100,38 @@ def copy_motion(motion: Motion, info: SourceAnalysis, target: Skeleton, ratio: f
                     values[:, cols[name]] *= ratio
                 else:
                     values[:, cols[name]] = target.offsets[j, axis]
+    if info.animated is not None:
+        joints = np.flatnonzero(info.animated)
+        moved = animated_translations(motion.local_translations()[:, joints], info, target)
+        for i, j in enumerate(joints):
+            cols = sk.channel_columns(int(j))
+            for axis, name in enumerate(POSITION_CHANNELS):
+                if name in cols:
+                    values[:, cols[name]] = moved[:, i, axis]
     return Motion(target, values, motion.frame_time)
+
+
+def animated_translations(src_t: np.ndarray, info: SourceAnalysis, target: Skeleton) -> np.ndarray:
+    """The target's translations of the bones the source animates (``info.animated``).
+
+    Each frame's departure from the source's realised offset is scaled as the bone is (target
+    over source length) and added to the target's offset: a bone scaled by s gets s times each
+    frame's source translation, so a uniform scale scales every translation of the clip.
+
+    Parameters
+    ----------
+    src_t : ndarray, shape (F, k, 3)
+        The source's local translations of the k animated joints (in ``info.animated`` order).
+    info : SourceAnalysis
+    target : Skeleton
+        Same joints as the source, the target's offsets.
+
+    Returns
+    -------
+    ndarray, shape (F, k, 3)
+    """
+    joints = np.flatnonzero(info.animated)
+    off, toff = info.offsets[joints], target.offsets[joints]
+    ls, lt = np.linalg.norm(off, axis=1), np.linalg.norm(toff, axis=1)
+    s = np.divide(lt, ls, out=np.ones_like(ls), where=ls > 0)
+    return toff + s[:, None] * (src_t - off)
