@@ -197,7 +197,9 @@ def main(argv=None) -> int:
         contact_sk = cell("contact_skating", ".4f")
         contact_sk = contact_sk.replace(" MISS", "") + f"; {row['source_contact_skating']:.4f}" + (
             " MISS" if ok.get("contact_skating") is False else "")
-        cells = [row["clip"], row["scenario"], f"{row['method_bone']:.1e}" + (" MISS" if not ok["bone"] else ""),
+        # the bone error is round-off (a few 1e-15, machine-dependent): printed as a bound below 1e-12
+        bone = f"{row['method_bone']:.1e}" if row["method_bone"] >= 1e-12 else "< 1e-12"
+        cells = [row["clip"], row["scenario"], bone + (" MISS" if not ok["bone"] else ""),
                  cell("distance", ".4f"), cell("distance_all", ".4f"), cell("skating", ".4f"), contact_sk, catch, cell("jitter", ".2f"),
                  cell("penetration", ".4f", False), cell("contact", ".4f"),
                  "ok" if all(ok.values()) else "MISS: " + ", ".join(k for k, v in ok.items() if not v)]

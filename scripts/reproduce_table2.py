@@ -26,6 +26,16 @@ SCENARIOS = ([("spine", f) for f in (-20, -10, 10, 20, 30, 40, 60)]
              + [("arms", f) for f in (-15, -10, -5, 5, 10, 15, 20)])
 
 
+#: the bone error is round-off (a few 1e-15, which another CPU, BLAS or compiler moves): the
+#: page prints this bound where the value is below it, the value itself where it is not
+BONE_BOUND = 1e-12
+
+
+def bound(value: float, limit: float) -> str:
+    """``< limit`` for a value below it (round-off), else the value."""
+    return f"< {limit:g}" if value < limit else f"{value:.1e}"
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--clip", default=str(ROOT / "data" / "table1_walk.bvh"))
@@ -91,7 +101,7 @@ def main(argv=None) -> int:
               "jitter method / copy (leg/s²) | contact error method / copy | bone error |\n|---|---|---|---|---|---|")
     lines = [header] + [
         f"| {r[0]} | {r[1]:.4f} / {r[2]:.4f} ({r[1] / r[2]:.2f}) | {r[3]:.4f} / {r[4]:.4f} | {r[5]:.2f} / {r[6]:.2f} "
-        f"| {r[7]:.4f} / {r[8]:.4f} | {r[9]:.1e} |" for r in rows]
+        f"| {r[7]:.4f} / {r[8]:.4f} | {bound(r[9], BONE_BOUND)} |" for r in rows]
     text = "\n".join(lines) + "\n"
     (out_dir / "table2.md").write_text(text)
     print(text)

@@ -50,6 +50,12 @@ def _segments(parents: np.ndarray, bones: np.ndarray, pelvis: int, pts: np.ndarr
             yield [a[side], b[side]], [sign * a[up], sign * b[up]]
 
 
+def _bound(value: float, limit: float = 1e-9) -> str:
+    """The bone error, round-off on a rig's units (6e-12 here, machine-dependent): ``< 1e-09``
+    below that bound, else the value."""
+    return f"< {limit:g}" if value < limit else f"{value:.1e}"
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--out", default=str(ROOT / "docs"))
@@ -140,7 +146,7 @@ def main(argv=None) -> int:
           f"| foot skating (leg/s) | {m['clip_foot_skating']:.4f} | {c['clip_foot_skating']:.4f} | "
           f"{m['clip_foot_skating'] / c['clip_foot_skating']:.2f} |\n"
           f"| jitter (leg/s^2) | {m['clip_jitter']:.2f} | {c['clip_jitter']:.2f} | {m['clip_jitter'] / c['clip_jitter']:.2f} |\n"
-          f"| bone error (max) | {m['bone_error'].max():.1e} | {c['bone_error'].max():.1e} | - |\n\n"
+          f"| bone error (max) | {_bound(m['bone_error'].max())} | {_bound(c['bone_error'].max())} | - |\n\n"
           f"Back on CMU's skeleton: posture (the {n_both} joints paired both ways, relative to the pelvis) "
           f"{100 * posture:.2f}% of the height on average (bar 3%), pelvis {100 * path:.1f}% of the length of "
           f"its path (bar 10%).\n")

@@ -66,3 +66,25 @@ def bvhio_positions(path, frames=None):
         root.loadPose(int(f))
         out[i] = [tuple(j.PositionWorld) for j, _, _ in layout]
     return names, out
+
+
+_NUMBER = __import__("re").compile(rb"-?\d+\.\d+(?:[eE][-+]?\d+)?")
+
+
+def differs_beyond_last_digit(a: bytes, b: bytes) -> str | None:
+    """Where two generated texts differ by more than one unit of a number's last printed digit
+    (None where they do not). Everything but the numbers with a decimal point (names, integers,
+    line endings, spacing) must be the same bytes; a number computed through sin, cos or a
+    solve may move by an ulp on another CPU or numpy build, and so its printed last digit."""
+    pa, pb = _NUMBER.split(a), _NUMBER.split(b)
+    if pa != pb:
+        k = next((i for i, (x, y) in enumerate(zip(pa, pb)) if x != y), min(len(pa), len(pb)))
+        return f"text differs near number {k}: {pa[k][:60] if k < len(pa) else b''!r} / {pb[k][:60] if k < len(pb) else b''!r}"
+    for x, y in zip(_NUMBER.findall(a), _NUMBER.findall(b)):
+        if x == y:
+            continue
+        mantissa, _, exp = x.lower().partition(b"e")
+        unit = 10.0 ** (-len(mantissa.split(b".")[1]) + (int(exp) if exp else 0))
+        if abs(float(x) - float(y)) > 1.0001 * unit:
+            return f"{x!r} / {y!r}: more than one unit of the last digit apart"
+    return None

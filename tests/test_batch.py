@@ -22,6 +22,8 @@ from conftest import PRESENT_FILES, shared
 from mocap_retarget.cli import commands as cli
 from mocap_retarget.cli.batch import LOG_NAME, find_inputs
 
+pytestmark = pytest.mark.batch  # local workers and Dask: not in .ci/run's second (arithmetic) run
+
 CUT = 120
 SCALE = ["--scale", "legs=1.3"]
 ROOT = Path(__file__).resolve().parent.parent

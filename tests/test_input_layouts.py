@@ -13,7 +13,7 @@ import sys
 
 import numpy as np
 import pytest
-from conftest import ROOT, TESTS
+from conftest import ROOT, TESTS, differs_beyond_last_digit
 
 from mocap_retarget.bvh import format_bvh, parse_bvh, read_bvh
 from mocap_retarget.cli.jobs import run_retarget
@@ -32,9 +32,11 @@ def _cli(*args: str) -> subprocess.CompletedProcess:
 
 
 def test_fixtures_are_up_to_date():
-    """tests/fixtures/*.bvh are what make_fixtures.py writes, byte for byte."""
+    """tests/fixtures/*.bvh are what make_fixtures.py writes, byte for byte but for a number's last
+    printed digit (which another CPU may move by one)."""
     for name, data in make_fixtures.fixtures().items():
-        assert (FIXTURES / name).read_bytes() == data, f"{name} is stale: run python tests/fixtures/make_fixtures.py"
+        where = differs_beyond_last_digit((FIXTURES / name).read_bytes(), data)
+        assert where is None, f"{name} is stale ({where}): run python tests/fixtures/make_fixtures.py"
 
 
 def test_info_json_of_every_fixture():

@@ -224,6 +224,9 @@ def test_table2_page_is_what_its_script_writes_now(tmp_path):
     fresh = (tmp_path / "table2.md").read_text().splitlines()
     shown = (ROOT / "docs" / "table2.md").read_text().splitlines()
     assert [r.split("|")[1] for r in fresh] == [r.split("|")[1] for r in shown]
+    # the bone error is round-off (3.6e-15 here, 3.7e-15 on another CPU): both pages print the bound
+    assert [r.split("|")[-2].strip() for r in fresh[2:]] == ["< 1e-12"] * (len(fresh) - 2)
+    assert [r.split("|")[-2].strip() for r in shown[2:]] == ["< 1e-12"] * (len(shown) - 2)
     for a, b in zip(fresh, shown):
         x, y = _numbers(a), _numbers(b)
         assert len(x) == len(y), (a, b)
@@ -250,3 +253,4 @@ def test_sample_walk_figures_in_readme_are_the_reports(tmp_path):
     for shown, value in zip(m.groups(), got):
         assert abs(float(shown) - value) <= 0.6e-4, (shown, value)
     assert abs(float(printed.group(1)) - got[0]) <= 0.6e-5, (printed.group(1), got[0])
+    assert "bone error is round-off: below 1e-12" in raw and r["summary"]["bone_error"]["max"] < 1e-12

@@ -10,6 +10,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import differs_beyond_last_digit
 
 from mocap_retarget.bvh import read_bvh
 from mocap_retarget.method.analysis import analyse
@@ -51,7 +52,8 @@ def walk():
 @pytest.mark.parametrize("name", FILES)
 def test_committed_files_are_what_the_script_writes(generated, name):
     assert (DATA / name).is_file(), f"data/{name} missing: run scripts/make_sample_data.py"
-    assert (generated / name).read_bytes() == (DATA / name).read_bytes()
+    # byte for byte but for a number's last printed digit, which another CPU may move by one
+    assert differs_beyond_last_digit((generated / name).read_bytes(), (DATA / name).read_bytes()) is None
 
 
 @pytest.mark.parametrize("name", FILES)
