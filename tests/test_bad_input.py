@@ -181,16 +181,10 @@ CASES = [
     Case("--map without a rig --target", args=["--map", "{map}"], map='{"pairs": {}}', blame="map", words="--target"),
     Case("--target that is broken", args=["--target", "{target}"], target=_edit(FRAMES_AT, "Frames: 9"),
          blame="target", line=LAST, words="ends after"),
-    Case("scale factor 0", args=["--scale", "legs=0"], words="positive"),
-    Case("scale factor negative", args=["--scale", "arms=-1.2"], words="positive"),
-    Case("scale factor not a number", args=["--scale", "legs=long"], words="not a number"),
-    Case("scale factor nan", args=["--scale", "legs=nan"], words="positive"),
-    Case("scale factor inf", args=["--scale", "legs=inf"], words="positive"),
-    Case("unknown group", args=["--scale", "tail=1.2"], words="unknown group 'tail'"),
+    # (bad option values, --scale legs=0 and the like, are usage errors: tests/test_cli_options.py)
     Case("group the skeleton lacks", data=(FIXTURES / "single_joint.bvh").read_text(), args=["--scale", "legs=1.2"],
          words="no 'legs' group"),
     Case("bone scale of an unknown joint", args=["--scale-bone", "Tail=1.2"], words="unknown joint 'Tail'"),
-    Case("bone scale 0", args=["--scale-bone", "LeftLeg=0"], words="positive"),
 ]
 
 

@@ -168,8 +168,8 @@ def test_selected_armature_as_target(run):
 
 
 @pytest.mark.parametrize("name, fragment", [
-    ("bad factor", "scale factor for 'legs' must be a positive number"),
-    ("not a factor", "mocap-retarget: argument --scale: expected NAME=FACTOR"),
+    ("bad factor", "--scale legs=-1: the factor must be a positive number"),
+    ("not a factor", "--scale legs: expected GROUP=FACTOR"),
     ("broken file", "broken.bvh"),
     ("missing file", "nothere.bvh: no such BVH file"),
     ("no armature", "the active object is not an armature"),

@@ -70,9 +70,10 @@ def test_info_text():
 
 @pytest.mark.parametrize("args, code, fragment", [
     (["retarget", "MISSING.bvh", "-o", "{tmp}/o.bvh"], 1, "MISSING.bvh"),
-    (["retarget", "{walk}", "-o", "{tmp}/o.bvh", "--scale", "legs=-1"], 1, "positive"),
-    (["retarget", "{walk}", "-o", "{tmp}/o.bvh", "--scale", "wings=1.1"], 1, "unknown group"),
-    (["retarget", "{walk}", "-o", "{tmp}/o.bvh", "--scale", "legs"], 2, "NAME=FACTOR"),
+    (["retarget", "{walk}", "-o", "{tmp}/o.bvh", "--scale", "legs=-1"], 2,
+     "--scale legs=-1: the factor must be a positive number"),
+    (["retarget", "{walk}", "-o", "{tmp}/o.bvh", "--scale", "wings=1.1"], 2, "--scale wings=1.1: unknown group"),
+    (["retarget", "{walk}", "-o", "{tmp}/o.bvh", "--scale", "legs"], 2, "--scale legs: expected GROUP=FACTOR"),
     (["retarget", "{walk}"], 2, "--output"),
     (["retarget", "{walk}", "-o", "{walk}"], 1, "overwrite"),
     (["frobnicate"], 2, "invalid choice"),
@@ -106,8 +107,8 @@ def test_progress_file_lists_the_stages(tmp_path):
     assert fractions == sorted(fractions) and fractions[0] == 0.0 and fractions[-1] == 1.0
     assert out.is_file()
     out.unlink()
-    r = run("retarget", walk, "-o", out, "--scale", "legs=-1", "--progress-file", prog)
-    assert r.returncode == 1 and "must be a positive number" in r.stderr
+    r = run("retarget", walk, "-o", out, "--scale-bone", "Tail=1.2", "--progress-file", prog)
+    assert r.returncode == 1 and "unknown joint 'Tail'" in r.stderr
     assert prog.read_text().split() == ["read", "0.00"] and not out.exists()
     r = run("retarget", walk, "-o", out, "--progress-file", walk)
     assert r.returncode == 1 and "would overwrite the input" in r.stderr

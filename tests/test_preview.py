@@ -280,9 +280,11 @@ def test_bad_input_is_one_line_and_writes_nothing(tmp_path, walk_out, case):
         args = ["--up", "w"]
     before = {p.name: p.read_bytes() for p in tmp_path.iterdir()}
     r = run("preview", src, out, "-o", target, *args, env=env)
-    assert r.returncode == 1, (r.returncode, r.stderr)
+    usage = case == "bad up axis"  # a bad option value: a usage error naming it (exit 2)
+    assert r.returncode == (2 if usage else 1), (r.returncode, r.stderr)
     lines = r.stderr.strip().splitlines()
-    assert len(lines) == 1 and lines[0].startswith("mocap-retarget: error: "), r.stderr
+    prefix = "mocap-retarget preview: error: --up w: " if usage else "mocap-retarget: error: "
+    assert len(lines) == 1 and lines[0].startswith(prefix), r.stderr
     assert "Traceback" not in r.stderr
     if case == "mp4 without ffmpeg":
         assert "use -o preview.gif, or install ffmpeg" in lines[0]

@@ -10,6 +10,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import json
+import math
 import os
 import sys
 from pathlib import Path
@@ -23,13 +24,91 @@ class _Parser(argparse.ArgumentParser):
         raise SystemExit(EXIT_USAGE)
 
 
-def _key_value(text: str) -> tuple[str, str]:
-    if "=" not in text:
-        raise argparse.ArgumentTypeError(f"expected NAME=FACTOR, got {text!r}")
-    key, value = text.split("=", 1)
-    if not key:
-        raise argparse.ArgumentTypeError(f"expected NAME=FACTOR, got {text!r}")
-    return key, value
+# ------------------------------------------------------------------------------ option values
+class _Checked(argparse.Action):
+    """Store (``append``: add to a list) the option's value as ``convert`` turns it; a value
+    ``convert`` refuses (ValueError) is a usage error naming the option and the value, one line
+    and exit 2 as argparse's own: ``--tol -1: must be a positive number``."""
+
+    def __init__(self, option_strings, dest, convert=str, append=False, **kwargs):
+        self.convert, self.append = convert, append
+        super().__init__(option_strings, dest, **kwargs)
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        try:
+            value = self.convert(values)
+        except ValueError as exc:
+            parser.error(f"{option_string} {values}: {exc}")
+        if self.append:
+            value = [*(getattr(namespace, self.dest, None) or []), value]
+        setattr(namespace, self.dest, value)
+
+
+def _number(text: str, *, whole: bool = False, low: float = -math.inf, high: float = math.inf,
+            low_open: bool = False, what: str = "") -> float | int:
+    """``text`` as a finite number (``whole``: an integer) in ``[low, high]`` (``low_open``:
+    above ``low``); ValueError says what is expected."""
+    kind = "a whole number" if whole else "a number"
+    expect = what or (f"{kind} > {low:g}" if low_open else f"{kind} >= {low:g}" if low > -math.inf else kind)
+    if high < math.inf and not what:
+        expect = f"{kind} from {low:g} to {high:g}"
+    try:
+        v = int(text, 10) if whole else float(text)
+    except ValueError:
+        raise ValueError(f"must be {expect}") from None
+    if not math.isfinite(v) or v < low or v > high or (low_open and v <= low):
+        raise ValueError(f"must be {expect}")
+    return v
+
+
+def _checks() -> dict:
+    """The converters of the options that take a value (see :class:`_Checked`)."""
+    return {
+        "positive": lambda t: _number(t, low=0, low_open=True, what="a positive number"),
+        "non_negative": lambda t: _number(t, low=0),
+        "fraction": lambda t: _number(t, low=0, high=1),
+        "count": lambda t: _number(t, whole=True, low=1),
+        "whole": lambda t: _number(t, whole=True, low=0),
+    }
+
+
+def _factor(label: str):
+    """``NAME=FACTOR`` of --scale (``label`` 'GROUP') or --scale-bone ('JOINT')."""
+
+    def convert(text: str) -> tuple[str, float]:
+        key, sep, value = text.partition("=")
+        if not sep or not key:
+            raise ValueError(f"expected {label}=FACTOR")
+        if label == "GROUP":
+            from ..core.body import GROUP_NAMES
+
+            if key.lower() not in GROUP_NAMES:
+                raise ValueError(f"unknown group {key!r}: use one of {', '.join(GROUP_NAMES)}")
+        try:
+            _number(value, low=0, low_open=True, what="a positive number")
+        except ValueError:
+            raise ValueError("the factor must be a positive number") from None
+        return key, value
+
+    return convert
+
+
+def _axis(text: str) -> str:
+    """An up axis: x, y or z, signed or not."""
+    if text.strip().lower() not in {s + a for s in ("", "+", "-") for a in "xyz"}:
+        raise ValueError("must be an axis: x, y, z, -x, -y or -z")
+    return text
+
+
+def _existing_file(text: str) -> str:
+    if not Path(text).is_file():
+        raise ValueError("no such file" if not Path(text).exists() else "is not a file")
+    return text
+
+
+def _checked(convert, **kwargs) -> dict:
+    """``add_argument`` keywords of an option whose value ``convert`` checks."""
+    return {"action": _Checked, "convert": convert, **kwargs}
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -43,8 +122,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     r = sub.add_parser("retarget", help="retarget one BVH file",
                        description="Retarget SRC.bvh onto a target skeleton and write OUT.bvh.")
-    r.add_argument("source", metavar="SRC.bvh")
-    r.add_argument("-o", "--output", required=True, metavar="OUT.bvh")
+    r.add_argument("source", metavar="SRC.bvh", help="the BVH clip to retarget")
+    r.add_argument("-o", "--output", required=True, metavar="OUT.bvh",
+                   help="the retargeted BVH file to write (never the input)")
     _target_options(r)
     _solve_options(r)
     r.add_argument("--report", metavar="R.json", help="write per-frame errors and a summary as JSON")
@@ -57,32 +137,32 @@ def build_parser() -> argparse.ArgumentParser:
     i = sub.add_parser("info", help="print a BVH file's structure",
                        description="Joints, parents, offsets, channels, frames, frame time, body-part "
                                    "groups and bone lengths of a BVH file.")
-    i.add_argument("file", metavar="FILE.bvh")
+    i.add_argument("file", metavar="FILE.bvh", help="the BVH file to describe")
     i.add_argument("--json", action="store_true", help="print JSON")
-    i.add_argument("--up", default=None, help="up axis (x, y, z, -y...); detected when omitted")
+    i.add_argument("--up", default=None, help="up axis (x, y, z, -y...); detected when omitted", **_checked(_axis))
 
     mp = sub.add_parser("map", help="print the joint map between two skeletons",
                         description="Pair SRC.bvh's joints with RIG.bvh's (other names, joint counts, rest "
                                     "pose), from the body's structure; print the map and what is left unmatched.")
-    mp.add_argument("source", metavar="SRC.bvh")
-    mp.add_argument("rig", metavar="RIG.bvh")
+    mp.add_argument("source", metavar="SRC.bvh", help="the source clip's BVH file")
+    mp.add_argument("rig", metavar="RIG.bvh", help="the other character's rig (a BVH file, with or without frames)")
     mp.add_argument("--json", action="store_true",
                     help='print {"pairs": {source: rig}, "unmatched_source": [...], "unmatched_target": [...]}')
     mp.add_argument("-o", "--output", metavar="MAP.json", help="write the map as JSON")
     mp.add_argument("--map", dest="user_map", metavar="MAP.json",
-                    help="a map whose pairs override and extend the automatic ones")
+                    help="a map whose pairs override and extend the automatic ones", **_checked(_existing_file))
 
     b = sub.add_parser("batch", help="retarget every BVH file of a folder tree",
                        description="Retarget every *.bvh file under IN_DIR (recursively, any suffix case) "
                                    "into the same tree under OUT_DIR, on local worker processes or on a "
                                    "Dask cluster. Up-to-date outputs are skipped; bad files are reported "
                                    "and skipped. Exit code 0 when every file succeeded, 1 when some failed.")
-    b.add_argument("in_dir", metavar="IN_DIR")
-    b.add_argument("out_dir", metavar="OUT_DIR")
+    b.add_argument("in_dir", metavar="IN_DIR", help="the folder whose *.bvh files (recursively) are retargeted")
+    b.add_argument("out_dir", metavar="OUT_DIR", help="the folder the outputs are written to, in the same tree")
     _target_options(b)
     _solve_options(b)
-    b.add_argument("--workers", type=int, default=None, metavar="N",
-                   help="local worker processes (default: all cores)")
+    b.add_argument("--workers", default=None, metavar="N",
+                   help="local worker processes (default: all cores)", **_checked(_checks()["count"]))
     b.add_argument("--scheduler", metavar="ADDRESS",
                    help="run the files on the Dask cluster at ADDRESS (tcp://HOST:PORT); paths must be "
                         "shared by the workers")
@@ -91,32 +171,35 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--quiet", action="store_true", help="no progress bar, no summary line")
 
     pl = sub.add_parser("plot", help="redraw the curves of a report", description="Draw a report's curves.")
-    pl.add_argument("report", metavar="R.json")
-    pl.add_argument("-o", "--output", required=True, metavar="P.png")
+    pl.add_argument("report", metavar="R.json", help="a report written by retarget --report")
+    pl.add_argument("-o", "--output", required=True, metavar="P.png", help="the image to write (PNG, or PDF/SVG by suffix)")
 
     v = sub.add_parser("preview", help="animate a source and its retarget side by side (GIF or MP4)",
                        description="Animate SRC.bvh (grey), rotation copy of it on OUT.bvh's skeleton (the "
                                    "baseline) and OUT.bvh side by side, each on its own floor grid, the camera "
                                    "following the body, planted feet and held contacts marked.")
-    v.add_argument("source", metavar="SRC.bvh")
-    v.add_argument("result", metavar="OUT.bvh")
+    v.add_argument("source", metavar="SRC.bvh", help="the source clip")
+    v.add_argument("result", metavar="OUT.bvh", help="its retarget (retarget's output)")
     v.add_argument("-o", "--output", required=True, metavar="PREVIEW.gif",
                    help="an animated .gif, or an .mp4 when ffmpeg is on PATH")
-    v.add_argument("--start", type=int, default=0, metavar="FRAME", help="first clip frame shown (default 0)")
-    v.add_argument("--end", type=int, default=None, metavar="FRAME",
-                   help="clip frame the preview stops before (default: the clip's end)")
-    v.add_argument("--fps", type=float, default=None,
+    v.add_argument("--start", default=0, metavar="FRAME", help="first clip frame shown (default 0)",
+                   **_checked(_checks()["whole"]))
+    v.add_argument("--end", default=None, metavar="FRAME",
+                   help="clip frame the preview stops before (default: the clip's end)", **_checked(_checks()["count"]))
+    v.add_argument("--fps", default=None, **_checked(_checks()["positive"]),
                    help="preview frames per second, played in real time (default: the clip's; a GIF plays at "
                         "most 50, so a faster clip is shown every 2nd, 3rd... frame)")
     v.add_argument("--view", choices=PREVIEW_VIEWS, default="persp", help="camera (default persp)")
-    v.add_argument("--width", type=int, default=960, metavar="PIXELS", help="width of the animation (default 960)")
-    v.add_argument("--up", default=None, help="up axis (x, y, z, -y...); detected from the source when omitted")
+    v.add_argument("--width", default=960, metavar="PIXELS", help="width of the animation (default 960)",
+                   **_checked(lambda t: _number(t, whole=True, low=64, high=8192)))
+    v.add_argument("--up", default=None, help="up axis (x, y, z, -y...); detected from the source when omitted",
+                   **_checked(_axis))
     v.add_argument("--quiet", action="store_true", help="no summary line")
 
     ba = sub.add_parser("blender-addon", help="write the Blender add-on's installable zip",
                         description="Write the zip of the Blender add-on (File > Import > BVH, retargeted), "
                                     "to install in Blender 3.4+ with Edit > Preferences > Add-ons > Install.")
-    ba.add_argument("-o", "--output", required=True, metavar="ZIP")
+    ba.add_argument("-o", "--output", required=True, metavar="ZIP", help="the zip file to write (e.g. out/addon.zip)")
     return p
 
 
@@ -126,19 +209,21 @@ PREVIEW_VIEWS = ("side", "front", "top", "persp")
 
 def _target_options(r: argparse.ArgumentParser) -> None:
     g = r.add_argument_group("target skeleton")
-    g.add_argument("--scale", action="append", type=_key_value, default=[], metavar="GROUP=FACTOR",
-                   help="scale a body-part group: spine, legs, arms, head, hips, shoulders, all (repeatable)")
-    g.add_argument("--scale-bone", action="append", type=_key_value, default=[], metavar="JOINT=FACTOR",
-                   help="scale the bone that ends at JOINT (repeatable)")
-    g.add_argument("--target", metavar="T.bvh",
+    g.add_argument("--scale", default=[], metavar="GROUP=FACTOR",
+                   help="scale a body-part group: spine, legs, arms, head, hips, shoulders, all (repeatable)",
+                   **_checked(_factor("GROUP"), append=True))
+    g.add_argument("--scale-bone", default=[], metavar="JOINT=FACTOR",
+                   help="scale the bone that ends at JOINT (repeatable)", **_checked(_factor("JOINT"), append=True))
+    g.add_argument("--target", metavar="T.bvh", **_checked(_existing_file),
                    help="a file with the source's joints (its bones are taken), or another character's rig: "
                         "other names, joint counts, rest pose or up axis (the output takes its hierarchy; joints "
                         "matched automatically, see `map`)")
     g.add_argument("--map", dest="map_path", metavar="MAP.json",
                    help="with a rig --target: a joint map (as `map --json` prints) whose pairs override and extend "
-                        "the automatic ones")
+                        "the automatic ones", **_checked(_existing_file))
     g.add_argument("--target-up", default=None, metavar="AXIS",
-                   help="with a rig --target: its up axis (x, y, z, -y...); found from its motion or rest pose")
+                   help="with a rig --target: its up axis (x, y, z, -y...); found from its motion or rest pose",
+                   **_checked(_axis))
 
 
 def _solve_options(r: argparse.ArgumentParser) -> None:
@@ -149,29 +234,30 @@ def _solve_options(r: argparse.ArgumentParser) -> None:
                    help="distance-geometry method (default) or plain rotation copy")
     g.add_argument("--solver", choices=("spectral", "lbfgs"), default="spectral",
                    help="per-frame minimiser (spectral: the paper's non-monotone spectral gradient)")
-    g.add_argument("--tol", type=float, default=1e-5, help="relative gradient tolerance (default 1e-5)")
-    g.add_argument("--max-iter", type=int, default=2000, help="iteration cap per frame (default 2000)")
+    c = _checks()
+    g.add_argument("--tol", default=1e-5, help="relative gradient tolerance (default 1e-5)", **_checked(c["positive"]))
+    g.add_argument("--max-iter", default=2000, help="iteration cap per frame (default 2000)", **_checked(c["count"]))
     g.add_argument("--start", choices=("warm", "source"), default="warm",
                    help="warm: previous solution moved by the source motion; source: each frame from the "
                         "source posture")
-    g.add_argument("--jobs", type=int, default=None, help="threads per file: solve, fit and writing (default: all cores on long clips; batch: 1, a worker is a core)")
-    g.add_argument("--up", default=None, help="up axis (x, y, z, -y...); detected when omitted")
+    g.add_argument("--jobs", default=None, **_checked(c["count"]), help="threads per file: solve, fit and writing (default: all cores on long clips; batch: 1, a worker is a core)")
+    g.add_argument("--up", default=None, help="up axis (x, y, z, -y...); detected when omitted", **_checked(_axis))
     q = r.add_argument_group("looking like the source (each part can be switched off; see docs/method.md)")
-    q.add_argument("--anchor", type=float, default=0.2, metavar="W",
+    q.add_argument("--anchor", **_checked(c["non_negative"]), default=0.2, metavar="W",
                    help="weight holding each joint near the rotation copy where no distance asks otherwise "
                         "(0: off; default 0.2)")
-    q.add_argument("--bone-weight", type=float, default=8.0, metavar="W",
+    q.add_argument("--bone-weight", **_checked(c["positive"]), default=8.0, metavar="W",
                    help="priority of bones (and of the pairs the target holds rigid) relative to the paper's (1: the paper; default 8)")
-    q.add_argument("--contact-weight", type=float, default=5.0, metavar="W",
+    q.add_argument("--contact-weight", **_checked(c["non_negative"]), default=5.0, metavar="W",
                    help="extra priority of pairs the source holds in contact (0: off; default 5)")
-    q.add_argument("--smooth", type=float, default=0.1, metavar="SECONDS",
+    q.add_argument("--smooth", **_checked(c["non_negative"]), default=0.1, metavar="SECONDS",
                    help="time scale of the low-pass on the method's correction of rotation copy (0: off; "
                         "default 0.1)")
     q.add_argument("--no-foot-lock", dest="foot_lock", action="store_false",
                    help="do not hold planted feet still nor keep feet above the floor")
-    q.add_argument("--foot-strength", type=float, default=1.0, metavar="F",
+    q.add_argument("--foot-strength", **_checked(c["fraction"]), default=1.0, metavar="F",
                    help="fraction of the planted-foot sliding removed (default 1)")
-    q.add_argument("--refine", type=int, default=3, metavar="N",
+    q.add_argument("--refine", **_checked(c["whole"]), default=3, metavar="N",
                    help="onto another rig: steps re-solving the distances on the rig's own upper-body "
                         "rotations (0: off; default 3)")
 
@@ -227,9 +313,21 @@ def _progress_file(path: str | None):
         yield stage
 
 
+def _nothing_to_do(args: argparse.Namespace) -> bool:
+    """Whether the run changes nothing but the file's writing: no option that changes the
+    skeleton (--scale, --scale-bone, --target) nor the clip. (Options that edit the clip make
+    it a run with something to do: add them here.)"""
+    return not (args.scale or args.scale_bone or args.target)
+
+
+NOTHING_TO_DO = ("note: nothing to retarget (no --scale, --scale-bone or --target): {output} is the source "
+                 "re-expressed on its own skeleton")
+
+
 def cmd_retarget(args: argparse.Namespace) -> int:
     from .heap import heap_kept
     from .jobs import run_retarget
+
 
     inputs = [args.source] + [x for x in (args.target, args.map_path) if x]
     _check_output(args.output, inputs, "output")
@@ -250,6 +348,8 @@ def cmd_retarget(args: argparse.Namespace) -> int:
             f"bone error max {s['bone_error']['max']:.2g}, {s.get('frames_per_second', 0):.0f} frames/s\n")
         for w in summary.get("warnings", []):
             sys.stderr.write(f"warning: {w}\n")
+    if _nothing_to_do(args):  # even with --quiet: a user who forgot an option must know
+        sys.stderr.write(NOTHING_TO_DO.format(output=args.output) + "\n")
     return EXIT_OK
 
 
@@ -317,8 +417,6 @@ def cmd_batch(args: argparse.Namespace) -> int:
     from ..errors import UsageError
     from .batch import run_batch, summary_line
 
-    if args.workers is not None and args.workers < 1:
-        raise UsageError(f"--workers must be >= 1, got {args.workers}")
     if args.workers is not None and args.scheduler:
         raise UsageError("--workers and --scheduler are exclusive (the cluster has its own workers)")
     if args.report:
