@@ -14,7 +14,10 @@ text is parsed back), and checks the bars:
 4. contact skating (toe contacts as papers measure them, see mocap_retarget.measures.metrics.toe_contacts)
    <= 0.5 x rotation copy's, and never above the source's own (scaled by the leg ratio)
 5. toe catch-up: on every step touching a source contact, the output toe is at most
-   CATCH_UP_MARGIN (0.05) leg lengths/s faster than the source's toe scaled by the leg ratio
+   CATCH_UP_MARGIN (0.05) leg lengths/s faster than the source's toe scaled by the leg ratio;
+   and, as issue #20 defines it (measures.metrics.catch_up_in_contact), over consecutive frames of
+   source contact, the output toe's speed in target leg lengths/s at most 0.05 over the source toe's
+   in source leg lengths/s
 6. jitter <= 1.05 x rotation copy's
 7. floor penetration no worse than rotation copy's
 8. on bandai_bow_old_001 (hands together on the belly), arms and spine scenarios:
@@ -106,6 +109,8 @@ def measure(clip: str, kind: str, value) -> dict:
         row[f"{name}_contact_skating"] = m["clip_contact_skating"]
         row[f"{name}_catch_up"] = m["worst_toe_catch_up"]
         row[f"{name}_catch_up_frame"] = m["worst_toe_catch_up_frame"]
+        row[f"{name}_catch_up_contact"] = m["catch_up_in_contact"]  # issue #20's: consecutive contact frames
+        row[f"{name}_catch_up_contact_frame"] = m["catch_up_in_contact_frame"]
         row[f"{name}_jitter"] = m["clip_jitter"]
         row[f"{name}_penetration"] = m["clip_floor_penetration"]
         row[f"{name}_contact"] = m["clip_contact_error"]
@@ -136,6 +141,7 @@ def bars(row: dict, bow: bool) -> dict[str, bool]:
     ok["contact_skating"] = (row["method_contact_skating"] <= 0.5 * row["copy_contact_skating"] + eps
                              and row["method_contact_skating"] <= row["source_contact_skating"] + eps)
     ok["catch_up"] = row["method_catch_up"] <= CATCH_UP_MARGIN
+    ok["catch_up_contact"] = row["method_catch_up_contact"] <= CATCH_UP_MARGIN
     ok["jitter"] = row["method_jitter"] <= (1.1 if rig else 1.05) * row["copy_jitter"] + eps
     # to the written precision: 6 decimals of a rig's units are ~1e-8 of its leg, and a 3.8e-9 leg
     # "penetration" against copy's 0 is the file's rounding, not a foot in the floor
@@ -178,7 +184,7 @@ def main(argv=None) -> int:
     header = ["clip", "scenario", "bone error", "distance (method / copy = ratio)",
               "distance, all pairs (method / copy = ratio)",
               "skating (method / copy = ratio)", "contact skating (method / copy = ratio; source)",
-              "catch-up, worst (method @ frame / copy)", "jitter (method / copy = ratio)",
+              "catch-up in contact (method @ frame / copy)", "catch-up, worst (method @ frame / copy)", "jitter (method / copy = ratio)",
               "penetration (method / copy)", "contact (method / copy)", "bars"]
     lines, csv_rows, n_miss, n_bars = [], [], 0, 0
     for row in rows:
@@ -194,13 +200,15 @@ def main(argv=None) -> int:
 
         catch = (f"{row['method_catch_up']:.3f} @ {row['method_catch_up_frame']} / {row['copy_catch_up']:.3f}"
                  + (" MISS" if ok.get("catch_up") is False else ""))
+        in_contact = (f"{row['method_catch_up_contact']:.3f} @ {row['method_catch_up_contact_frame']} / "
+                      f"{row['copy_catch_up_contact']:.3f}" + (" MISS" if ok.get("catch_up_contact") is False else ""))
         contact_sk = cell("contact_skating", ".4f")
         contact_sk = contact_sk.replace(" MISS", "") + f"; {row['source_contact_skating']:.4f}" + (
             " MISS" if ok.get("contact_skating") is False else "")
         # the bone error is round-off (a few 1e-15, machine-dependent): printed as a bound below 1e-12
         bone = f"{row['method_bone']:.1e}" if row["method_bone"] >= 1e-12 else "< 1e-12"
         cells = [row["clip"], row["scenario"], bone + (" MISS" if not ok["bone"] else ""),
-                 cell("distance", ".4f"), cell("distance_all", ".4f"), cell("skating", ".4f"), contact_sk, catch, cell("jitter", ".2f"),
+                 cell("distance", ".4f"), cell("distance_all", ".4f"), cell("skating", ".4f"), contact_sk, in_contact, catch, cell("jitter", ".2f"),
                  cell("penetration", ".4f", False), cell("contact", ".4f"),
                  "ok" if all(ok.values()) else "MISS: " + ", ".join(k for k, v in ok.items() if not v)]
         lines.append(cells)
@@ -233,6 +241,10 @@ def main(argv=None) -> int:
         (f"Worst toe catch-up: {worst_catch['method_catch_up']:.3f} leg/s over the source's (scaled) at frame "
          f"{worst_catch['method_catch_up_frame']} of {worst_catch['clip']} {worst_catch['scenario']} (bar 0.05; "
          f"rotation copy's worst {max(r['copy_catch_up'] for r in walk_rows):.3f})." if worst_catch else ""),
+        (f"Catch-up in contact (issue #20: over consecutive frames of source contact, the output toe's speed "
+         f"in target leg lengths/s over the source toe's in source leg lengths/s): worst "
+         f"{max(r['method_catch_up_contact'] for r in walk_rows):.3f} (bar 0.05; rotation copy's worst "
+         f"{max(r['copy_catch_up_contact'] for r in walk_rows):.3f})." if walk_rows else ""),
         f"Bow contact error: worst margin {min(b - a for a, b in bow_contact):+.4f} to its bar." if bow_contact else "",
         "Units: distance error is relative; skating in target leg lengths per second (planted source feet); "
         "contact skating in target leg lengths per second (toe contacts of the source: within 5% of a leg "

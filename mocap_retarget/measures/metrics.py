@@ -272,6 +272,44 @@ def toe_catch_up(out_positions: np.ndarray, src_positions: np.ndarray, contacts:
     return per_frame, float(max(excess[f], 0.0)), f
 
 
+def catch_up_in_contact(out_positions: np.ndarray, src_positions: np.ndarray, contacts: np.ndarray,
+                        toes: list[int], up: np.ndarray, leg_out: float, leg_src: float, frame_time: float, *,
+                        out_toes: list[int] | None = None,
+                        out_up: np.ndarray | None = None) -> tuple[np.ndarray, float, int]:
+    """Catch-up at re-plant, as issue #20 defines it: over consecutive frames of source contact.
+
+    On every step (f, f+1) where the source toe is in contact in both frames (:func:`toe_contacts`,
+    from the source alone), the output toe's horizontal speed in output leg lengths per second
+    minus the source toe's in source leg lengths per second. A lock that lets go while the source
+    foot is still down, and the foot then rejoins the path it would have had, shows here. (The
+    report's ``toe_catch_up`` counts the steps into and out of a contact too, where the source
+    toe itself lands or leaves, and on a rig scales by the run's leg ratio.)
+
+    Returns
+    -------
+    per_frame : ndarray, shape (F,)
+        Largest excess over the feet on step (f, f+1), 0 where none is in contact or below 0.
+    worst : float
+        The largest excess (0 when none is positive).
+    worst_frame : int
+        Frame f of that step (-1 when no step is one of contact).
+    """
+    F, K = contacts.shape
+    per_frame = np.zeros(F)
+    if F < 2 or K == 0 or leg_out <= 0 or leg_src <= 0:
+        return per_frame, 0.0, -1
+    both = contacts[:-1] & contacts[1:]
+    if not both.any():
+        return per_frame, 0.0, -1
+    v_out = horizontal_speeds(out_positions, toes if out_toes is None else out_toes,
+                              up if out_up is None else out_up, frame_time) / leg_out
+    v_src = horizontal_speeds(src_positions, toes, up, frame_time) / leg_src
+    excess = np.where(both, v_out - v_src, -np.inf).max(axis=1)
+    f = int(np.argmax(excess))
+    per_frame[:-1] = np.maximum(excess, 0.0)
+    return per_frame, float(max(excess[f], 0.0)), f
+
+
 def jitter(positions: np.ndarray, leg: float, frame_time: float) -> tuple[np.ndarray, float]:
     """Mean norm of the second difference of joint positions, in leg lengths per second squared.
 

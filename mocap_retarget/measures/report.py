@@ -129,6 +129,11 @@ def motion_quality(source: Motion, src_pos: np.ndarray, out_pos: np.ndarray, res
         out_pos, src_pos, in_contact, toes, up, leg_tgt, leg_src, source.frame_time, out_toes=toes_t, out_up=up_t,
         ratio=None if side.kind == "same" else result.leg_ratio)
     out["contact_fraction"] = float(in_contact.mean()) if in_contact.size else 0.0
+    # on a rig, the target leg the run scales by (hip to ankle, a rig may lack toes): its toes'
+    # other proportion is no catch-up (up to 0.06 leg/s on the 60-joint rig by the rig's own leg)
+    leg_run = leg_tgt if side.kind == "same" else result.leg_ratio * leg_src
+    _, out["catch_up_in_contact"], out["catch_up_in_contact_frame"] = mt.catch_up_in_contact(
+        out_pos, src_pos, in_contact, toes, up, leg_run, leg_src, source.frame_time, out_toes=toes_t, out_up=up_t)
     return out
 
 
@@ -175,6 +180,9 @@ def _summary(m: dict, keys: tuple[str, ...]) -> dict[str, Any]:
     summary["contact_fraction"] = float(m.get("contact_fraction", 0.0))
     if "toe_catch_up" in summary:
         summary["toe_catch_up"]["worst_frame"] = int(m.get("worst_toe_catch_up_frame", -1))
+    if "catch_up_in_contact" in m:  # beside contact skating: over consecutive source-contact frames
+        summary["contact_skating"]["catch_up"] = float(m["catch_up_in_contact"])
+        summary["contact_skating"]["catch_up_frame"] = int(m["catch_up_in_contact_frame"])
     return summary
 
 
