@@ -690,7 +690,15 @@ class _Lock:
             raise MocapError(f"{self.path.parent}: another batch run is writing to this OUT_DIR") from None
         return self
 
-    def __exit__(self, *exc):
+    def __exit__(self, exc_type, *exc):
+        if exc_type is None:  # a finished run leaves outputs and reports, no lock files
+            import shutil
+
+            shutil.rmtree(self.path.parent / OUTPUT_LOCKS, ignore_errors=True)
+            try:
+                self.path.unlink()  # while still held: a second run opening it now fails at once
+            except OSError:
+                pass
         os.close(self.fd)
 
 
