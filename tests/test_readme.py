@@ -254,3 +254,22 @@ def test_sample_walk_figures_in_readme_are_the_reports(tmp_path):
         assert abs(float(shown) - value) <= 0.6e-4, (shown, value)
     assert abs(float(printed.group(1)) - got[0]) <= 0.6e-5, (printed.group(1), got[0])
     assert "bone error is round-off: below 1e-12" in raw and r["summary"]["bone_error"]["max"] < 1e-12
+
+
+def test_readme_commands_write_under_out_and_out_is_ignored():
+    """What README's commands write goes under ``out/`` (which git ignores), so following README
+    leaves the checkout clean; docs/preview_walk.gif is the one page a command there regenerates."""
+    written = []
+    for page, argv in SHOWN:
+        if page != "README.md":
+            continue
+        args = _strict_parser().parse_args(argv)
+        for dest in ("output", "report", "plot", "out_dir"):
+            value = getattr(args, dest, None)
+            if value:
+                written.append(value)
+    assert written and all(w.startswith("out/") or w == "docs/preview_walk.gif" for w in written), written
+    assert "out/" in (ROOT / ".gitignore").read_text().split()
+    if shutil.which("git") and (ROOT / ".git").exists():
+        r = subprocess.run(["git", "check-ignore", "-q", "out/addon.zip"], cwd=ROOT)
+        assert r.returncode == 0
