@@ -21,3 +21,14 @@ def test_examples_run(name, monkeypatch):
     result = doctest.testmod(importlib.import_module(name), optionflags=doctest.ELLIPSIS, verbose=False)
     assert result.attempted > 0, f"{name} has no examples"
     assert result.failed == 0
+
+
+@pytest.mark.parametrize("name", ["read_bvh", "write_bvh", "parse_bvh", "format_bvh", "Motion", "Skeleton",
+                                  "make_target", "retarget", "RetargetOptions", "RetargetResult"])
+def test_each_public_name_has_an_example_of_its_own(name):
+    """Its own docstring has a doctest example (not only its module's)."""
+    import mocap_retarget
+
+    obj = getattr(mocap_retarget, name)
+    tests = doctest.DocTestFinder(recurse=False).find(obj, name)
+    assert tests and tests[0].examples, f"{name} has no example in its docstring"

@@ -398,6 +398,40 @@ def parse_bvh(data: bytes | str, path: str | os.PathLike = "<bvh>", check_with_b
     ------
     BVHError
         With the file and line at fault.
+
+    Examples
+    --------
+    >>> from mocap_retarget import parse_bvh
+    >>> text = '''HIERARCHY
+    ... ROOT Hips
+    ... {
+    ...   OFFSET 0 0 0
+    ...   CHANNELS 6 Xposition Yposition Zposition Zrotation Xrotation Yrotation
+    ...   JOINT Knee
+    ...   {
+    ...     OFFSET 0 -45 0
+    ...     CHANNELS 3 Zrotation Xrotation Yrotation
+    ...     End Site
+    ...     {
+    ...       OFFSET 0 -40 0
+    ...     }
+    ...   }
+    ... }
+    ... MOTION
+    ... Frames: 2
+    ... Frame Time: 0.04
+    ... 0 90 0 0 0 0 0 0 0
+    ... 0 90 5 0 0 0 90 0 0
+    ... '''
+    >>> m = parse_bvh(text, "leg.bvh")
+    >>> m.skeleton.names, m.n_frames, m.frame_rate
+    (['Hips', 'Knee'], 2, 25.0)
+    >>> m.positions()[1, 1].round(6).tolist()  # the knee, the root moved 5 along z
+    [0.0, 45.0, 5.0]
+    >>> parse_bvh(text.replace("Frames: 2", "Frames: 3"), "leg.bvh")
+    Traceback (most recent call last):
+    ...
+    mocap_retarget.errors.BVHError: leg.bvh:...
     """
     path = str(path)
     raw = data if isinstance(data, bytes) else data.encode("utf-8")

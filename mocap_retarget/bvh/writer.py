@@ -113,7 +113,34 @@ def _bvh_chunks(motion: Motion, precision: int, n_jobs: int | None) -> list[byte
 
 
 def format_bvh(motion: Motion, precision: int = 6, n_jobs: int | None = None) -> str:
-    """The whole BVH file as text (LF line ends); ``n_jobs`` as in :func:`format_values`."""
+    """The whole BVH file as text (LF line ends); ``n_jobs`` as in :func:`format_values`.
+
+    Parameters
+    ----------
+    motion : Motion
+    precision : int
+        Decimals of the frame values (OFFSETs are written exactly).
+    n_jobs : int, optional
+        Threads formatting the frame lines (default: as many as pay on the clip's size).
+
+    Returns
+    -------
+    str
+        The HIERARCHY and MOTION sections; :func:`~mocap_retarget.bvh.reader.parse_bvh` reads it back.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from mocap_retarget import Motion, Skeleton, format_bvh, parse_bvh
+    >>> leg = Skeleton(["Hips", "Knee"], [-1, 0], [[0, 90, 0], [0, -45, 0]],
+    ...                [("Xposition", "Yposition", "Zposition", "Zrotation", "Xrotation", "Yrotation"),
+    ...                 ("Xrotation",)])
+    >>> text = format_bvh(Motion(leg, np.array([[0, 90, 0, 0, 0, 0, 12.5]]), 1 / 30), precision=3)
+    >>> print(text.splitlines()[-1])
+    0.000 90.000 0.000 0.000 0.000 0.000 12.500
+    >>> parse_bvh(text).values.tolist()
+    [[0.0, 90.0, 0.0, 0.0, 0.0, 0.0, 12.5]]
+    """
     return format_bvh_bytes(motion, precision, n_jobs).decode("utf-8")
 
 

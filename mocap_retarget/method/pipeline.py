@@ -72,6 +72,18 @@ class RetargetResult:
         The output's skeleton.
     side : SameSkeleton or OtherRig
         The target's side (:mod:`.targets`): its analysis, the joints the two share, the copy.
+
+    Examples
+    --------
+    >>> from mocap_retarget import RetargetResult, make_target, read_bvh, retarget
+    >>> walk = read_bvh("data/table1_walk.bvh")
+    >>> result = retarget(walk, make_target(walk, {"legs": 1.3}))
+    >>> isinstance(result, RetargetResult), result.motion.n_frames, result.iterations.shape
+    (True, 360, (360,))
+    >>> round(result.leg_ratio, 6), bool(result.converged.all()), result.problem is not None
+    (1.3, True, True)
+    >>> sorted(result.seconds)[:3]
+    ['fit', 'fk', 'place']
     """
 
     motion: Motion
