@@ -324,3 +324,48 @@ def test_cli_views_are_the_modules():
     from mocap_retarget.cli import commands
 
     assert commands.PREVIEW_VIEWS == pv.VIEWS
+
+
+def _drawn_height(pf, k: int, i: int) -> float:
+    """Vertical extent of panel k's skeleton on preview frame i, in pixels of the canvas."""
+    ax = pf.fig.axes[k]
+    pts = pf._screen[k]["points"][i]
+    lo, hi = ax.get_ylim()
+    bbox = ax.get_position()
+    return float(np.ptp(pts[:, 1])) / (hi - lo) * bbox.height * pf.height
+
+
+@pytest.mark.parametrize("view", ["side", "persp"])
+def test_panels_share_one_world_scale(walk_out, view):
+    """Legs 30% longer are drawn taller than the source (the panels in one scale, the source's
+    units), by the ratio of the real heights; each panel was once fitted to its own height."""
+    src, out = read_bvh(WALK), read_bvh(walk_out)
+    pf = pv.build_preview(src, out, view=view, width=600, end=60)
+    assert [p.unit for p in pf.panels] == [1.0, 1.0, 1.0]
+    limits = np.array([(*ax.get_xlim(), *ax.get_ylim()) for ax in pf.fig.axes[:3]])
+    np.testing.assert_allclose(limits, limits[[0, 0, 0]], rtol=1e-12, atol=1e-12)  # the same world extent
+    i = 0
+    real = [float(np.ptp(np.concatenate([p.positions[i], p.ends[i]]) @ np.array([0.0, 1.0, 0.0]))) for p in pf.panels]
+    drawn = [_drawn_height(pf, k, i) for k in range(3)]
+    assert real[2] > 1.15 * real[0]
+    if view == "side":  # orthographic: drawn heights are the real ones, one scale
+        assert drawn[2] / drawn[0] == pytest.approx(real[2] / real[0], rel=0.01)
+    else:
+        assert drawn[2] / drawn[0] > 1.1
+
+
+def test_a_rig_in_other_units_is_converted_by_a_power_of_ten():
+    assert pv.unit_ratio(170.0, 1.7) == 100.0 and pv.unit_ratio(2.2, 1.7) == 1.0 and pv.unit_ratio(0.017, 1.7) == 0.01
+
+
+def test_the_legend_names_only_what_the_clip_shows(walk_out):
+    """The sample walk holds no contact (nothing purple is drawn): the legend says nothing of it;
+    Bandai's bow holds its hands together: it does."""
+    pf = pv.build_preview(read_bvh(WALK), read_bvh(walk_out), width=400, end=60)
+    assert not any(p.contacts.size and p.held.any() for p in pf.panels)
+    assert pf.legend() == "red rings: planted source foot"
+    texts = [t.get_text() for t in pf.fig.texts]
+    assert "purple" not in " ".join(texts) and pf.legend() in texts
+    bow = read_bvh(shared("bandai_bow_old_001.bvh"))
+    pf = pv.build_preview(bow, bow, width=400, view="side")
+    assert "purple: held contact" in pf.legend()

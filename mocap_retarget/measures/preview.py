@@ -1,7 +1,8 @@
 """Animated preview of a retarget: the source, rotation copy and the result side by side.
 
-``mocap-retarget preview SRC.bvh OUT.bvh -o preview.gif`` draws three panels, each skeleton in
-its own units on its own floor grid:
+``mocap-retarget preview SRC.bvh OUT.bvh -o preview.gif`` draws three panels, each on its own
+floor grid and all in one world scale (the source's units: a target with longer legs is drawn
+taller; a rig written in other units, a power of ten apart, is shown converted to them):
 
 1. the source clip (grey);
 2. rotation copy of the source onto OUT's skeleton (:func:`baseline_for`): what a user gets
@@ -223,6 +224,9 @@ class Panel:
         The body's size (a typical largest extent of a posture), in file units.
     grid : float
         Spacing of the floor grid (see :func:`grid_spacing`).
+    unit : float
+        The panel's units per source unit: 1, or the power of ten between a rig written in other
+        units and the source (:func:`unit_ratio`); the panels share one world scale through it.
     """
 
     title: str
@@ -237,6 +241,15 @@ class Panel:
     floor: float
     size: float
     grid: float = 1.0
+    unit: float = 1.0
+
+
+def unit_ratio(size: float, reference: float) -> float:
+    """The power of ten nearest to ``size / reference``: 1 for panels in the same units (a target
+    2x taller is still 1), 100 for a rig in centimetres beside a source in metres."""
+    if not (size > 0 and reference > 0):
+        return 1.0
+    return 10.0 ** round(math.log10(size / reference))
 
 
 def grid_spacing(size: float, reference: float | None = None) -> float:
@@ -249,7 +262,7 @@ def grid_spacing(size: float, reference: float | None = None) -> float:
     """
     if reference is None or not reference > 0:
         return _nice(size / 2.0)
-    return _nice(reference / 2.0) * 10.0 ** round(math.log10(size / reference))
+    return _nice(reference / 2.0) * unit_ratio(size, reference)
 
 
 def _nice(x: float) -> float:
@@ -411,13 +424,15 @@ def camera_axes(view: str, front: np.ndarray, up: np.ndarray) -> tuple[np.ndarra
     return right, screen_up, forward
 
 
-def make_camera(panel: Panel, view: str, front: np.ndarray, up: np.ndarray) -> Camera:
+def make_camera(panel: Panel, view: str, front: np.ndarray, up: np.ndarray, size: float | None = None) -> Camera:
     """The camera of a panel: centred on its smoothed body path, at the floor (orthographic) or
-    at mid-height (perspective)."""
+    at mid-height (perspective), placed for a body ``size`` across (default: the panel's own;
+    :func:`build_preview` gives every panel the same, in its units, so all share one scale)."""
+    size = panel.size if size is None else size
     right, screen_up, forward = camera_axes(view, front, up)
-    height = panel.floor if view != "persp" else panel.floor + 0.45 * panel.size
+    height = panel.floor if view != "persp" else panel.floor + 0.45 * size
     centres = panel.body + height * up
-    distance = PERSP_DISTANCE * panel.size if view == "persp" else None
+    distance = PERSP_DISTANCE * size if view == "persp" else None
     return Camera(right, screen_up, forward, centres, distance)
 
 
@@ -497,16 +512,19 @@ class PreviewFigure:
         font = max(6.0, self.width / len(panels) / 32.0)
         line = font * 1.3 / 72.0 * self.DPI / self.height  # a text line, in figure height
         top = 1.0 - 4.9 * line  # two lines above the panels' two-line titles
-        self._screen = []
+        self._screen = [self._project(panel, cam, front, up, view) for panel, cam in zip(panels, cameras)]
+        floors = [cam.project((panel.body + panel.floor * up)[:, None, :]) for panel, cam in zip(panels, cameras)]
+        # one world scale: every panel shows the extent that holds all of them (in source units)
+        extents = [np.array(self._extent(sc, fl, p)) / p.unit for sc, fl, p in zip(self._screen, floors, panels)]
+        common = (max(e[0] for e in extents), min(e[1] for e in extents), max(e[2] for e in extents))
         self.artists = []
         n = len(panels)
         for i, (panel, cam) in enumerate(zip(panels, cameras)):
             ax = self.fig.add_axes((i / n + 0.005, 0.005, 1.0 / n - 0.01, top - 0.005))
             ax.set_axis_off()
-            ax.set_title(f"{panel.title}\ngrid {panel.grid:g} units", fontsize=font, color="0.2", pad=2)
-            screen = self._project(panel, cam, front, up, view)
-            self._screen.append(screen)
-            self._set_limits(ax, screen, cam.project((panel.body + panel.floor * up)[:, None, :]), panel)
+            shown_as = "" if panel.unit == 1 else f", shown x{1 / panel.unit:g} (other units)"
+            ax.set_title(f"{panel.title}\ngrid {panel.grid:g} units{shown_as}", fontsize=font, color="0.2", pad=2)
+            self._set_limits(ax, *(panel.unit * np.array(common)))
             grid, = ax.plot([], [], color=GRID_COLOUR, lw=0.7, zorder=1)
             bones, = ax.plot([], [], color=panel.colour, lw=max(1.2, font / 4), solid_capstyle="round", zorder=3)
             joints, = ax.plot([], [], ls="none", marker="o", ms=max(1.5, font / 5), color=panel.colour,
@@ -522,8 +540,9 @@ class PreviewFigure:
         y1, y2 = 1.0 - 0.75 * line, 1.0 - 1.85 * line
         self._clock = self.fig.text(0.01, y1, "", fontsize=font * 1.1, ha="left", va="center", color="0.1",
                                     animated=True)
-        self.fig.text(0.99, y1, "red rings: planted source foot    purple: held contact", fontsize=font * 0.9,
-                      ha="right", va="center", color="0.3")
+        legend = self.legend()
+        if legend:
+            self.fig.text(0.99, y1, legend, fontsize=font * 0.9, ha="right", va="center", color="0.3")
         if heading or note:
             self.fig.text(0.5, y2, "    ".join(t for t in (heading, note) if t), fontsize=font * 0.9,
                           ha="center", va="center", color="0.3")
@@ -542,9 +561,20 @@ class PreviewFigure:
         out["contacts"] = _polyline(seg)
         return out
 
-    def _set_limits(self, ax, screen: dict, floor: np.ndarray, panel: Panel) -> None:
-        """Fixed limits holding every frame's posture and the floor point under the body
-        (``floor``, (N, 1, 2)), with the panel's pixel aspect, so x and y have one scale."""
+    def legend(self) -> str:
+        """The marks' legend, naming only those the preview draws (red rings where a source foot
+        is planted on a frame shown, purple where a contact is held on one)."""
+        parts = []
+        if any(p.planted.any() for p in self.panels):
+            parts.append("red rings: planted source foot")
+        if any(p.contacts.size and p.held.any() for p in self.panels):
+            parts.append("purple: held contact")
+        return "    ".join(parts)
+
+    @staticmethod
+    def _extent(screen: dict, floor: np.ndarray, panel: Panel) -> tuple[float, float, float]:
+        """(half width, bottom, top) holding every frame's posture and the floor point under the
+        body (``floor``, (N, 1, 2)), in the panel's screen units."""
         pts = screen["points"]
         x = np.concatenate([pts[..., 0].ravel(), floor[..., 0].ravel()])
         y = np.concatenate([pts[..., 1].ravel(), floor[..., 1].ravel()])
@@ -552,7 +582,11 @@ class PreviewFigure:
         half_w = max(float(np.abs(x).max(initial=0.0)), 0.25 * panel.size) * 1.12
         lo, hi = float(y.min(initial=0.0)), float(y.max(initial=0.0))
         pad = 0.08 * max(hi - lo, 0.25 * panel.size)
-        lo, hi = lo - pad, hi + pad
+        return half_w, lo - pad, hi + pad
+
+    def _set_limits(self, ax, half_w: float, lo: float, hi: float) -> None:
+        """Fixed limits holding ``half_w`` either side and ``lo..hi``, widened to the panel's pixel
+        aspect, so x and y have one scale."""
         bbox = ax.get_position()
         aspect = (bbox.width * self.width) / (bbox.height * self.height)  # pixels w / h
         if 2 * half_w / (hi - lo) < aspect:
@@ -659,7 +693,9 @@ def build_preview(src: Motion, out: Motion, *, start: int = 0, end: int | None =
     panels = [_make_panel(title, colour, motion, frames, upv, marks, ren) for title, colour, motion, ren in shown]
     for p in panels:
         p.grid = grid_spacing(p.size, panels[0].size)
-    cameras = [make_camera(p, view, front, upv) for p in panels]
+        p.unit = unit_ratio(p.size, panels[0].size)
+    common = max(p.size / p.unit for p in panels)  # one world scale, in the source's units
+    cameras = [make_camera(p, view, front, upv, size=common * p.unit) for p in panels]
     return PreviewFigure(panels, cameras, frames, src.frame_time, fps, front, upv, view, width,
                          heading=f"{view} view, {fps:.3g} fps", note=note)
 
