@@ -195,7 +195,8 @@ def test_the_command_line_takes_refine_and_refuses_a_negative_one(tmp_path):
     assert read_bvh(out).n_frames == 40
     bad = subprocess.run([sys.executable, "-m", "mocap_retarget", "retarget", str(src), "--target", str(rig),
                           "--refine", "-1", "-o", str(tmp_path / "bad.bvh")], capture_output=True, text=True, cwd=ROOT)
-    assert bad.returncode == 1 and "refine" in bad.stderr and len(bad.stderr.strip().splitlines()) == 1, bad.stderr
+    assert bad.returncode == 2 and "--refine -1: must be a whole number >= 0" in bad.stderr, bad.stderr  # a usage error
+    assert len(bad.stderr.strip().splitlines()) == 1, bad.stderr
     assert "Traceback" not in bad.stderr and not (tmp_path / "bad.bvh").exists()
 
 
