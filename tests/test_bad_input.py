@@ -27,7 +27,9 @@ MOTION_AT = LINES.index("MOTION")  # 0-based
 FIRST_FRAME = MOTION_AT + 3  # 0-based index of the first frame line
 N_FRAMES = 6
 LAST = max(i for i, s in enumerate(LINES) if s.strip()) + 1  # last line that holds text
-TIME_LIMIT = 2.0
+#: an answer, not a hang: 2 s, or 10 s where the kernels take the JIT path (every process imports
+#: numba and loads its kernels from the cache: .ci/run's second run, on a loaded 2-core machine)
+TIME_LIMIT = 10.0 if os.environ.get("MOCAP_RETARGET_JIT", "") in ("1", "true", "yes") else 2.0
 
 
 def _line_of(prefix: str, nth: int = 0) -> int:
