@@ -172,7 +172,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     pl = sub.add_parser("plot", help="redraw the curves of a report", description="Draw a report's curves.")
     pl.add_argument("report", metavar="R.json", help="a report written by retarget --report")
-    pl.add_argument("-o", "--output", required=True, metavar="P.png", help="the image to write (PNG, or PDF/SVG by suffix)")
+    pl.add_argument("-o", "--output", required=True, metavar="P.png", help="the PNG image to write")
 
     v = sub.add_parser("preview", help="animate a source and its retarget side by side (GIF or MP4)",
                        description="Animate SRC.bvh (grey), rotation copy of it on OUT.bvh's skeleton (the "
