@@ -27,9 +27,10 @@ MOTION_AT = LINES.index("MOTION")  # 0-based
 FIRST_FRAME = MOTION_AT + 3  # 0-based index of the first frame line
 N_FRAMES = 6
 LAST = max(i for i, s in enumerate(LINES) if s.strip()) + 1  # last line that holds text
-#: an answer, not a hang: 2 s, or 10 s where the kernels take the JIT path (every process imports
-#: numba and loads its kernels from the cache: .ci/run's second run, on a loaded 2-core machine)
-TIME_LIMIT = 10.0 if os.environ.get("MOCAP_RETARGET_JIT", "") in ("1", "true", "yes") else 2.0
+#: an answer, not a hang (bvhio's reader loops forever on some of these files): a bound no
+#: machine's speed decides. (It was 2 s: 2.1-2.6 s a case on a loaded 2-core machine, up to 11 s
+#: on the JIT path, where every process imports numba and loads its kernels; 0.5 s unloaded.)
+TIME_LIMIT = 20.0  # (the subprocess itself is stopped at 30 s)
 
 
 def _line_of(prefix: str, nth: int = 0) -> int:
@@ -273,7 +274,7 @@ def outcomes(tmp_path_factory) -> dict[str, str | None]:
 
 @pytest.mark.parametrize("name", [c.name for c in CASES])
 def test_refused(name: str, outcomes):
-    """Exit 1, one line naming the file and line, < 2 s, no output written, inputs unchanged."""
+    """Exit 1, one line naming the file and line, an answer (no hang), no output written, inputs unchanged."""
     problem = outcomes[name]
     assert problem is None, problem
 
