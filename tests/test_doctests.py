@@ -33,3 +33,14 @@ def test_every_public_name_has_an_example(name):
     public = [getattr(module, n) for n in module.__all__]
     missing = [obj.__name__ for obj in public if callable(obj) and "Examples" not in (obj.__doc__ or "")]
     assert not missing, f"{name}: no example for {missing}"
+
+
+@pytest.mark.parametrize("name", ["read_bvh", "write_bvh", "parse_bvh", "format_bvh", "Motion", "Skeleton",
+                                  "make_target", "retarget", "RetargetOptions", "RetargetResult"])
+def test_each_public_name_has_an_example_of_its_own(name):
+    """Its own docstring has a doctest example (not only its module's)."""
+    import mocap_retarget
+
+    obj = getattr(mocap_retarget, name)
+    tests = doctest.DocTestFinder(recurse=False).find(obj, name)
+    assert tests and tests[0].examples, f"{name} has no example in its docstring"

@@ -60,7 +60,7 @@ def evaluate(source: Motion, output: Motion, result) -> dict[str, np.ndarray]:
     pairs = pair_metrics(problem.target_points(out_pos), problem.source_points(src_pos), problem.ratio, problem.pi,
                          problem.tau1, problem.tau2, problem.counts, fixed=problem.fixed)
     metrics = {
-        "bone_error": bone_error(out_pos, output.skeleton.parents, tgt_len, side.info.bones),
+        "bone_error": _bone_error(out_pos, output.skeleton.parents, tgt_len, side),
         "distance_error": pairs["distance_error"],
         "iterations": np.asarray(result.iterations, dtype=np.int64),
         "converged": np.asarray(result.converged, dtype=bool),
@@ -71,6 +71,19 @@ def evaluate(source: Motion, output: Motion, result) -> dict[str, np.ndarray]:
         metrics["stress"] = np.asarray(result.stress, dtype=np.float64)
     metrics.update(motion_quality(source, src_pos, out_pos, result, pairs))
     return metrics
+
+
+def _bone_error(out_pos: np.ndarray, parents: np.ndarray, tgt_len: np.ndarray, side) -> np.ndarray:
+    """:func:`~.metrics.bone_error` per frame; a bone the source animates (``info.animated``) is
+    measured against its length in rotation copy's frame, the target's length of that frame."""
+    animated = side.info.animated
+    if animated is None:
+        return bone_error(out_pos, parents, tgt_len, side.info.bones)
+    err = bone_error(out_pos, parents, tgt_len, side.info.bones & ~animated)
+    want = np.linalg.norm(side.copy.local_translations()[:, animated], axis=-1)  # (F, k)
+    got = mt.bone_lengths(out_pos, parents)[:, animated]
+    rel = np.divide(np.abs(got - want), want, out=np.zeros_like(want), where=want > 0)
+    return np.maximum(err, rel.max(axis=1)) if rel.size else err
 
 
 def motion_quality(source: Motion, src_pos: np.ndarray, out_pos: np.ndarray, result, pairs: dict) -> dict:
@@ -116,6 +129,11 @@ def motion_quality(source: Motion, src_pos: np.ndarray, out_pos: np.ndarray, res
         out_pos, src_pos, in_contact, toes, up, leg_tgt, leg_src, source.frame_time, out_toes=toes_t, out_up=up_t,
         ratio=side.step_ratio)
     out["contact_fraction"] = float(in_contact.mean()) if in_contact.size else 0.0
+    # on a rig, the target leg the run scales by (hip to ankle, a rig may lack toes): its toes'
+    # other proportion is no catch-up (up to 0.06 leg/s on the 60-joint rig by the rig's own leg)
+    leg_run = leg_tgt if side.step_ratio is None else result.leg_ratio * leg_src
+    _, out["catch_up_in_contact"], out["catch_up_in_contact_frame"] = mt.catch_up_in_contact(
+        out_pos, src_pos, in_contact, toes, up, leg_run, leg_src, source.frame_time, out_toes=toes_t, out_up=up_t)
     return out
 
 
@@ -162,6 +180,9 @@ def _summary(m: dict, keys: tuple[str, ...]) -> dict[str, Any]:
     summary["contact_fraction"] = float(m.get("contact_fraction", 0.0))
     if "toe_catch_up" in summary:
         summary["toe_catch_up"]["worst_frame"] = int(m.get("worst_toe_catch_up_frame", -1))
+    if "catch_up_in_contact" in m:  # beside contact skating: over consecutive source-contact frames
+        summary["contact_skating"]["catch_up"] = float(m["catch_up_in_contact"])
+        summary["contact_skating"]["catch_up_frame"] = int(m["catch_up_in_contact_frame"])
     return summary
 
 

@@ -48,15 +48,19 @@ def distance_problem(info: SourceAnalysis, target: Skeleton) -> distances.Distan
         (``problem.fixed``), so the solved posture is one the exact-bone fit can reach.
     """
     return _one_tree(np.where(info.bones, target.parents, -1), bone_lengths(info, info.offsets),
-                     bone_lengths(info, target.offsets), target.offsets)
+                     bone_lengths(info, target.offsets), target.offsets, info.animated)
 
 
 def _one_tree(parents: np.ndarray, src_lengths: np.ndarray, tgt_lengths: np.ndarray,
-              offsets: np.ndarray) -> distances.DistanceProblem:
+              offsets: np.ndarray, animated: np.ndarray | None = None) -> distances.DistanceProblem:
     problem = distances.build_problem(parents, src_lengths, tgt_lengths)
     # what the target holds rigid (a bone, two bones from one joint) keeps the target's distance
     fixed = distances.rigid_distances(parents, tgt_lengths, problem.points.point_joint, offsets)
     fixed[problem.pi <= 0] = np.nan
+    if animated is not None:  # a bone the clip animates has no one length: it follows the source
+        moved = animated[problem.points.point_joint]
+        fixed[moved, :] = np.nan
+        fixed[:, moved] = np.nan
     problem.fixed = fixed
     return problem
 
@@ -93,7 +97,8 @@ def pose_problem(trees: ProblemTrees) -> distances.DistanceProblem:
     (1.5, [0, 1])
     """
     if trees.pairs is None:
-        return _one_tree(trees.target_parents, trees.source_bones, trees.target_bones, trees.target_offsets)
+        return _one_tree(trees.target_parents, trees.source_bones, trees.target_bones, trees.target_offsets,
+                         trees.animated)
     src_poses, tgt_poses = trees.poses if trees.poses is not None else (None, None)
     return distances.build_mapped_problem(trees.source_parents, trees.source_bones, trees.target_parents,
                                           trees.target_bones, trees.pairs[0], trees.pairs[1],

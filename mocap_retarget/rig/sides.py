@@ -65,6 +65,9 @@ class ProblemTrees:
     poses : tuple of ndarrays of shape (P, J_s, 3) and (P, J_t, 3), or None
         Frames of the source and the same frames of its rotation copy on the target: with them a
         pair's target ratio is that of its two distances where it is well apart in the source.
+    animated : ndarray, shape (J_t,), bool, or None
+        On one tree: bones whose translation the clip animates (``SourceAnalysis.animated``);
+        they have no one length, so no distance of theirs is held rigid.
 
     Examples
     --------
@@ -82,6 +85,7 @@ class ProblemTrees:
     target_offsets: np.ndarray
     pairs: tuple[np.ndarray, np.ndarray] | None = None
     poses: tuple[np.ndarray, np.ndarray] | None = None
+    animated: np.ndarray | None = None
 
 
 class TargetSide:
@@ -333,7 +337,7 @@ class SameSkeleton(TargetSide):
         self.pairs = (every, every)
         parents = np.where(info.bones, target.parents, -1)
         self.trees = ProblemTrees(parents, bone_lengths(info, info.offsets), parents,
-                                  bone_lengths(info, target.offsets), target.offsets)
+                                  bone_lengths(info, target.offsets), target.offsets, animated=info.animated)
         self._pose = pose
 
     def postures(self, motion: Motion, n_jobs: int = 1) -> Postures:
