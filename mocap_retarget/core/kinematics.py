@@ -148,6 +148,92 @@ def matrix_to_euler(matrices: np.ndarray, order: str, near_deg: np.ndarray | Non
     return np.rad2deg(np.where(use_alt[..., None], alt, sol))
 
 
+def continuous_euler(matrices: np.ndarray, order: str, reference: np.ndarray | None = None) -> np.ndarray:
+    """Euler angles (degrees) of rotations over time, continuous from frame to frame.
+
+    Of each frame's two Euler solutions (and their 360-degree shifts), the one nearest to the
+    previous frame's: which of the two is nearer does not depend on the previous frame's choice,
+    so the branch is a running parity over the frames and the shifts an unwrap (batched, no loop).
+
+    Parameters
+    ----------
+    matrices : ndarray, shape (F, 3, 3)
+    order : str
+        Three distinct axes, e.g. ``"ZXY"``.
+    reference : ndarray, shape (3,), optional
+        Angles frame 0 is nearest to (default: the principal solution, middle angle within 90).
+
+    Returns
+    -------
+    ndarray, shape (F, 3)
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from mocap_retarget.core.kinematics import continuous_euler, euler_to_matrix
+    >>> turn = np.c_[np.zeros(5), np.zeros(5), np.linspace(150, 230, 5)]  # about Y, through 180
+    >>> continuous_euler(euler_to_matrix(turn, "ZXY"), "ZXY")[:, 2].round(6).tolist()
+    [150.0, 170.0, 190.0, 210.0, 230.0]
+    """
+    sol = matrix_to_euler(matrices, order)
+    if sol.shape[0] == 0:
+        return sol
+    other = sol + np.array([180.0, 0.0, 180.0])
+    other[:, 1] = 180.0 - sol[:, 1]
+
+    def turn(x):  # into [-180, 180)
+        return (x + 180.0) % 360.0 - 180.0
+
+    switch = np.zeros(sol.shape[0], dtype=bool)
+    switch[1:] = np.abs(turn(other[1:] - sol[:-1])).sum(-1) < np.abs(turn(sol[1:] - sol[:-1])).sum(-1)
+    start = reference is not None and bool(np.abs(turn(other[0] - reference)).sum()
+                                           < np.abs(turn(sol[0] - reference)).sum())
+    use_other = (np.cumsum(switch) % 2).astype(bool) ^ start
+    out = np.unwrap(np.where(use_other[:, None], other, sol), period=360.0, axis=0)
+    ref = np.zeros(3) if reference is None else np.asarray(reference, dtype=np.float64)
+    return out - 360.0 * np.round((out[0] - ref) / 360.0)
+
+
+def channel_angles(matrices: np.ndarray, order: str, near: np.ndarray | None = None,
+                   reference: np.ndarray | None = None) -> np.ndarray:
+    """Angles for one joint's rotation channels, any number of them, shape (F, k).
+
+    Parameters
+    ----------
+    matrices : ndarray, shape (F, 3, 3)
+    order : str
+        The channels' axes in CHANNELS order (``"ZXY"``, ``"Z"``, ``"ZYZ"``...).
+    near : ndarray, shape (F, k), optional
+        Angles to stay nearest to, frame by frame (:func:`matrix_to_euler`'s ``near_deg``);
+        without them the angles are continuous over the frames (:func:`continuous_euler`,
+        frame 0 nearest ``reference`` (k,) when given).
+
+    Returns
+    -------
+    ndarray, shape (F, k)
+        Fewer or repeated axes: the rotation decomposed on three distinct axes starting with the
+        channels' own, each channel taking its axis' angle (the closest the channels can hold).
+    """
+    if len(order) == 3 and len(set(order)) == 3:
+        if near is not None:
+            return matrix_to_euler(matrices, order, near_deg=near)
+        return continuous_euler(matrices, order, reference)
+    full = "".join(dict.fromkeys(order + "ZXY"))[:3]
+    given = near if near is not None else reference
+    full_near = None
+    if given is not None:
+        given = np.asarray(given, dtype=np.float64)
+        full_near = np.zeros(given.shape[:-1] + (3,))
+        for k, a in enumerate(order):
+            if a in full:
+                full_near[..., full.index(a)] = given[..., k]
+    if near is not None:
+        ang = matrix_to_euler(matrices, full, near_deg=full_near)
+    else:
+        ang = continuous_euler(matrices, full, full_near)
+    return np.stack([ang[..., full.index(a)] for a in order], axis=-1)
+
+
 def forward_kinematics(parents: np.ndarray, local_rotations: np.ndarray,
                        local_translations: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """World rotations and positions of every joint.

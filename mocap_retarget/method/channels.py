@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..core.kinematics import forward_kinematics, matrix_to_euler
+from ..core.kinematics import channel_angles, forward_kinematics
 from ..core.motion import Motion, frame_blocks, run_blocks
 from ..core.skeleton import POSITION_CHANNELS, Skeleton
 
@@ -76,16 +76,7 @@ def channel_values(fitted, reference: Motion, solved: np.ndarray, *, mode: str, 
 
 def _angles(matrices: np.ndarray, order: str, near: np.ndarray) -> np.ndarray:
     """Euler angles for a joint's rotation channels, near the source's values."""
-    if len(order) == 3 and len(set(order)) == 3:
-        return matrix_to_euler(matrices, order, near_deg=near)
-    # fewer (or repeated) axes: complete to three distinct axes, keep the channels' ones
-    full = "".join(dict.fromkeys(order + "ZXY"))[:3]
-    full_near = np.zeros(matrices.shape[:-2] + (3,))
-    for k, a in enumerate(order):
-        if a in full:
-            full_near[..., full.index(a)] = near[..., k]
-    ang = matrix_to_euler(matrices, full, near_deg=full_near)
-    return np.stack([ang[..., full.index(a)] for a in order], axis=-1)
+    return channel_angles(matrices, order, near=near)
 
 
 def put_angles(values: np.ndarray, out_sk: Skeleton, reference: Motion, joints, rotations: np.ndarray,
