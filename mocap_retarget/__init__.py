@@ -5,7 +5,8 @@ skeleton-independent normalized inter-joint distance matrix, is rescaled to the 
 and re-solved as a weighted distance-geometry problem.
 
 The package is laid out by what each part does: :mod:`.bvh` (the file format), :mod:`.core`
-(skeleton, motion, kinematics), :mod:`.method` (the retargeting stages), :mod:`.measures`
+(skeleton, motion, kinematics), :mod:`.method` (the retargeting stages), :mod:`.ops` (operations
+on a clip: range, frame rate, mirror, in place, root motion), :mod:`.measures`
 (metrics, report, plots) and :mod:`.cli` (command line and batch). This module is the public API;
 its names are imported when first used, so ``import mocap_retarget`` and ``--help`` stay quick.
 
@@ -28,6 +29,8 @@ _EXPORTS = {
     "Motion": "core.motion", "Skeleton": "core.skeleton",
     "make_target": "method.target", "retarget": "method.pipeline", "RetargetOptions": "method.options",
     "RetargetResult": "method.pipeline",
+    "cut": "ops.frames", "resample": "ops.rate", "mirror": "ops.sides", "in_place": "ops.travel",
+    "root_motion": "ops.travel",
     "MocapError": "errors", "BVHError": "errors", "TargetError": "errors", "MapError": "errors",
 }
 

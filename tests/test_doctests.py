@@ -12,7 +12,9 @@ from conftest import ROOT
 MODULES = ["mocap_retarget", "mocap_retarget.bvh", "mocap_retarget.bvh.reader", "mocap_retarget.bvh.writer",
            "mocap_retarget.core.motion", "mocap_retarget.core.skeleton", "mocap_retarget.core.filters",
            "mocap_retarget.method.target", "mocap_retarget.method.options", "mocap_retarget.method.pipeline",
-           "mocap_retarget.method.feet", "mocap_retarget.method.distances"]
+           "mocap_retarget.method.feet", "mocap_retarget.method.distances", "mocap_retarget.core.kinematics",
+           "mocap_retarget.ops", "mocap_retarget.ops.frames", "mocap_retarget.ops.rate", "mocap_retarget.ops.sides",
+           "mocap_retarget.ops.travel", "mocap_retarget.ops.steps"]
 
 
 @pytest.mark.parametrize("name", MODULES)

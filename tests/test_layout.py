@@ -13,8 +13,11 @@ from conftest import ROOT
 
 PKG = ROOT / "mocap_retarget"
 #: each layer may import the layers after it, never those before (the front ends import all)
-LAYERS = ["cli", "measures", "method", "bvh", "core", "errors"]
+LAYERS = ["cli", "measures", "method", "ops", "bvh", "core", "errors"]
 SHARED = {"_jit", "_aot_build", "files", "errors"}  # infrastructure any layer may use
+#: the one door upwards: the clip operations ask the body finder where it lives today (method/,
+#: until #21 gives it a home of its own), through this module alone
+UPWARD = {"mocap_retarget.ops._body": {"mocap_retarget.method.analysis", "mocap_retarget.method.mapping"}}
 
 
 def _modules() -> dict[str, Path]:
@@ -94,7 +97,7 @@ def test_layers_import_downwards():
             li = _layer(i)
             if li in SHARED or li is None or li == lm or li not in LAYERS:
                 continue
-            if LAYERS.index(li) < LAYERS.index(lm):
+            if LAYERS.index(li) < LAYERS.index(lm) and i not in UPWARD.get(m, ()):
                 bad.append(f"{m} imports {i}")
     assert not bad, "; ".join(sorted(bad))
 

@@ -47,6 +47,7 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("-o", "--output", required=True, metavar="OUT.bvh")
     _target_options(r)
     _solve_options(r)
+    _clip_options(r)
     r.add_argument("--report", metavar="R.json", help="write per-frame errors and a summary as JSON")
     r.add_argument("--plot", metavar="P.png", help="draw the per-frame error curves, against rotation copy's")
     r.add_argument("--quiet", action="store_true", help="no progress bar, no summary line")
@@ -81,6 +82,7 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("out_dir", metavar="OUT_DIR")
     _target_options(b)
     _solve_options(b)
+    _clip_options(b)
     b.add_argument("--workers", type=int, default=None, metavar="N",
                    help="local worker processes (default: all cores)")
     b.add_argument("--scheduler", metavar="ADDRESS",
@@ -176,6 +178,54 @@ def _solve_options(r: argparse.ArgumentParser) -> None:
                         "rotations (0: off; default 3)")
 
 
+def _fps(text: str) -> float:
+    from ..ops.steps import check_steps
+
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number of frames per second") from None
+    try:
+        check_steps(fps=value)
+    except Exception as exc:  # UsageError: its line less the option's name, which argparse adds
+        raise argparse.ArgumentTypeError(f"{text!r}: {str(exc).split(': ', 1)[-1]}") from None
+    return value
+
+
+def _frames(text: str) -> tuple[int | None, int | None]:
+    from ..ops.frames import parse_frames
+
+    try:
+        return parse_frames(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(f"{text!r}: {exc}") from None
+
+
+def _clip_options(r: argparse.ArgumentParser) -> None:
+    g = r.add_argument_group("preparing the clip (in this order: frames, fps, mirror, the retarget, then in place "
+                             "or root motion; see docs/command-line.md)")
+    g.add_argument("--frames", type=_frames, default=None, metavar="A:B",
+                   help="keep the source's frames A to B-1, as a Python slice (negative counts from the end, "
+                        "either may be left out: 100:, :-30)")
+    g.add_argument("--fps", type=_fps, default=None, metavar="N",
+                   help="resample to N frames per second (slerp between frames), before the solve")
+    g.add_argument("--mirror", action="store_true",
+                   help="swap left and right: the clip reflected across the body's side plane")
+    travel = g.add_mutually_exclusive_group()
+    travel.add_argument("--in-place", action="store_true",
+                        help="take the horizontal travel out: the pelvis stays over its first position")
+    travel.add_argument("--root-motion", action="store_true",
+                        help="move the travel and the facing onto a root joint on the floor (added above the "
+                             "hips, or the rig's own floor root), as game engines read root motion")
+
+
+def _clip_values(args: argparse.Namespace) -> dict:
+    """The clip steps asked for (RetargetOptions fields; none when none is)."""
+    given = {"frames": args.frames, "fps": args.fps, "mirror": args.mirror, "in_place": args.in_place,
+             "root_motion": args.root_motion}
+    return {k: v for k, v in given.items() if v not in (None, False)}
+
+
 def _quality_options(args: argparse.Namespace) -> dict:
     return {"anchor": args.anchor, "bone_weight": args.bone_weight, "contact_weight": args.contact_weight,
             "smooth": args.smooth, "foot_lock": args.foot_lock, "foot_strength": args.foot_strength,
@@ -242,7 +292,7 @@ def cmd_retarget(args: argparse.Namespace) -> int:
             target_path=args.target, mode=args.mode, method=args.method, solver=args.solver, tol=args.tol,
             max_iter=args.max_iter, start=args.start, n_jobs=args.jobs, up=args.up, report_path=args.report,
             plot_path=args.plot, quiet=args.quiet, command=["mocap-retarget"] + sys.argv[1:],
-            extra_options=_quality_options(args), stage=stage, map_path=args.map_path, target_up=args.target_up)
+            extra_options={**_quality_options(args), **_clip_values(args)}, stage=stage, map_path=args.map_path, target_up=args.target_up)
     if not args.quiet:
         s = summary["summary"]
         sys.stderr.write(
@@ -329,7 +379,7 @@ def cmd_batch(args: argparse.Namespace) -> int:
     res = run_batch(args.in_dir, args.out_dir, scales=dict(args.scale), bone_scales=dict(args.scale_bone),
                     target_path=args.target, map_path=args.map_path, target_up=args.target_up, mode=args.mode, method=args.method, solver=args.solver,
                     tol=args.tol, max_iter=args.max_iter, start=args.start, up=args.up, n_jobs=args.jobs,
-                    extra_options=_quality_options(args), workers=args.workers, scheduler=args.scheduler, force=args.force, report_path=args.report,
+                    extra_options={**_quality_options(args), **_clip_values(args)}, workers=args.workers, scheduler=args.scheduler, force=args.force, report_path=args.report,
                     quiet=args.quiet, command=["mocap-retarget"] + sys.argv[1:])
     failed = res.failed
     for e in failed:  # always listed, even with --quiet: they are the result
@@ -373,7 +423,7 @@ def main(argv: list[str] | None = None) -> int:
     """Entry point of ``mocap-retarget``; returns the exit code."""
     parser = build_parser()
     try:
-        args = parser.parse_args(argv)
+        args = parser.parse_args(_negative_frames(sys.argv[1:] if argv is None else list(argv)))
     except SystemExit as exc:
         return int(exc.code or 0)
     if not args.command:
@@ -398,6 +448,20 @@ def main(argv: list[str] | None = None) -> int:
         sys.stderr.write(f"mocap-retarget: internal error: {type(exc).__name__}: {exc} "
                          "(set MOCAP_RETARGET_DEBUG=1 for a traceback)\n")
         return EXIT_DATA
+
+
+def _negative_frames(argv: list[str]) -> list[str]:
+    """``--frames -60:`` as ``--frames=-60:`` (argparse takes a value that starts with '-' and is
+    not a plain number for an option)."""
+    out, i = [], 0
+    while i < len(argv):
+        if argv[i] == "--frames" and i + 1 < len(argv) and argv[i + 1].startswith("-") and ":" in argv[i + 1]:
+            out.append(f"--frames={argv[i + 1]}")
+            i += 2
+        else:
+            out.append(argv[i])
+            i += 1
+    return out
 
 
 def run() -> None:

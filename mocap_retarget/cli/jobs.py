@@ -69,6 +69,7 @@ def run_retarget(source_path: str, output_path: str, *, scales: dict[str, str] |
     at("read", 0.0)
     motion = read_bvh(source_path)
     other = read_bvh(target_path) if target_path else None
+    method = steps_alone(method, scales, bone_scales, target_path, extra_options)
     options = RetargetOptions(mode=mode, method=method, solver=solver, tol=tol, max_iter=max_iter,
                               start=start, n_jobs=n_jobs, up=up, **(extra_options or {}))
     info = analyse(motion, up=up)
@@ -103,9 +104,10 @@ def run_retarget(source_path: str, output_path: str, *, scales: dict[str, str] |
         if bar is not None:
             bar.close()
     at("write", 0.8)
+    motion = result.source  # the clip the stages read (the source's range, rate, mirror): the output's frames
     data = format_bvh_bytes(result.motion, precision, n_jobs=n_jobs)
     written = parse_bvh(data, output_path, check_with_bvhio=False)  # exactly what the file holds
-    metrics = evaluate(motion, written, result)
+    metrics = evaluate(motion, measured_clip(result, written, precision, n_jobs), result)
     n_bad = int((~metrics["converged"]).sum())
     if n_bad:
         warnings.append(f"{n_bad} frame(s) did not converge within {max_iter} iterations (see per_frame.converged)")
@@ -130,6 +132,28 @@ def run_retarget(source_path: str, output_path: str, *, scales: dict[str, str] |
         plot_report(report, plot_path)
     at("done", 1.0)
     return report
+
+
+def steps_alone(method: str, scales, bone_scales, target_path, extra_options) -> str:
+    """``"copy"`` when only the clip's own steps are asked (no --scale, --scale-bone nor --target,
+    some of --frames, --fps, --mirror, --in-place, --root-motion): rotation copy onto the source's
+    own skeleton is the source itself, so the output is the source with the steps alone; else
+    ``method``."""
+    steps = ("frames", "fps", "mirror", "in_place", "root_motion")
+    asked = any((extra_options or {}).get(k) not in (None, False) for k in steps)
+    return "copy" if asked and not (scales or bone_scales or target_path) else method
+
+
+def measured_clip(result, written, precision: int, n_jobs: int | None):
+    """The clip the report measures: the output as written, or where stage 11 moved the travel (in
+    place, root motion: no skating, no new joint of the method's), the output before it, as it
+    would be written."""
+    if result.retargeted is None or result.retargeted is result.motion:
+        return written
+    from ..bvh import format_bvh_bytes, parse_bvh
+
+    return parse_bvh(format_bvh_bytes(result.retargeted, precision, n_jobs=n_jobs), "<before the travel step>",
+                     check_with_bvhio=False)
 
 
 def check_target(motion, target, info) -> list[str]:

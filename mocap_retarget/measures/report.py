@@ -229,7 +229,8 @@ def copy_baseline(source: Motion, result, precision: int = 6, n_jobs: int | None
 
     t0 = time.perf_counter()
     F = source.n_frames
-    copy = RetargetResult(result.side.copy, np.zeros(F, dtype=np.int64), np.zeros(F), np.ones(F, dtype=bool),
+    clip = result.copy if getattr(result, "copy", None) is not None else result.side.copy  # on the output's frames
+    copy = RetargetResult(clip, np.zeros(F, dtype=np.int64), np.zeros(F), np.ones(F, dtype=bool),
                           leg_ratio=result.leg_ratio, analysis=result.analysis, target=result.target, side=result.side)
     data = format_bvh_bytes(copy.motion, precision, n_jobs=n_jobs)
     written = parse_bvh(data, "<rotation copy>", check_with_bvhio=False)

@@ -64,11 +64,20 @@ class RetargetOptions:
         Onto another rig, in ``rotations`` mode: Gauss-Newton steps re-solving the distances on
         the rig's own upper-body rotations after the feet (:mod:`~mocap_retarget.method.refine`;
         the legs keep what the foot stage gave them). 0: off.
+    frames, fps, mirror : optional
+        The clip's own steps, in this order: the source's frames A to B - 1 (``'A:B'`` or (A, B),
+        a Python slice), at ``fps`` frames per second, left and right swapped. None / False: off.
+        (:mod:`mocap_retarget.ops.steps` says where each runs: the mirror before the solve, the
+        range and the rate taken of its output.)
+    in_place, root_motion : bool
+        The last step, on the output: its travel taken out, or carried by a root joint on the
+        floor (not both).
 
     Raises
     ------
     TargetError
-        An option out of its range (one line, for the command line to print).
+        An option out of its range (one line, for the command line to print); a clip step's bad
+        value is a :class:`~mocap_retarget.errors.UsageError` naming its option.
 
     Examples
     --------
@@ -99,6 +108,11 @@ class RetargetOptions:
     foot_strength: float = 1.0
     root_smooth: float = 0.05
     refine: int = 3
+    frames: tuple | str | None = None
+    fps: float | None = None
+    mirror: bool = False
+    in_place: bool = False
+    root_motion: bool = False
 
     def __post_init__(self) -> None:
         if self.mode not in MODES:
@@ -121,6 +135,9 @@ class RetargetOptions:
             raise TargetError(f"refine {self.refine!r} must be a whole number >= 0")
         if not (0 <= self.foot_strength <= 1):
             raise TargetError(f"foot-strength {self.foot_strength!r} must be between 0 and 1")
+        from ..ops.steps import check_steps
+
+        self.frames = check_steps(self.frames, self.fps, self.in_place, self.root_motion)
 
     def with_mode(self, mode: str | None) -> "RetargetOptions":
         """These options with ``mode`` (unchanged when None or the same)."""

@@ -3,6 +3,7 @@
 ========================  ==============================  ===========================================
 stage                     module                          hands on
 ========================  ==============================  ===========================================
+0. the clip's steps       :mod:`mocap_retarget.ops`       the source up to the range's end, mirrored (F', C)
 1. analyse the source     :mod:`.analysis`                realised offsets, bones, body parts
 2. distance problem       :mod:`.problem`                 points, tau1/tau2, priorities (n, n)
 3. reference postures     :mod:`.reference`               rotation copy's clip on the target (F, C);
@@ -14,7 +15,12 @@ stage                     module                          hands on
 8. feet                   :mod:`.feet`                    legs turned, body shifted (F, 3)
 9. channel values         :mod:`.channels`                the output clip (F, C)
 10. refine (another rig)  :mod:`.refine`                  its upper body re-solved on its bones (F, C)
+11. the clip's steps      :mod:`mocap_retarget.ops`       the range, the rate; in place or root motion (K, C')
 ========================  ==============================  ===========================================
+
+Stages 0 and 11 are the clip's own steps (``RetargetOptions.frames``, ``fps``, ``mirror``;
+``in_place``, ``root_motion``; :mod:`mocap_retarget.ops.steps` says what runs where, and why):
+the stages between see the prepared clip as the source, and none of them knows the steps exist.
 
 Stages 7-9 read only the target side: rotation copy's clip on the target skeleton (its rotations
 fix each joint's twist and its angles the Euler branch) and the target's analysis, so a target
@@ -36,6 +42,7 @@ import numpy as np
 from .. import _jit
 from ..core.motion import Motion
 from ..core.skeleton import Skeleton
+from ..ops.steps import finish, prepare
 from .analysis import SourceAnalysis, analyse
 from .channels import channel_values
 from .distances import DistanceProblem
@@ -72,6 +79,13 @@ class RetargetResult:
         The output's skeleton.
     side : SameSkeleton or OtherRig
         The target's side (:mod:`.targets`): its analysis, the joints the two share, the copy.
+    source : Motion or None
+        The source as the output's frames see it: mirrored, its range at the output's rate (the
+        source itself without steps). ``iterations``, ``stress``, ``converged`` are on those frames.
+    retargeted : Motion or None
+        The output before its travel step (in place, root motion): ``motion`` itself without it.
+    copy : Motion or None
+        Rotation copy on the target, on the output's frames (the baseline the report measures).
     """
 
     motion: Motion
@@ -84,6 +98,9 @@ class RetargetResult:
     analysis: SourceAnalysis | None = None
     target: Skeleton | None = None
     side: object = None
+    source: Motion | None = None
+    retargeted: Motion | None = None
+    copy: Motion | None = None
 
 
 def retarget(motion: Motion, target: Skeleton, mode: str | None = None,
@@ -106,7 +123,8 @@ def retarget(motion: Motion, target: Skeleton, mode: str | None = None,
     progress : callable, optional
         Called with the number of frames finished since the last call.
     analysis : SourceAnalysis, optional
-        Reuse an earlier :func:`~mocap_retarget.method.analysis.analyse` of ``motion``.
+        Reuse an earlier :func:`~mocap_retarget.method.analysis.analyse` of ``motion`` (not
+        reused when stage 0 changes the clip).
 
     Returns
     -------
@@ -129,6 +147,10 @@ def retarget(motion: Motion, target: Skeleton, mode: str | None = None,
     opts = (options or RetargetOptions()).with_mode(mode)
     clock: dict[str, float] = {}
     t0 = time.perf_counter()
+    # 0. the clip's own steps before the retarget: the source up to the range's end, mirrored
+    source, kept = prepare(motion, frames=opts.frames, fps=opts.fps, mirror=opts.mirror, up=opts.up)
+    if source is not motion:
+        motion, analysis = source, None
     F = motion.n_frames
     # 1. analyse the source: real bones, moving links, body parts
     info = analysis or analyse(motion, up=opts.up)
@@ -138,8 +160,9 @@ def retarget(motion: Motion, target: Skeleton, mode: str | None = None,
     if opts.method == "copy":
         if progress:
             progress(F)
-        return RetargetResult(side.copy, np.zeros(F, dtype=np.int64), np.zeros(F), np.ones(F, dtype=bool),
-                              leg_ratio=side.ratio, analysis=info, target=side.skeleton, side=side)
+        return _finished(RetargetResult(side.copy, np.zeros(F, dtype=np.int64), np.zeros(F), np.ones(F, dtype=bool),
+                                        leg_ratio=side.ratio, analysis=info, target=side.skeleton, side=side,
+                                        source=motion), kept, opts)
     jobs = int(opts.n_jobs) if opts.n_jobs is not None else _jit.default_jobs(F)
     # 2. the distance problem of the two skeletons
     problem = side.problem()
@@ -167,8 +190,23 @@ def retarget(motion: Motion, target: Skeleton, mode: str | None = None,
                              n_jobs=jobs)
     with _timed(clock, "refine"):  # 10. onto another rig: its upper body re-solved on its own bones
         out = side.refine(out, motion, problem, opts)
-    return RetargetResult(out, solution.iterations, solution.stress, solution.converged, clock, problem, side.ratio,
-                          info, side.skeleton, side)
+    return _finished(RetargetResult(out, solution.iterations, solution.stress, solution.converged, clock, problem,
+                                    side.ratio, info, side.skeleton, side, source=motion), kept, opts)
+
+
+def _finished(result: RetargetResult, kept, opts: RetargetOptions) -> RetargetResult:
+    """Stage 11, the clip's own steps after the solve: the output's frames kept (the range, the
+    rate), then its travel taken out or carried by a root (on the output's own up axis)."""
+    on_frames = kept.frames(result.source)
+    result.copy = kept.clip(result.side.copy)
+    result.retargeted = kept.clip(result.motion)
+    result.source = kept.clip(result.source)
+    if not kept.everything:
+        result.iterations, result.stress, result.converged = (
+            np.asarray(a)[on_frames] for a in (result.iterations, result.stress, result.converged))
+    result.motion = finish(result.retargeted, in_place=opts.in_place, root_motion=opts.root_motion,
+                           up=result.side.info.parts.up)
+    return result
 
 
 def _solve(motion, side, problem, strength, opts, jobs, clock, t0):
