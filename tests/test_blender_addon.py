@@ -55,7 +55,10 @@ def run(tmp_path_factory):
     refs = {"walk": (tmp / "walk_ref.bvh", [WALK, "--scale", "legs=1.3", "--scale", "arms=0.9",
                                               "--scale-bone", "LeftElbow=1.5"]),
             "tall": (tmp / "tall_ref.bvh", [WALK, "--target", TALL]),
-            "cmu": (tmp / "cmu_ref.bvh", [CMU, "--scale", "spine=1.2", "--mode", "positions"])}
+            "cmu": (tmp / "cmu_ref.bvh", [CMU, "--scale", "spine=1.2", "--mode", "positions"]),
+            "prepared": (tmp / "prepared_ref.bvh", [CMU, "--scale", "legs=1.2", "--frames", "20:200", "--fps", "30",
+                                                    "--mirror", "--in-place"]),
+            "root motion": (tmp / "root_ref.bvh", [WALK, "--frames=-120:", "--root-motion"])}
     cases = [
         {"name": "scales", "operator": {"filepath": str(WALK), "scales": "legs=1.3, arms=0.9 LeftElbow=1.5"},
          "frames": [0, 120, 359]},
@@ -74,6 +77,11 @@ def run(tmp_path_factory):
         {"name": "job", "source": str(WALK), "scales": "legs=1.3"},
         {"name": "real cmu positions", "operator": {"filepath": str(CMU), "scales": "spine=1.2", "mode": "positions"},
          "frames": [0, 171, 342]},
+        {"name": "prepared", "operator": {"filepath": str(CMU), "scales": "legs=1.2", "frames": "20:200", "fps": 30.0,
+                                          "mirror": True, "travel": "IN_PLACE"}, "frames": [0, 22, 44]},
+        {"name": "root motion", "operator": {"filepath": str(WALK), "frames": "-120:", "travel": "ROOT_MOTION"},
+         "frames": [0, 60, 119]},
+        {"name": "bad frames", "operator": {"filepath": str(WALK), "frames": "0:99999"}},
     ]
     for out, args in refs.values():
         cli("retarget", *args, "-o", out, "--quiet")
@@ -167,7 +175,29 @@ def test_selected_armature_as_target(run):
     heads_match_fk(arm, run[1]["tall"], [0, 200])
 
 
+def test_preparing_the_clip(run):
+    """The import panel's range, frame rate, mirror and in place reach the command: the armature is
+    the command's own output with those options (30 frames/s, 45 frames), the scene at 30 fps."""
+    c = case(run, "prepared")
+    assert c["result"] == ["FINISHED"], c["error"]
+    (arm,) = c["armatures"]
+    assert arm["fps"] == pytest.approx(30.0)
+    heads_match_fk(arm, run[1]["prepared"], [0, 22, 44])
+    assert read_bvh(run[1]["prepared"]).n_frames == 45
+
+
+def test_root_motion_imports_its_root_bone(run):
+    """Travel "Root motion" alone (no scales, no target): the armature has the added Root bone, the
+    hips under it, and its heads are the command's output's."""
+    c = case(run, "root motion")
+    assert c["result"] == ["FINISHED"], c["error"]
+    (arm,) = c["armatures"]
+    assert arm["parents"][arm["names"].index("Hips")] == arm["names"].index("Root")
+    heads_match_fk(arm, run[1]["root motion"], [0, 60, 119])
+
+
 @pytest.mark.parametrize("name, fragment", [
+    ("bad frames", "--frames 0:99999: 99999 is past the end: the clip has 360 frames"),
     ("bad factor", "scale factor for 'legs' must be a positive number"),
     ("not a factor", "mocap-retarget: argument --scale: expected NAME=FACTOR"),
     ("broken file", "broken.bvh"),

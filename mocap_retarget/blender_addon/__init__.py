@@ -2,7 +2,10 @@
 
 Picks a source BVH, retargets it with the installed ``mocap-retarget`` command (run in a
 subprocess: Blender's own Python has no numba) onto new proportions (``scales``), a rig BVH
-(``target``) or the selected armature, then imports the result with Blender's BVH importer.
+(``target``) or the selected armature, then imports the result with Blender's BVH importer. The
+clip can be prepared in the same pass: a frame range (``frames``), another frame rate (``fps``),
+mirrored (``mirror``), its travel taken out or carried by a root joint (``travel``); with no
+scales and no target, those steps alone run.
 
 Install the zip that ``scripts/build_blender_addon.py`` (or ``mocap-retarget blender-addon``)
 builds: Edit > Preferences > Add-ons > Install. The command is found from the add-on's
@@ -12,6 +15,7 @@ PATH.
 From a script (or ``blender -b``), the operator runs the command and waits for it::
 
     bpy.ops.import_anim.mocap_retarget(filepath="walk.bvh", scales="legs=1.3 arms=0.9")
+    bpy.ops.import_anim.mocap_retarget(filepath="walk.bvh", fps=30, mirror=True, travel="IN_PLACE")
 
 From the menu (``invoke``) it runs in the background (a modal operator polling the command on a
 timer), with the command's stage in the status bar and the progress cursor; Esc cancels. An
@@ -41,7 +45,7 @@ import tempfile
 import time
 
 import bpy
-from bpy.props import BoolProperty, EnumProperty, StringProperty
+from bpy.props import BoolProperty, EnumProperty, FloatProperty, StringProperty
 from bpy_extras.io_utils import ImportHelper, axis_conversion
 from mathutils import Vector
 
@@ -88,6 +92,23 @@ def scale_arguments(text):
     return args
 
 
+#: the ``travel`` choices and the command's option for each
+TRAVEL = {"KEEP": [], "IN_PLACE": ["--in-place"], "ROOT_MOTION": ["--root-motion"]}
+
+
+def step_arguments(frames="", fps=0.0, mirror=False, travel="KEEP"):
+    """The command's options preparing the clip: ``--frames A:B`` (as typed, for the command to
+    check), ``--fps N`` (0: the clip's own rate), ``--mirror``, ``--in-place`` / ``--root-motion``."""
+    args = []
+    if frames.strip():
+        args.append("--frames=" + frames.strip())  # '=': a range such as -60: is no option
+    if fps:
+        args += ["--fps", "%g" % fps]
+    if mirror:
+        args.append("--mirror")
+    return args + TRAVEL.get(travel, [])
+
+
 class Job:
     """One run of ``mocap-retarget retarget`` in a subprocess, with its temporary folder.
 
@@ -95,14 +116,14 @@ class Job:
     the command's ``--progress-file``, ``error()`` gives its one-line message.
     """
 
-    def __init__(self, command, source, scales="", mode="rotations", target=None):
+    def __init__(self, command, source, scales="", mode="rotations", target=None, steps=()):
         self.dir = tempfile.mkdtemp(prefix="mocap_retarget_blender_")
         stem = os.path.splitext(os.path.basename(source))[0]
         self.output = os.path.join(self.dir, stem + "_retargeted.bvh")
         self.progress_path = os.path.join(self.dir, "progress.txt")
         self.stderr_path = os.path.join(self.dir, "stderr.txt")
         self.args = [command, "retarget", source, "-o", self.output, "--mode", mode, "--quiet",
-                     "--progress-file", self.progress_path] + scale_arguments(scales)
+                     "--progress-file", self.progress_path] + scale_arguments(scales) + list(steps)
         if target:
             self.args += ["--target", target]
         self.proc = None
@@ -298,6 +319,19 @@ class IMPORT_ANIM_OT_mocap_retarget(bpy.types.Operator, ImportHelper):
         name="Mode", default="rotations",
         items=(("rotations", "Rotations", "Rotations fitted on the target skeleton (bone lengths exact)"),
                ("positions", "Positions", "The solved joint positions, as position channels")))
+    frames: StringProperty(
+        name="Frames", default="",
+        description="Keep the source's frames A to B-1, as a Python slice (100:400, 100:, -60:); empty: all")
+    fps: FloatProperty(
+        name="Frame rate", default=0.0, min=0.0, soft_max=240.0,
+        description="Resample to this many frames per second (0: the clip's own)")
+    mirror: BoolProperty(
+        name="Mirror", default=False, description="Swap left and right: the clip reflected across the body's side plane")
+    travel: EnumProperty(
+        name="Travel", default="KEEP",
+        items=(("KEEP", "Keep", "The travel as the clip has it"),
+               ("IN_PLACE", "In place", "The horizontal travel taken out: the pelvis stays over its first position"),
+               ("ROOT_MOTION", "Root motion", "The travel and the facing carried by a root joint on the floor")))
     background: BoolProperty(
         name="In the background", default=False, options={"HIDDEN", "SKIP_SAVE"},
         description="Run the command in the background with its progress in the status bar (what the "
@@ -314,6 +348,12 @@ class IMPORT_ANIM_OT_mocap_retarget(bpy.types.Operator, ImportHelper):
         row.enabled = not self.use_selected_armature
         row.prop(self, "target")
         layout.prop(self, "mode")
+        box = layout.box()
+        box.label(text="Preparing the clip")
+        box.prop(self, "frames")
+        box.prop(self, "fps")
+        box.prop(self, "mirror")
+        box.prop(self, "travel")
 
     # -- the two ways to run: waiting (scripts, background Blender) or modal (the menu)
     def invoke(self, context, event):
@@ -380,7 +420,8 @@ class IMPORT_ANIM_OT_mocap_retarget(bpy.types.Operator, ImportHelper):
             target = bpy.path.abspath(self.target)
             if not os.path.isfile(target):
                 raise Refused("%s: no such target rig BVH file" % target)
-        job = Job(command, source, self.scales, self.mode, target)
+        job = Job(command, source, self.scales, self.mode, target,
+                  step_arguments(self.frames, self.fps, self.mirror, self.travel))
         try:
             if self.use_selected_armature:
                 rig = export_rig(context, armature, os.path.join(job.dir, "target_rig.bvh"))
