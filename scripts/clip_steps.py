@@ -6,9 +6,9 @@ why --frames and --fps are taken of the output rather than of the solve's input.
 Every figure is measured on files as written, with the tests' independent reader and forward
 kinematics (tests/ops_support.py: the text split by hand, rotations by scipy), as tests/test_ops.py
 asserts them; each is a fraction of the stature (head -> pelvis -> ankle path length) unless said.
-On CMU 02_01 (120 frames/s), PyMO's walk (its sides mirror images) and, where the shared folder
-has it, Bandai's bow (a floor root; CC BY-NC, not in the repository), each retargeted onto legs
-30% longer.
+On CMU 02_01, 12_01 and 01_01 (120 frames/s), PyMO's walk (its sides mirror images) and, where the
+shared folder has it, Bandai's bow (a floor root; CC BY-NC, not in the repository), each
+retargeted onto legs 30% longer.
 
 The second table puts the design in use (the solve over the source's frames at its own rate, the
 range and the rate taken of its output) beside the one the issue suggests first (the source cut
@@ -39,6 +39,8 @@ CMU_NAMES = dict(hips=("LeftUpLeg", "RightUpLeg"), toes=("LeftToeBase", "RightTo
                                          for p in ("UpLeg", "Leg", "Foot", "ToeBase", "Arm", "ForeArm", "Hand")])
 FILES = {
     "cmu_02_01_walk.bvh": dict(CMU_NAMES, frames=(20, 150)),
+    "cmu_12_01_walk.bvh": dict(CMU_NAMES, frames=(100, 300)),
+    "cmu_01_01_jumps_long.bvh": dict(CMU_NAMES, frames=(500, 1000)),
     "pymo_av_8walk_xyz.bvh": dict(CMU_NAMES, frames=(300, 600)),
     "bandai_bow_old_001.bvh": dict(hips=("UpperLeg_L", "UpperLeg_R"), toes=("Toes_L", "Toes_R"), ankle="Foot_L",
                                    frames=(30, 120),

@@ -94,7 +94,8 @@ def _bones(src: ind.Clip, pos: np.ndarray) -> tuple[list[int], np.ndarray]:
     their lengths."""
     lengths = ind.bone_lengths(src, pos)
     scale = max(float(lengths.max()), 1e-12)
-    keep = [j for j in range(1, len(src.names)) if np.ptp(lengths[:, j]) <= 1e-9 * scale and lengths[0, j] > 1e-9 * scale]
+    keep = [j for j in range(1, len(src.names))
+            if np.ptp(lengths[:, j]) <= 1e-9 * scale and lengths[0, j] > 1e-9 * scale]
     return keep, lengths[0, keep]
 
 

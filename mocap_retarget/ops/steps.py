@@ -9,16 +9,16 @@ Where each runs is another matter, decided by one measured fact: the foot lock h
 by shifting the body by a running sum of corrections from the clip's first frame
 (:func:`~mocap_retarget.method.feet.root_shift`), so the solve's placement depends on where the
 clip starts and on how finely its contacts are sampled (``python scripts/clip_steps.py``, legs
-+30%): a range solved alone is 1.5% of the stature away from the full run's same frames at worst
-on CMU 02_01's 20:150, 10% on PyMO's 300:600 (the bar: 0.2%); a clip solved at 30 frames/s is
-0.29-0.59% away from the full-rate solve at the same times (median over the key joints, four CMU
-and PyMO clips; the bar: 0.5%), though its postures agree to 0.02%. So the mirror runs on the
-source before the solve (the solve sees the mirrored clip: the target's own left takes the
-source's right), the solve reads the source's frames from the first to the range's end and
-:data:`CONTEXT` seconds more (its smoothing and its contacts look that far ahead), and the range
-and the rate are taken of the output (:class:`Kept`): at 120 -> 30 frames/s the output's frames
-are the full-rate run's frames exactly. A downsampled retarget so costs the full-rate solve (2.4x
-the 30 frames/s one on a 2,752-frame clip, measured), a range the frames from the first to its end.
++30%): a range solved alone is 0.7-10% of the stature away from the full run's same frames (five
+clips; the bar: 0.2%), its postures up to 2.1%; a clip solved at 30 frames/s is 0.29-0.59% away
+from the full-rate solve at the same times (median over the key joints, four 120 frames/s clips;
+the bar, 0.5%, missed on two). So the mirror runs on the source before the solve (the solve sees
+the mirrored clip: the target's own left takes the source's right), the solve reads the source's
+frames from the first to the range's end and :data:`CONTEXT` seconds more (its smoothing and its
+contacts look that far ahead), and the range and the rate are taken of the output (:class:`Kept`):
+at 120 -> 30 frames/s the output's frames are the full-rate run's frames exactly. A downsampled
+retarget so costs the full-rate solve (2.4-3.6x the 30 frames/s one on a 2,752-frame clip, two
+runs), a range the frames from the first to its end.
 
 :func:`prepare` (``retarget()``'s stage 0), :class:`Kept` and :func:`finish` (its last stage) run
 them; their errors name the command line's options.

@@ -132,14 +132,15 @@ def root_motion(motion: Motion, up: str | np.ndarray | None = None, smooth: floa
     Returns
     -------
     Motion
-        The root at one height, the floor (the toes' lowest point over the clip), under the
-        pelvis (its horizontal position on every frame), turned about the up axis with the body's
-        facing (the hips' left-right axis, low-passed; yaw 0 where the hips lie as at rest). Where
-        the skeleton's root is the hips (CMU, PyMO), a joint ``name`` is added above it, with
-        position and rotation channels (the hips' OFFSET then their first frame's place over it); where a root above the pelvis stays still and a link
-        below it carries the travel (Bandai's ``joint_Root`` over ``Hips``), that root carries it.
-        The joint below the root that carries the body is re-expressed relative to it, so every
-        joint under the pelvis keeps its world position.
+        The root at one height, the floor (the toes' lowest point over the clip), under the pelvis
+        (its horizontal position on every frame), turned about the up axis with the body's facing
+        (the hips' left-right axis, low-passed; yaw 0 where the hips lie as at rest). Where the
+        skeleton's root is the hips (CMU, PyMO), a joint ``name`` is added above it, with position
+        and rotation channels (the hips' OFFSET then their first frame's place over it); where a
+        root above the pelvis stays still and a link below it carries the travel (Bandai's
+        ``joint_Root`` over ``Hips``), that root carries it. The joint below the root that carries
+        the body is re-expressed relative to it, so every joint under the pelvis keeps its world
+        position.
 
     Raises
     ------
