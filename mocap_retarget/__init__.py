@@ -7,7 +7,8 @@ and re-solved as a weighted distance-geometry problem.
 The package is laid out by what each part does: :mod:`.bvh` (the file format), :mod:`.core`
 (skeleton, motion, kinematics), :mod:`.rig` (the target side: the one body finder, the joint map,
 rest alignment and rotation copy, the kinds of target behind one interface, ``make_target``),
-:mod:`.method` (the distance method's stages, which ask the target side), :mod:`.measures`
+:mod:`.method` (the distance method's stages, which ask the target side), :mod:`.ops` (operations
+on a clip: range, frame rate, mirror, in place, root motion), :mod:`.measures`
 (metrics, report, plots) and :mod:`.cli` (command line and batch). This module is the public API;
 its names are imported when first used, so ``import mocap_retarget`` and ``--help`` stay quick.
 
@@ -30,6 +31,8 @@ _EXPORTS = {
     "Motion": "core.motion", "Skeleton": "core.skeleton",
     "make_target": "rig.target", "retarget": "method.pipeline", "RetargetOptions": "method.options",
     "RetargetResult": "method.pipeline",
+    "cut": "ops.frames", "resample": "ops.rate", "mirror": "ops.sides", "in_place": "ops.travel",
+    "root_motion": "ops.travel",
     "MocapError": "errors", "BVHError": "errors", "TargetError": "errors", "MapError": "errors",
 }
 

@@ -49,6 +49,10 @@ BAD = [  # (argv after the command's required arguments, the message's start)
     (["--target-up", "q"], "--target-up q: must be an axis"),
     (["--target", "nothere.bvh"], "--target nothere.bvh: no such file"),
     (["--map", "nothere.json"], "--map nothere.json: no such file"),
+    (["--fps", "0"], "--fps 0: must be a positive number of frames per second"),
+    (["--fps", "abc"], "--fps abc: must be a positive number of frames per second"),
+    (["--frames", "x:y"], "--frames x:y: A and B must be whole numbers"),
+    (["--frames", "400:100"], "--frames 400:100: the range is empty: 400 is not before 100"),
     (["--mode", "wrong"], "argument --mode: invalid choice: 'wrong'"),  # argparse's own, naming the option
 ]
 OTHERS = [  # (whole argv, the message's start)

@@ -18,8 +18,10 @@ PKG = ROOT / "mocap_retarget"
 #: each layer may import the layers after it, never those before (the front ends import all).
 #: rig (the target side: body finder, joint map, rest alignment, rotation copy, the kinds of
 #: target) sits below method: the method's stages ask the target side, which needs nothing of
-#: the method (its distance problem is posed by the builder the pipeline hands it)
-LAYERS = ["cli", "measures", "method", "rig", "bvh", "core", "errors"]
+#: the method (its distance problem is posed by the builder the pipeline hands it); ops (the
+#: clip's own steps, which the pipeline runs before and after the retarget) sits between them:
+#: its mirror asks the body finder of rig
+LAYERS = ["cli", "measures", "method", "ops", "rig", "bvh", "core", "errors"]
 SHARED = {"_jit", "_aot_build", "_moved", "files", "errors"}  # infrastructure any layer may use
 #: old import paths kept for one release (:mod:`mocap_retarget._moved`): (old module, a name, its new module)
 MOVED = [("mocap_retarget.method.mapping", "find_map", "mocap_retarget.rig.joint_map"),

@@ -127,6 +127,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="the retargeted BVH file to write (never the input)")
     _target_options(r)
     _solve_options(r)
+    _clip_options(r)
     r.add_argument("--report", metavar="R.json", help="write per-frame errors and a summary as JSON")
     r.add_argument("--plot", metavar="P.png", help="draw the per-frame error curves, against rotation copy's")
     r.add_argument("--quiet", action="store_true", help="no progress bar, no summary line")
@@ -161,6 +162,7 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("out_dir", metavar="OUT_DIR", help="the folder the outputs are written to, in the same tree")
     _target_options(b)
     _solve_options(b)
+    _clip_options(b)
     b.add_argument("--workers", default=None, metavar="N",
                    help="local worker processes (default: all cores)", **_checked(_checks()["count"]))
     b.add_argument("--scheduler", metavar="ADDRESS",
@@ -262,6 +264,43 @@ def _solve_options(r: argparse.ArgumentParser) -> None:
                         "rotations (0: off; default 3)")
 
 
+def _fps(text: str) -> float:
+    """--fps N: a positive number of frames per second (ValueError says what is wrong)."""
+    return _number(text, low=0, low_open=True, what="a positive number of frames per second")
+
+
+def _frames(text: str) -> tuple[int | None, int | None]:
+    """--frames A:B as (A, B) (:func:`~mocap_retarget.ops.frames.parse_frames`)."""
+    from ..ops.frames import parse_frames
+
+    return parse_frames(text)
+
+
+def _clip_options(r: argparse.ArgumentParser) -> None:
+    g = r.add_argument_group("preparing the clip (in this order: frames, fps, mirror, the retarget, then in place "
+                             "or root motion; see docs/command-line.md)")
+    g.add_argument("--frames", default=None, metavar="A:B", **_checked(_frames),
+                   help="keep the source's frames A to B-1, as a Python slice (negative counts from the end, "
+                        "either may be left out: 100:, :-30)")
+    g.add_argument("--fps", default=None, metavar="N", **_checked(_fps),
+                   help="resample to N frames per second (slerp of the joints' rotations between frames)")
+    g.add_argument("--mirror", action="store_true",
+                   help="swap left and right: the clip reflected across the body's side plane")
+    travel = g.add_mutually_exclusive_group()
+    travel.add_argument("--in-place", action="store_true",
+                        help="take the horizontal travel out: the pelvis stays over its first position")
+    travel.add_argument("--root-motion", action="store_true",
+                        help="move the travel and the facing onto a root joint on the floor (added above the "
+                             "hips, or the rig's own floor root), as game engines read root motion")
+
+
+def _clip_values(args: argparse.Namespace) -> dict:
+    """The clip steps asked for (RetargetOptions fields; none when none is)."""
+    given = {"frames": args.frames, "fps": args.fps, "mirror": args.mirror, "in_place": args.in_place,
+             "root_motion": args.root_motion}
+    return {k: v for k, v in given.items() if v not in (None, False)}
+
+
 def _quality_options(args: argparse.Namespace) -> dict:
     return {"anchor": args.anchor, "bone_weight": args.bone_weight, "contact_weight": args.contact_weight,
             "smooth": args.smooth, "foot_lock": args.foot_lock, "foot_strength": args.foot_strength,
@@ -315,9 +354,9 @@ def _progress_file(path: str | None):
 
 def _nothing_to_do(args: argparse.Namespace) -> bool:
     """Whether the run changes nothing but the file's writing: no option that changes the
-    skeleton (--scale, --scale-bone, --target) nor the clip. (Options that edit the clip make
-    it a run with something to do: add them here.)"""
-    return not (args.scale or args.scale_bone or args.target)
+    skeleton (--scale, --scale-bone, --target) nor the clip (--frames, --fps, --mirror,
+    --in-place, --root-motion: :func:`_clip_values`)."""
+    return not (args.scale or args.scale_bone or args.target or _clip_values(args))
 
 
 NOTHING_TO_DO = ("note: nothing to retarget (no --scale, --scale-bone or --target): {output} is the source "
@@ -340,7 +379,7 @@ def cmd_retarget(args: argparse.Namespace) -> int:
             target_path=args.target, mode=args.mode, method=args.method, solver=args.solver, tol=args.tol,
             max_iter=args.max_iter, start=args.start, n_jobs=args.jobs, up=args.up, report_path=args.report,
             plot_path=args.plot, quiet=args.quiet, command=["mocap-retarget"] + sys.argv[1:],
-            extra_options=_quality_options(args), stage=stage, map_path=args.map_path, target_up=args.target_up)
+            extra_options={**_quality_options(args), **_clip_values(args)}, stage=stage, map_path=args.map_path, target_up=args.target_up)
     if not args.quiet:
         s = summary["summary"]
         sys.stderr.write(
@@ -427,7 +466,7 @@ def cmd_batch(args: argparse.Namespace) -> int:
     res = run_batch(args.in_dir, args.out_dir, scales=dict(args.scale), bone_scales=dict(args.scale_bone),
                     target_path=args.target, map_path=args.map_path, target_up=args.target_up, mode=args.mode, method=args.method, solver=args.solver,
                     tol=args.tol, max_iter=args.max_iter, start=args.start, up=args.up, n_jobs=args.jobs,
-                    extra_options=_quality_options(args), workers=args.workers, scheduler=args.scheduler, force=args.force, report_path=args.report,
+                    extra_options={**_quality_options(args), **_clip_values(args)}, workers=args.workers, scheduler=args.scheduler, force=args.force, report_path=args.report,
                     quiet=args.quiet, command=["mocap-retarget"] + sys.argv[1:])
     failed = res.failed
     for e in failed:  # always listed, even with --quiet: they are the result
@@ -471,7 +510,7 @@ def main(argv: list[str] | None = None) -> int:
     """Entry point of ``mocap-retarget``; returns the exit code."""
     parser = build_parser()
     try:
-        args = parser.parse_args(argv)
+        args = parser.parse_args(_negative_frames(sys.argv[1:] if argv is None else list(argv)))
     except SystemExit as exc:
         return int(exc.code or 0)
     if not args.command:
@@ -496,6 +535,20 @@ def main(argv: list[str] | None = None) -> int:
         sys.stderr.write(f"mocap-retarget: internal error: {type(exc).__name__}: {exc} "
                          "(set MOCAP_RETARGET_DEBUG=1 for a traceback)\n")
         return EXIT_DATA
+
+
+def _negative_frames(argv: list[str]) -> list[str]:
+    """``--frames -60:`` as ``--frames=-60:`` (argparse takes a value that starts with '-' and is
+    not a plain number for an option)."""
+    out, i = [], 0
+    while i < len(argv):
+        if argv[i] == "--frames" and i + 1 < len(argv) and argv[i + 1].startswith("-") and ":" in argv[i + 1]:
+            out.append(f"--frames={argv[i + 1]}")
+            i += 2
+        else:
+            out.append(argv[i])
+            i += 1
+    return out
 
 
 def run() -> None:
