@@ -17,13 +17,17 @@ from ..core.body import foot_joints, leg_length, toe_joints
 from ..core.motion import Motion
 from ..method import contacts
 from ..method.analysis import bone_lengths
+from . import key_contacts as kc
 from . import metrics as mt
 from .metrics import bone_error, pair_metrics, summarize
 
 PER_FRAME_KEYS = ("stress", "bone_error", "distance_error", "iterations", "foot_skating", "contact_skating",
                   "toe_catch_up", "contact_error", "jitter", "floor_penetration")
+#: the contact error across skeletons (key joints, in units of stature: :mod:`.key_contacts`)
+PER_FRAME_KEYS += ("key_contact_error",)
 #: clip-level values (means over planted feet / toe contacts / contacts / frames, max penetration)
 CLIP_KEYS = ("foot_skating", "contact_skating", "contact_error", "jitter", "floor_penetration")
+CLIP_KEYS += ("key_contact_error",)
 #: per-frame arrays of the solve itself (rotation copy solves nothing)
 SOLVE_KEYS = ("stress", "iterations")
 #: per-frame arrays measured on the written clip alone: what the baseline is compared on
@@ -70,7 +74,39 @@ def evaluate(source: Motion, output: Motion, result) -> dict[str, np.ndarray]:
     else:
         metrics["stress"] = np.asarray(result.stress, dtype=np.float64)
     metrics.update(motion_quality(source, src_pos, out_pos, result, pairs))
+    metrics.update(key_contact_measures(source, src_pos, output, out_pos, result))
     return metrics
+
+
+def key_contact_measures(source: Motion, src_pos: np.ndarray, output: Motion, out_pos: np.ndarray, result) -> dict:
+    """The contact error across skeletons (:mod:`.key_contacts`) of ``output`` against ``source``.
+
+    The source's key joints come from its body; the output's are the rig joints the joint map
+    pairs them with (the same joints on the source's own skeleton); statures from each clip's
+    positions (``src_pos`` (F, J_src, 3), ``out_pos`` (F, J_out, 3), the output as written).
+
+    Returns
+    -------
+    dict
+        ``key_contact_error`` (F,), ``clip_key_contact_error`` (the mean over touching (pair,
+        frame)), ``key_contacts`` (their count); zeros where either side lacks a pelvis, a head
+        or an ankle.
+    """
+    F = source.n_frames
+    src_keys = kc.key_joints(source)
+    pairs = getattr(result.side, "joint_map", None)
+    if pairs is None:
+        out_keys = dict(src_keys)
+    else:
+        names, rig = source.skeleton.names, output.skeleton
+        out_keys = {r: rig.index(pairs.pairs[names[j]]) for r, j in src_keys.items() if names[j] in pairs.pairs}
+    try:
+        h_src = kc.stature(src_pos, source.skeleton.parents, src_keys)
+        h_out = kc.stature(out_pos, output.skeleton.parents, out_keys)
+    except (KeyError, ValueError):
+        return {"key_contact_error": np.zeros(F), "clip_key_contact_error": 0.0, "key_contacts": 0}
+    per_frame, mean, count = kc.key_contact_error(src_pos, src_keys, h_src, out_pos, out_keys, h_out)
+    return {"key_contact_error": per_frame, "clip_key_contact_error": mean, "key_contacts": count}
 
 
 def motion_quality(source: Motion, src_pos: np.ndarray, out_pos: np.ndarray, result, pairs: dict) -> dict:
@@ -156,6 +192,7 @@ def _summary(m: dict, keys: tuple[str, ...]) -> dict[str, Any]:
         if k in summary:
             summary[k]["clip"] = float(m.get("clip_" + k, 0.0))
     summary["contacts"] = int(m.get("contacts", 0))
+    summary["key_contacts"] = int(m.get("key_contacts", 0))
     summary["planted_fraction"] = float(m.get("planted_fraction", 0.0))
     if "contact_skating" in summary:
         summary["contact_skating"]["source"] = float(m.get("source_contact_skating", 0.0))
