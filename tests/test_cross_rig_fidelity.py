@@ -1,0 +1,489 @@
+"""Cross-rig fidelity (issue #22): an identity rig is lossless, other proportions are what
+``--scale`` gives, touches across rigs are kept, a round trip comes home, Blender reads it.
+
+Everything is measured on the outputs as written, read and posed by tests/bvh_oracle.py (its
+own parser, scipy's rotations, its own forward kinematics: none of the package's code), against
+truths built here (tests/identity_rigs.py: the source's own skeleton re-expressed with its motion;
+tests/cross_rig_cases.py: real pairs of other families). The package's body finder only says
+which joints are the key joints.
+
+Targets the current code misses are strict xfails whose reason gives the figure measured on it,
+so the work on the method flips them.
+"""
+
+from __future__ import annotations
+
+import sys
+
+import bvh_oracle as bo
+import cross_rig_cases as cc
+import identity_rigs as ir
+import numpy as np
+import pytest
+from blender_support import blender, blender_positions, requires_blender
+from conftest import TESTS, Cache, bvhio_positions, shared
+
+from mocap_retarget.bvh import format_bvh, parse_bvh
+from mocap_retarget.core.motion import Motion
+from mocap_retarget.measures import key_contacts as kc
+from mocap_retarget.method.options import RetargetOptions
+from mocap_retarget.method.pipeline import retarget
+from mocap_retarget.method.target import make_target
+
+FIXTURES = TESTS / "fixtures"
+sys.path.insert(0, str(FIXTURES))
+import make_rig_fixtures  # noqa: E402
+
+IDENTITY = ["cmu_02_01_walk.bvh", "pymo_av_8walk_xyz.bvh", "bandai_bow_old_001.bvh", "xsens_style_test2_yxz.bvh"]
+METHODS = ["distance", "copy"]
+FRAMES = 200
+#: the issue's bound on an identity rig, of the stature
+LOSSLESS = 1e-3
+
+
+def miss(reason: str):
+    """A target the current code misses: a strict xfail (the method work flips it)."""
+    return pytest.mark.xfail(strict=True, reason=reason)
+
+
+def _source_clip(name: str) -> bo.Clip:
+    clip = bo.read(shared(name))
+    clip.values = clip.values[:FRAMES]
+    return clip
+
+
+def _motion(clip: bo.Clip) -> Motion:
+    return parse_bvh(bo.dumps(clip), "<source>", check_with_bvhio=False)
+
+
+@pytest.fixture(scope="module")
+def expressed():
+    """source name -> (source clip, the re-expressed clip, the source as the package reads it)."""
+    def make(name):
+        src = _source_clip(name)
+        return src, ir.re_express(src, seed=0), _motion(src)
+
+    return Cache(make)
+
+
+@pytest.fixture(scope="module")
+def identity_outputs(expressed):
+    """(source, method, frames) -> the output onto the identity rig, as written and read back here."""
+    def make(key):
+        name, method, frames = key
+        _, ex, m = expressed[name]
+        rig = parse_bvh(ex.text(frames), "rig.bvh", check_with_bvhio=False)
+        res = retarget(m, make_target(m, target=rig), options=RetargetOptions(method=method))
+        return ir.clip_of(res.motion), res
+
+    return Cache(make)
+
+
+# ------------------------------------------------------------------------------ the oracle and the builders
+@pytest.mark.parametrize("name", ["cmu_02_01_walk.bvh", "bandai_bow_old_001.bvh", "pybvh_test3_60j_mixed_orders.bvh",
+                                  "xsens_style_test2_yxz.bvh"])
+def test_the_oracle_poses_files_as_bvhio_does(name):
+    """The independent FK agrees with bvhio (float32) and with the package (rounding) on real files:
+    position channels on every joint (Bandai), mixed rotation orders (60 joints), YXZ (Xsens)."""
+    path = shared(name)
+    clip = bo.read(path)
+    frames = [0, 1, clip.n_frames - 1]
+    P = clip.positions(frames)
+    names, Q = bvhio_positions(path, frames=frames)
+    h = float(np.ptp(P[0], axis=0).max())
+    assert np.abs(P[:, [clip.index(n) for n in names]] - Q).max() < 1e-5 * h
+    from mocap_retarget.bvh import read_bvh
+
+    assert np.abs(P - read_bvh(path).positions()[frames]).max() < 1e-9 * h
+
+
+@pytest.mark.parametrize("name", IDENTITY + ["pybvh_test3_60j_mixed_orders.bvh"])
+def test_the_re_expressed_clip_is_the_source_in_another_layout(name):
+    """The identity rig with its motion: every kept joint, the tips and the split joint where the
+    source puts them (the truth the lossless checks compare with), in another layout: renamed,
+    rest bones swung (up to 40 degrees), other rotation orders, no fingers, one more spine joint,
+    a static root; the text as written reads back to the same poses."""
+    src = _source_clip(name)
+    ex = ir.re_express(src, seed=0)
+    _, P, es = bo.parse(ex.text()).world()
+    Ws, Ps, _ = src.world()
+    h = ex.height
+    kept = [(i, o) for i, o in enumerate(ex.origin) if o is not None]
+    assert max(np.abs(P[:, i] - Ps[:, o]).max() for i, o in kept) < 1e-7 * h
+    for role, j in ex.sites.items():
+        k, off = ex.src_sites[role]
+        assert np.abs(es[j] - (Ps[:, k] + np.einsum("fij,j->fi", Ws[:, k], off))).max() < 1e-7 * h, role
+    assert sorted(ex.sites) == ["foot_L", "foot_R", "hand_L", "hand_R", "head"]
+    clip = ex.clip
+    assert clip.names[0] == "J00" and len(set(clip.names)) == len(clip.names)
+    assert len(ex.notes["swings"]) >= 10 and max(abs(a) for a in ex.notes["swings"].values()) <= 40.0
+    assert len(set(ex.notes["orders"].values())) >= 5
+    assert ex.split is not None and ir.split_off_segment(ex, bo.parse(ex.text()), src) < 1e-7
+    assert ex.rig("one").n_frames == 1 and ex.rig("none").n_frames == 0
+
+
+def test_the_vendor_fixtures_are_up_to_date():
+    """tests/fixtures/{mixamo55_walk,mixamo55_rig,h36m17_walk}.bvh are what make_rig_fixtures.py
+    writes (values to 1e-5: the text is 9 decimals of float arithmetic)."""
+    for name, text in make_rig_fixtures.fixtures().items():
+        a, b = bo.parse(text), bo.read(FIXTURES / name)
+        assert a.names == b.names and a.channels == b.channels and a.n_frames == b.n_frames, name
+        assert np.allclose(a.offsets, b.offsets, atol=1e-5) and np.allclose(a.values, b.values, atol=1e-5), (
+            f"{name} is stale: run python tests/fixtures/make_rig_fixtures.py")
+
+
+def test_the_vendor_fixtures_have_their_families_layouts():
+    """Mixamo-style: 55 joints named ``mixamorig:``, five fingers of three joints per hand, mixed
+    channels (six on the root and the spine, three elsewhere, five rotation orders); video-to-BVH:
+    the 17 H36M keypoints as 16 joints and a head End Site, Z-up, no toes, ZXY."""
+    mix, rig, h36 = (bo.read(FIXTURES / n) for n in ("mixamo55_walk.bvh", "mixamo55_rig.bvh", "h36m17_walk.bvh"))
+    assert len(mix.names) == 55 and all(n.startswith("mixamorig:") for n in mix.names)
+    assert sum("Hand" in n and n[-1].isdigit() for n in mix.names) == 30
+    assert {len(c) for c in mix.channels} == {3, 6}
+    assert len({"".join(c[0] for c in ch if c.endswith("rotation")) for ch in mix.channels}) >= 4
+    assert rig.n_frames == 0 and rig.names == mix.names and mix.n_frames >= 60
+    assert len(h36.names) == 16 and "Neck" in h36.names and "Head" not in h36.names
+    assert len(h36.end_sites) == 5 and not any("Toe" in n for n in h36.names)
+    P = h36.positions()
+    assert np.all(P[:, h36.index("Neck"), 2] > P[:, h36.index("Hip"), 2])  # Z-up
+    assert set(h36.channels[1:]) == {("Zrotation", "Xrotation", "Yrotation")}
+
+
+# ------------------------------------------------------------------------------ the contact error
+def test_key_pairs_are_at_least_three_edges_apart():
+    roles = list(kc.KEY_PARENT)
+    pairs = kc.key_pairs(roles)
+    assert ("wrist_L", "pelvis") not in pairs and ("pelvis", "wrist_L") in pairs
+    assert ("wrist_L", "wrist_R") in pairs and ("elbow_L", "knee_R") in pairs and ("hip_L", "wrist_L") in pairs
+    for a, b in [("pelvis", "knee_L"), ("hip_L", "hip_R"), ("shoulder_L", "head"), ("knee_L", "toe_L")]:
+        assert (a, b) not in pairs and (b, a) not in pairs
+    assert ("head", "knee_L") in pairs or ("knee_L", "head") in pairs  # head - pelvis - hip - knee
+
+
+def test_stature_is_the_head_to_pelvis_to_ankle_path():
+    """CMU: Head up to Hips, Hips down to each ankle, the bones as the motion realises them (the
+    OFFSETs here); Bandai: the moving Hips link above the pelvis does not count."""
+    clip = bo.read(shared("cmu_02_01_walk.bvh"))
+    m = _motion(clip)
+    keys = kc.key_joints(m)
+    L = np.linalg.norm(clip.offsets, axis=1)
+    head = sum(L[clip.index(n)] for n in ("LowerBack", "Spine", "Spine1", "Neck", "Neck1", "Head"))
+    legs = [sum(L[clip.index(s + n)] for n in ("UpLeg", "Leg", "Foot")) + L[clip.index(h)]
+            for s, h in (("Left", "LHipJoint"), ("Right", "RHipJoint"))]
+    assert kc.stature(clip.positions(), clip.parents, keys) == pytest.approx(head + np.mean(legs), rel=1e-9)
+    bow = bo.read(shared("bandai_bow_old_001.bvh"))
+    H = kc.stature(bow.positions(), bow.parents, kc.key_joints(_motion(bow)))
+    assert 120 < H < 160  # centimetres; the Hips OFFSET (z = -452) is not in it
+
+
+def test_the_contact_error_is_scale_free_and_counts_what_the_definition_says():
+    """The bow on its own skeleton, and twice as big: 0; against an independent count of the
+    definition (pairs of key joints three edges apart, frames within 0.1 of the stature) on rotation
+    copy onto another rig, the same figure."""
+    clip = bo.read(shared("bandai_bow_old_001.bvh"))
+    m = _motion(clip)
+    keys = kc.key_joints(m)
+    P = clip.positions()
+    H = kc.stature(P, clip.parents, keys)
+    _, err, n = kc.key_contact_error(P, keys, H, 2.0 * P, keys, 2.0 * H)
+    assert err < 1e-12 and n > 500
+    rig = cc.rig("xsens_style_test2_yxz.bvh")
+    res = retarget(m, make_target(m, target=rig), options=RetargetOptions(method="copy"))
+    out = ir.clip_of(res.motion)
+    Q = out.positions()
+    okeys = {r: out.index(res.side.joint_map.pairs[m.skeleton.names[j]]) for r, j in keys.items()}
+    Hq = kc.stature(Q, out.parents, okeys)
+    # the key-joint tree written out here: edges apart = depth(a) + depth(b) - 2 depth(common ancestor)
+    up = {"pelvis": None, "head": "pelvis"}
+    for s in "LR":
+        up.update({f"hip_{s}": "pelvis", f"knee_{s}": f"hip_{s}", f"ankle_{s}": f"knee_{s}", f"toe_{s}": f"ankle_{s}",
+                   f"shoulder_{s}": "pelvis", f"elbow_{s}": f"shoulder_{s}", f"wrist_{s}": f"elbow_{s}"})
+
+    def chain(r):
+        return [r] + (chain(up[r]) if up[r] else [])
+
+    total, count = 0.0, 0
+    roles = list(keys)
+    for i, a in enumerate(roles):
+        for b in roles[i + 1:]:
+            ca, cb = chain(a), chain(b)
+            common = next(r for r in ca if r in cb)
+            if ca.index(common) + cb.index(common) < 3:
+                continue
+            ds = np.linalg.norm(P[:, keys[a]] - P[:, keys[b]], axis=-1) / H
+            do = np.linalg.norm(Q[:, okeys[a]] - Q[:, okeys[b]], axis=-1) / Hq
+            t = ds < 0.1
+            total += float(np.abs(do - ds)[t].sum())
+            count += int(t.sum())
+    _, err, n = kc.key_contact_error(P, keys, H, Q, okeys, Hq)
+    assert n == count and err == pytest.approx(total / count, rel=1e-12) and err > 0.01
+
+
+def test_the_report_has_the_contact_error_for_the_method_and_the_baseline():
+    from mocap_retarget.measures.report import copy_baseline, dumps, make_report
+
+    m = cc.source("bandai_bow_old_001.bvh", FRAMES)
+    res = retarget(m, make_target(m, target=cc.rig("bvhtoolbox_walk01_exp3.bvh")))
+    written = parse_bvh(format_bvh(res.motion), check_with_bvhio=False)
+    report = make_report(m, written, res, baseline=copy_baseline(m, res))
+    dumps(report)  # JSON, no NaN
+    ours, base = report["summary"]["key_contact_error"], report["baseline"]["summary"]["key_contact_error"]
+    assert report["summary"]["key_contacts"] > 100 and len(report["per_frame"]["key_contact_error"]) == m.n_frames
+    row = cc.measure_pair("bandai_bow_old_001.bvh", "bvhtoolbox_walk01_exp3.bvh", FRAMES)
+    assert ours["clip"] == pytest.approx(row["distance_contact"], rel=1e-4)  # the oracle's positions
+    assert base["clip"] == pytest.approx(row["copy_contact"], rel=1e-4)
+    assert ours["clip"] < base["clip"]
+
+
+# ------------------------------------------------------------------------------ 1. identity rigs, lossless
+#: measured on the code before the method work (seed 0, 200 frames; the rig with its frames, one
+#: frame or none give the same figures)
+IDENTITY_MISSES = {
+    "cmu_02_01_walk.bvh": "the hand End Site tips off by 1.7e-2 of the stature (key joints 5.2e-4: the chain above "
+                          "the split spine bone is short, and the hand's rest swing is not undone)",
+    "pymo_av_8walk_xyz.bvh": "key joints off by 6.7e-3 (distance) / 6.8e-3 (copy) of the stature above the split "
+                             "spine bone",
+    "xsens_style_test2_yxz.bvh": "the wrists off by 1.6e-3 of the stature above the split spine bone",
+}
+
+
+def _identity_cases():
+    out = []
+    for name in IDENTITY:
+        for method in METHODS:
+            for frames in ("all", "one", "none"):
+                marks = [miss(IDENTITY_MISSES[name])] if name in IDENTITY_MISSES else []
+                out.append(pytest.param(name, method, frames, marks=marks, id=f"{name[:-4]}-{method}-{frames}"))
+    return out
+
+
+@pytest.mark.parametrize("name, method, frames", _identity_cases())
+def test_identity_rig_is_lossless(name, method, frames, expressed, identity_outputs):
+    """Onto the source's own skeleton re-expressed (rig with all its frames, one, or none), both
+    methods: every key joint and the End Site tips of head, hands and feet within 1e-3 of the
+    stature of the truth on every frame, in the source's world (the rig shares its up axis)."""
+    _, ex, _ = expressed[name]
+    out, res = identity_outputs[(name, method, frames)]
+    assert np.allclose(res.side.G, np.eye(3))
+    err = ir.key_errors(ex, out)
+    worst = max(err, key=err.get)
+    assert err[worst] <= LOSSLESS, f"{worst}: {err[worst]:.2e} of the stature"
+
+
+SPLIT_MISSES = {"cmu_02_01_walk.bvh": "4.5e-3", "pymo_av_8walk_xyz.bvh": "7.6e-3 (distance) / 7.9e-3 (copy)",
+                "bandai_bow_old_001.bvh": "5.1e-3", "xsens_style_test2_yxz.bvh": "6.8e-3 / 6.9e-3"}
+
+
+@pytest.mark.parametrize("name, method", [
+    pytest.param(n, m, marks=miss(f"the split joint {SPLIT_MISSES[n]} of the stature off the source bone: it keeps "
+                                  "its parent's rotation, so the rig's bent rest chain stays bent"), id=f"{n[:-4]}-{m}")
+    for n in IDENTITY for m in METHODS])
+def test_a_split_bones_new_joint_lies_on_the_source_bone(name, method, expressed, identity_outputs):
+    src, ex, _ = expressed[name]
+    out, _ = identity_outputs[(name, method, "none")]
+    off = ir.split_off_segment(ex, out, src)
+    assert off <= LOSSLESS, f"{off:.2e} of the stature off the segment"
+
+
+TWIST_MISSES = {"cmu_02_01_walk.bvh": "the wrists turned by up to 35.5 degrees (the hand's rest swing is not undone: "
+                                      "the source's hand has fingers, the rig's is a leaf)",
+                "pymo_av_8walk_xyz.bvh": "the pelvis turned by 7.6 (distance) / 7.9 (copy) degrees (its alignment "
+                                         "takes the chord of the split spine bone)"}
+
+
+@pytest.mark.parametrize("name, method", [
+    pytest.param(n, m, marks=[miss(TWIST_MISSES[n])] if n in TWIST_MISSES else [], id=f"{n[:-4]}-{m}")
+    for n in IDENTITY for m in METHODS])
+def test_a_twist_the_rig_can_carry_is_carried(name, method, expressed, identity_outputs):
+    """World rotations of the key joints and the tip joints (forearm roll, head turn, foot) as
+    the truth's, within 0.5 degrees on every frame."""
+    _, ex, _ = expressed[name]
+    out, _ = identity_outputs[(name, method, "none")]
+    err = ir.turn_errors(ex, out)
+    worst = max(err, key=err.get)
+    assert err[worst] <= 0.5, f"{worst}: {err[worst]:.2f} degrees"
+
+
+# ------------------------------------------------------------------------------ 2. proportions
+@pytest.mark.parametrize("name", IDENTITY)
+@pytest.mark.parametrize("method", METHODS)
+def test_the_proportioned_identity_rig_is_what_scale_gives(name, method, expressed):
+    """The identity rig with legs x1.25 and arms x0.85 (no frames) against ``--scale legs=1.25
+    --scale arms=0.85`` on the source's skeleton: key joints within 0.02 of the stature on average
+    and 0.06 at most (measured 2e-4 to 4.6e-3 and 5e-4 to 1.05e-2 on this code, the split spine's
+    loss included; the issue's 0.032 on Bandai is not reproduced by these rigs)."""
+    src, ex, m = expressed[name]
+    rig = parse_bvh(bo.dumps(ir.proportioned(ex, src)), "rig.bvh", check_with_bvhio=False)
+    opts = RetargetOptions(method=method)
+    res = retarget(m, make_target(m, target=rig), options=opts)
+    same = retarget(m, make_target(m, {"legs": 1.25, "arms": 0.85}), options=opts)
+    assert res.side.ratio == pytest.approx(1.25, rel=1e-9)
+    mean, worst = ir.proportion_errors(ex, ir.clip_of(res.motion), ir.clip_of(same.motion), res.side.G)
+    assert mean <= 0.02 and worst <= 0.06, (mean, worst)
+
+
+# ------------------------------------------------------------------------------ 3. real pairs
+@pytest.fixture(scope="module")
+def pair_rows():
+    def make(pair):
+        for n in pair:
+            why = cc.absent(n)
+            if why:
+                pytest.skip(why)
+        return cc.measure_pair(pair[0], pair[1], FRAMES * 2)
+
+    return Cache(make)
+
+
+#: (source, rig) -> the contact error measured on the code before the method work (distance /
+#: rotation copy, of the stature), where it misses the bar
+CONTACT_MISSES = {
+    ("clasp:cmu_02_01_walk.bvh", "bvhio_biovision_example.bvh"): "0.0151 / 0.0138 = 1.09x",
+    ("clasp:cmu_02_01_walk.bvh", "xsens_style_test2_yxz.bvh"): "0.0117 / 0.0133 = 0.88x",
+    ("hip:pymo_av_8walk_xyz.bvh", "bandai_bow_old_001.bvh"): "0.0098 / 0.0120 = 0.81x",
+    ("hip:pymo_av_8walk_xyz.bvh", "bvhtoolbox_walk01_exp3.bvh"): "0.0067 / 0.0072 = 0.93x",
+    ("pymo_av_8walk_xyz.bvh", "bvhio_biovision_example.bvh"): "0.0115 / 0.0092 = 1.24x",
+    ("pymo_av_8walk_xyz.bvh", "pybvh_test3_60j_mixed_orders.bvh"): "0.0171 / 0.0147 = 1.17x",
+    ("bvhtoolbox_walk01_exp3.bvh", "pymo_av_8walk_xyz.bvh"): "0.0078 / 0.0072 = 1.09x",
+    ("mixamo55_walk.bvh", "pybvh_test3_60j_mixed_orders.bvh"): "0.0276 / 0.0164 = 1.68x",
+    ("cmu_12_01_walk.bvh", "mixamo55_rig.bvh"): "0.0506 / 0.0564 = 0.90x",
+}
+CONTACT_PAIRS = [
+    # sustained touches: the Bandai bow, CMU 02_01 with the hands clasped, PyMO with a hand on the hip
+    ("bandai_bow_old_001.bvh", "cmu_02_01_walk.bvh"), ("bandai_bow_old_001.bvh", "pybvh_test3_60j_mixed_orders.bvh"),
+    ("bandai_bow_old_001.bvh", "mixamo55_rig.bvh"), ("bandai_bow_old_001.bvh", "h36m17_walk.bvh"),
+    ("clasp:cmu_02_01_walk.bvh", "bandai_bow_old_001.bvh"), ("clasp:cmu_02_01_walk.bvh", "bvhio_biovision_example.bvh"),
+    ("clasp:cmu_02_01_walk.bvh", "xsens_style_test2_yxz.bvh"), ("clasp:cmu_02_01_walk.bvh", "unreal_like:0"),
+    ("hip:pymo_av_8walk_xyz.bvh", "cmu_02_01_walk.bvh"), ("hip:pymo_av_8walk_xyz.bvh", "bandai_bow_old_001.bvh"),
+    ("hip:pymo_av_8walk_xyz.bvh", "bvhtoolbox_walk01_exp3.bvh"), ("hip:pymo_av_8walk_xyz.bvh", "h36m17_walk.bvh"),
+    # walks
+    ("cmu_02_01_walk.bvh", "bvhtoolbox_walk01_exp3.bvh"), ("cmu_12_01_walk.bvh", "mixamo55_rig.bvh"),
+    ("pymo_av_8walk_xyz.bvh", "bvhio_biovision_example.bvh"), ("pymo_av_8walk_xyz.bvh", "pybvh_test3_60j_mixed_orders.bvh"),
+    ("bvhtoolbox_walk01_exp3.bvh", "pymo_av_8walk_xyz.bvh"), ("mixamo55_walk.bvh", "cmu_02_01_walk.bvh"),
+    ("mixamo55_walk.bvh", "pybvh_test3_60j_mixed_orders.bvh"), ("h36m17_walk.bvh", "cmu_02_01_walk.bvh"),
+    ("h36m17_walk.bvh", "mixamo55_rig.bvh"),
+]
+
+
+def _pair_id(pair):
+    return f"{pair[0][:-4]}-onto-{pair[1].replace('.bvh', '')}"
+
+
+#: pairs that take more than a few seconds (the 60-joint rig's solve with a 55-joint source)
+SLOW_PAIRS = {("mixamo55_walk.bvh", "pybvh_test3_60j_mixed_orders.bvh")}
+
+
+def _pair_marks(p, misses, label=""):
+    marks = [miss(f"{label}{misses[p]}")] if p in misses else []
+    return marks + ([pytest.mark.slow] if p in SLOW_PAIRS else [])
+
+
+@pytest.mark.parametrize("pair", [pytest.param(p, marks=_pair_marks(p, CONTACT_MISSES, "contact error "),
+                                               id=_pair_id(p)) for p in CONTACT_PAIRS])
+def test_contacts_across_rigs(pair, pair_rows):
+    """The contact error (key joints, in units of stature) of the distance method at most 0.5x
+    rotation copy's + 0.002 on clips with sustained touches, 0.8x + 0.002 on walks."""
+    row = pair_rows[pair]
+    assert row["contacts"] > 0
+    assert row["distance_contact"] <= cc.contact_bar(row), (row["distance_contact"], row["copy_contact"])
+
+
+#: (source, rig) -> the figure measured on the code before the method work, where a bar is missed
+FEET_MISSES = {
+    ("h36m17_walk.bvh", "bandai_bow_old_001.bvh"): "contact skating 0.58x rotation copy's",
+    ("h36m17_walk.bvh", "pymo_av_8walk_xyz.bvh"): "jitter 1.13x rotation copy's",
+    ("bandai_bow_old_001.bvh", "cmu_02_01_walk.bvh"): "jitter 1.29x rotation copy's",
+    ("pymo_av_8walk_xyz.bvh", "unreal_like:0"): "the rig's analysis (core.body.find_body_parts) finds no legs under "
+                                               "its floor root and IK bones, where the joint map's body finder does: "
+                                               "no foot lock, and no feet for the skating measure (0 / 0)",
+}
+FEET_PAIRS = [("mixamo55_walk.bvh", "bandai_bow_old_001.bvh"), ("mixamo55_walk.bvh", "h36m17_walk.bvh"),
+              ("h36m17_walk.bvh", "bandai_bow_old_001.bvh"), ("h36m17_walk.bvh", "pymo_av_8walk_xyz.bvh"),
+              ("cmu_02_01_walk.bvh", "mixamo55_rig.bvh"), ("cmu_02_01_walk.bvh", "h36m17_walk.bvh"),
+              ("pymo_av_8walk_xyz.bvh", "unreal_like:0"), ("bvhtoolbox_walk01_exp3.bvh", "h36m17_walk.bvh"),
+              ("bandai_bow_old_001.bvh", "cmu_02_01_walk.bvh"), ("pymo_av_8walk_xyz.bvh", "h36m17_walk.bvh")]
+RIG_UP = {"h36m17_walk.bvh": "z", "pybvh_test3_60j_mixed_orders.bvh": "z", "unreal_like:0": "z"}
+
+
+@pytest.mark.parametrize("pair", [pytest.param(p, marks=[miss(FEET_MISSES[p])] if p in FEET_MISSES else [],
+                                               id=_pair_id(p)) for p in FEET_PAIRS])
+def test_feet_jitter_bones_and_up_axis_across_rigs(pair, pair_rows):
+    """Onto the families the shared files lack (and from them): contact skating at most 0.5x
+    rotation copy's, jitter at most 1.1x, every rig bone exact (to the written precision), the
+    output standing on the rig's up axis (Z for the video-to-BVH and Unreal-like rigs)."""
+    row = pair_rows[pair]
+    assert row["distance_bone"] < 1e-6
+    assert row["rig_legs"] == 2
+    assert row["output_up"] == RIG_UP.get(pair[1], "y") == row["rig_up"]
+    assert row["distance_jitter"] <= 1.1 * row["copy_jitter"], (row["distance_jitter"], row["copy_jitter"])
+    if row["copy_skating"] > 0:  # a clip whose feet never slide in either (the bow) has nothing to compare
+        assert row["distance_skating"] <= 0.5 * row["copy_skating"], (row["distance_skating"], row["copy_skating"])
+
+
+# ------------------------------------------------------------------------------ 4. round trip
+ROUND_TRIPS = [("cmu_02_01_walk.bvh", "bandai_bow_old_001.bvh"), ("pymo_av_8walk_xyz.bvh", "mixamo55_rig.bvh"),
+               ("xsens_style_test2_yxz.bvh", "cmu_02_01_walk.bvh"), ("bandai_bow_old_001.bvh", "h36m17_walk.bvh")]
+#: measured on the code before the method work: posture mean / max, pelvis path mean (of the stature)
+ROUND_TRIP_MISSES = {
+    ("cmu_02_01_walk.bvh", "bandai_bow_old_001.bvh", "distance"): "pelvis path 0.117 (posture 0.016 / 0.046): the "
+                                                                 "feet stage's body shift drifts",
+    ("pymo_av_8walk_xyz.bvh", "mixamo55_rig.bvh", "distance"): "pelvis path 0.075 (posture 0.005 / 0.020): the feet "
+                                                               "stage's body shift drifts",
+    ("bandai_bow_old_001.bvh", "h36m17_walk.bvh", "distance"): "posture 0.142 / 0.251, pelvis 0.066: the sides come "
+                                                               "back swapped (the rig's feet, End Sites, are not turned "
+                                                               "onto the source's) and the body shift drifts",
+    ("bandai_bow_old_001.bvh", "h36m17_walk.bvh", "copy"): "posture 0.148 / 0.274: the sides come back swapped",
+}
+
+
+@pytest.mark.parametrize("there, back, method", [
+    pytest.param(a, b, m, marks=[miss(ROUND_TRIP_MISSES[(a, b, m)])] if (a, b, m) in ROUND_TRIP_MISSES else [],
+                 id=f"{a[:-4]}-{b[:-4]}-{m}") for a, b in ROUND_TRIPS for m in METHODS])
+def test_a_round_trip_comes_home(there, back, method):
+    """src -> rig -> src (back onto the source's own file): the key joints relative to the pelvis
+    within 0.03 of the stature on average and 0.10 at most, the pelvis path within 0.05 on average.
+    Xsens-style onto CMU and back passes at the edge on this code (posture max 0.099, pelvis 0.0498)."""
+    for n in (there, back):
+        why = cc.absent(n)
+        if why:
+            pytest.skip(why)
+    src = cc.source(there, 2 * FRAMES)
+    opts = RetargetOptions(method=method)
+    first = retarget(src, make_target(src, target=cc.rig(back)), options=opts)
+    home = retarget(first.motion, make_target(first.motion, target=src), options=opts)
+    s, h = ir.clip_of(src), ir.clip_of(home.motion)
+    keys = kc.key_joints(src)
+    mean, worst, pelvis = ir.posture_errors(s, keys, h, keys, kc.stature(s.positions(), s.parents, keys))
+    assert mean <= 0.03 and worst <= 0.10 and pelvis <= 0.05, (mean, worst, pelvis)
+
+
+# ------------------------------------------------------------------------------ 5. Blender
+BLENDER_CASES = {"z-up": ("cmu_02_01_walk.bvh", "h36m17_walk.bvh"), "0-frame": ("pymo_av_8walk_xyz.bvh", "mixamo55_rig.bvh"),
+                 "bandai": ("cmu_02_01_walk.bvh", "bandai_bow_old_001.bvh")}
+
+
+@pytest.mark.slow
+@blender
+@requires_blender
+@pytest.mark.parametrize("case", sorted(BLENDER_CASES))
+def test_blender_imports_outputs_with_our_world_positions(case, tmp_path):
+    """Distance-method outputs on a Z-up rig (video-to-BVH), a rig file without frames
+    (Mixamo-style) and the Bandai layout (position channels on every joint, a moving Hips): Blender's
+    importer puts every bone head where the independent FK does, within 1e-4 of the stature."""
+    src_name, rig_name = BLENDER_CASES[case]
+    for n in (src_name, rig_name):
+        why = cc.absent(n)
+        if why:
+            pytest.skip(why)
+    src = cc.source(src_name, 120)
+    res = retarget(src, make_target(src, target=cc.rig(rig_name)))
+    path = tmp_path / "out.bvh"
+    path.write_text(format_bvh(res.motion))
+    clip = bo.read(path)
+    names, heads = blender_positions(path)
+    P = clip.positions()
+    keys = {r: clip.index(res.side.joint_map.pairs[src.skeleton.names[j]]) for r, j in kc.key_joints(src).items()
+            if src.skeleton.names[j] in res.side.joint_map.pairs}
+    H = kc.stature(P, clip.parents, keys)
+    assert heads.shape == P.shape
+    assert np.abs(heads - P[:, [clip.index(n) for n in names]]).max() <= 1e-4 * H
