@@ -29,7 +29,17 @@ ankle measured), contact skating <= 0.5 x copy's and never above the source's ow
 above, jitter <= 1.1 x copy's, penetration no worse than copy's (to 1e-6 leg lengths, the
 written precision).
 
-Usage: ``python scripts/quality.py [--out out] [--jobs 2] [--quick] [--extra DIR ...]``. Prints
+and a cross-rig table (issue #22, :func:`cross_rig_rows`): every source family (CMU, PyMO,
+bvh-toolbox, Mixamo-style and video-to-BVH walks, the Bandai bow and two clips with sustained
+touches made from the CMU and PyMO walks, Xsens-style, the Z-up 60-joint file) onto every other
+family's rig (those files, Biovision, a Mixamo-style rig without frames, an Unreal-like one), both
+methods: the contact error across skeletons (key joints in units of stature,
+mocap_retarget.measures.key_contacts, on the outputs as written, posed by tests/bvh_oracle.py),
+contact skating and jitter, with the issue's bars on the contact error (distance <= 0.5 x copy's +
+0.002 on sustained touches, <= 0.8 x + 0.002 on walks); written to ``cross_rig.md`` and
+``cross_rig.csv`` (``--cross-rig`` alone: that table only).
+
+Usage: ``python scripts/quality.py [--out out] [--jobs 2] [--quick] [--extra DIR ...] [--cross-rig]``. Prints
 the table, marks every missed bar with ``MISS``, writes ``quality.md`` and ``quality.csv`` into
 ``--out``, and exits with 1 if any bar is missed. ``--extra DIR`` adds every ``*.bvh`` under DIR
 as a walk (held-out clips that are not part of the repository).
@@ -143,6 +153,68 @@ def bars(row: dict, bow: bool) -> dict[str, bool]:
     return ok
 
 
+def cross_rig_rows(jobs: int) -> list[dict]:
+    """The cross-rig pairs' measures (tests/cross_rig_cases.py), pairs whose files are absent left out."""
+    import cross_rig_cases as cc
+
+    todo = [(s, r) for s, r in cc.pairs() if cc.absent(s) is None and cc.absent(r) is None]
+    with ProcessPoolExecutor(max_workers=max(1, jobs)) as ex:
+        return list(ex.map(cc.measure_pair, *zip(*todo)))
+
+
+def cross_rig_text(rows: list[dict]) -> tuple[str, int]:
+    """The cross-rig table (markdown) and how many contact bars it misses."""
+    import cross_rig_cases as cc
+
+    header = ["source (family, kind)", "rig (family)", "touching pair-frames", "contact error (distance / copy = ratio)",
+              "bar", "contact skating (distance / copy)", "jitter (distance / copy)", "rig bones", "up axis"]
+    md = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    n_miss, judged = 0, {"touch": [], "walk": [], "other": []}
+    for row in rows:
+        a, b = row["distance_contact"], row["copy_contact"]
+        bar = cc.contact_bar(row)
+        has_bar = row["kind"] in ("touch", "walk") and row["contacts"] > 0
+        ok = a <= bar
+        n_miss += has_bar and not ok
+        if row["contacts"]:
+            judged[row["kind"]].append((a / b if b > 0 else float("inf"), ok))
+        md.append("| " + " | ".join([
+            f"{row['source'].replace('.bvh', '')} ({row['family']}, {row['kind']})", f"{row['rig'].replace('.bvh', '')} "
+            f"({row['rig_family']})", str(row["contacts"]),
+            f"{a:.4f} / {b:.4f} = {ratio(a, b)}" if row["contacts"] else "no touch",
+            (f"{bar:.4f} " + ("ok" if ok else "MISS")) if has_bar else "-",
+            f"{row['distance_skating']:.4f} / {row['copy_skating']:.4f}",
+            f"{row['distance_jitter']:.2f} / {row['copy_jitter']:.2f} = {ratio(row['distance_jitter'], row['copy_jitter'])}",
+            f"{row['distance_bone']:.0e}", f"{row['output_up']} (rig {row['rig_up']})"]) + " |")
+    lines = [f"Cross-rig contacts (issue #22): {len(rows)} pairs, {n_miss} contact bars missed."]
+    for kind, label, f in (("touch", "sustained touches", 0.5), ("walk", "walks", 0.8)):
+        v = judged[kind]
+        if v:
+            r = sorted(x for x, _ in v)
+            lines.append(f"{label.capitalize()}: {sum(ok for _, ok in v)} of {len(v)} pairs within {f}x rotation "
+                         f"copy's + 0.002; distance / copy median {np.median(r):.2f}, range {r[0]:.2f} to {r[-1]:.2f}.")
+    lines.append("Contact error: over pairs of key joints at least three edges apart on the key-joint tree, on the "
+                 "frames where the source has them within 0.1 of its stature, the mean of |d_out / H_rig - d_src / "
+                 "H_src| (H: head -> pelvis -> ankle path). Skating in rig leg lengths per second, jitter in leg "
+                 "lengths per second squared.")
+    return "\n".join(md) + "\n\n" + "\n".join(lines) + "\n", n_miss
+
+
+def write_cross_rig(rows: list[dict], out: Path) -> int:
+    """Print the cross-rig table, write ``cross_rig.md`` and ``cross_rig.csv`` into ``out``; the
+    number of contact bars missed."""
+    text, n_miss = cross_rig_text(rows)
+    print(text)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "cross_rig.md").write_text(text)
+    with open(out / "cross_rig.csv", "w", newline="") as fh:
+        writer = csv.DictWriter(fh, fieldnames=list(dict.fromkeys(k for r in rows for k in r)))
+        writer.writeheader()
+        writer.writerows(rows)
+    print(f"wrote {out / 'cross_rig.md'} and {out / 'cross_rig.csv'}")
+    return n_miss
+
+
 def ratio(a: float, b: float) -> str:
     return f"{a / b:.2f}" if b > 0 else ("1.00" if a == 0 else "inf")
 
@@ -154,7 +226,10 @@ def main(argv=None) -> int:
     ap.add_argument("--quick", action="store_true", help="one scenario per group")
     ap.add_argument("--extra", action="append", default=[], metavar="DIR",
                     help="a folder of more walks (every *.bvh under it), measured like the shared ones")
+    ap.add_argument("--cross-rig", action="store_true", help="the cross-rig contact table only")
     args = ap.parse_args(argv)
+    if args.cross_rig:
+        return 1 if write_cross_rig(cross_rig_rows(args.jobs), Path(args.out)) else 0
     missing = [c for c in WALKS + [BOW] if real_path(c) is None]
     if missing:
         print("quality: " + "; ".join(absent_reason(c) for c in missing), file=sys.stderr)
@@ -249,6 +324,7 @@ def main(argv=None) -> int:
         writer.writeheader()
         writer.writerows(csv_rows)
     print(f"wrote {out / 'quality.md'} and {out / 'quality.csv'}")
+    n_miss += write_cross_rig(cross_rig_rows(args.jobs), out)
     return 1 if n_miss else 0
 
 
