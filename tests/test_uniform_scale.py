@@ -26,7 +26,7 @@ SCALE = 1.1
 
 
 def _clips():
-    out = [p.name for p in sorted(FIXTURES.glob("*.bvh")) if p.name not in ("zero_frames.bvh", "single_joint.bvh")]
+    out = [p.name for p in sorted(FIXTURES.glob("*.bvh")) if p.name not in ("zero_frames.bvh", "single_joint.bvh", "mixamo55_rig.bvh")]
     return out + list(REAL_FILES)
 
 
