@@ -1,7 +1,8 @@
 """Rigs and clips for issue #22's cross-rig checks, built from the files at hand.
 
 * :func:`re_express` -- a clip's own skeleton re-expressed, *with its motion*: every joint
-  renamed, single-child joints' rest bones swung by up to 40 degrees (the motion turned so the
+  renamed, single-child joints' rest bones swung by up to 40 degrees about an axis across the
+  bone as the swings above left it (a swing, no twist about the bone; the motion turned so the
   world pose is the same), rotation orders permuted, the fingers dropped (the hand's End Site
   where its main finger started), a spine bone split in two (the new joint on the old bone, still
   in the pose), a static root above the pelvis. :meth:`Expressed.rig` gives it as a rig file with
@@ -273,8 +274,10 @@ def _tips(body, n_src: int, children, end_sites: dict, rest: np.ndarray) -> dict
 
 
 def re_express(src: Clip, seed: int = 0, *, swing: float = SWING_DEGREES, split: bool = True,
-               root: bool = True, rename: bool = True, orders: bool = True, leaves: bool = True) -> Expressed:
-    """The issue's identity rig, with its motion (see the module docstring)."""
+               root: bool = True, rename: bool = True, orders: bool = True, leaves: bool = False) -> Expressed:
+    """The issue's identity rig, with its motion (see the module docstring). Each step can be
+    left out; ``leaves`` also swings every leaf's End Site (not a single-child joint: the issue's
+    rigs leave them)."""
     from mocap_retarget.measures.key_contacts import key_joints, stature
     from mocap_retarget.method.mapping import find_body
 

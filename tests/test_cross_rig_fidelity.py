@@ -239,10 +239,9 @@ def test_the_report_has_the_contact_error_for_the_method_and_the_baseline():
 #: measured on the code before the method work (seed 0, 200 frames; the rig with its frames, one
 #: frame or none give the same figures)
 IDENTITY_MISSES = {
-    "cmu_02_01_walk.bvh": "the hand End Site tips off by 1.7e-2 of the stature (key joints 5.2e-4: the chain above "
-                          "the split spine bone is short, and the hand's rest swing is not undone)",
-    "pymo_av_8walk_xyz.bvh": "key joints off by 6.7e-3 (distance) / 6.8e-3 (copy) of the stature above the split "
-                             "spine bone",
+    "pymo_av_8walk_xyz.bvh": "key joints off by 2.2e-2 (distance) / 2.3e-2 (copy) of the stature above the split "
+                             "spine bone (PyMO's split bone is the whole Hips -> Spine: the rig's bent chain is "
+                             "shorter than it and the pelvis frame takes its chord)",
     "xsens_style_test2_yxz.bvh": "the wrists off by 1.6e-3 of the stature above the split spine bone",
 }
 
@@ -261,7 +260,11 @@ def _identity_cases():
 def test_identity_rig_is_lossless(name, method, frames, expressed, identity_outputs):
     """Onto the source's own skeleton re-expressed (rig with all its frames, one, or none), both
     methods: every key joint and the End Site tips of head, hands and feet within 1e-3 of the
-    stature of the truth on every frame, in the source's world (the rig shares its up axis)."""
+    stature of the truth on every frame, in the source's world (the rig shares its up axis).
+    CMU (5.2e-4) and Bandai (8.6e-4) pass on this code with the split spine's loss inside the
+    bound (their split bone is short); the swing of leaves' End Sites, which the issue does not
+    ask for, is an option of the builder (``re_express(..., leaves=True)``: CMU's hand tips then
+    3.2e-3 off, the source's hand having fingers where the rig's is a leaf)."""
     _, ex, _ = expressed[name]
     out, res = identity_outputs[(name, method, frames)]
     assert np.allclose(res.side.G, np.eye(3))
@@ -270,7 +273,7 @@ def test_identity_rig_is_lossless(name, method, frames, expressed, identity_outp
     assert err[worst] <= LOSSLESS, f"{worst}: {err[worst]:.2e} of the stature"
 
 
-SPLIT_MISSES = {"cmu_02_01_walk.bvh": "4.5e-3", "pymo_av_8walk_xyz.bvh": "7.6e-3 (distance) / 7.9e-3 (copy)",
+SPLIT_MISSES = {"cmu_02_01_walk.bvh": "4.5e-3", "pymo_av_8walk_xyz.bvh": "1.5e-2 (distance) / 1.8e-2 (copy)",
                 "bandai_bow_old_001.bvh": "5.1e-3", "xsens_style_test2_yxz.bvh": "6.8e-3 / 6.9e-3"}
 
 
@@ -285,9 +288,9 @@ def test_a_split_bones_new_joint_lies_on_the_source_bone(name, method, expressed
     assert off <= LOSSLESS, f"{off:.2e} of the stature off the segment"
 
 
-TWIST_MISSES = {"cmu_02_01_walk.bvh": "the wrists turned by up to 35.5 degrees (the hand's rest swing is not undone: "
-                                      "the source's hand has fingers, the rig's is a leaf)",
-                "pymo_av_8walk_xyz.bvh": "the pelvis turned by 7.6 (distance) / 7.9 (copy) degrees (its alignment "
+TWIST_MISSES = {"cmu_02_01_walk.bvh": "the shoulders and wrists turned by up to 3.5 degrees (the twist the split "
+                                      "spine joint's rest swing leaves in the chest, carried down the arms)",
+                "pymo_av_8walk_xyz.bvh": "the pelvis turned by 15.5 (distance) / 17.7 (copy) degrees (its alignment "
                                          "takes the chord of the split spine bone)"}
 
 
@@ -310,8 +313,8 @@ def test_a_twist_the_rig_can_carry_is_carried(name, method, expressed, identity_
 def test_the_proportioned_identity_rig_is_what_scale_gives(name, method, expressed):
     """The identity rig with legs x1.25 and arms x0.85 (no frames) against ``--scale legs=1.25
     --scale arms=0.85`` on the source's skeleton: key joints within 0.02 of the stature on average
-    and 0.06 at most (measured 2e-4 to 4.6e-3 and 5e-4 to 1.05e-2 on this code, the split spine's
-    loss included; the issue's 0.032 on Bandai is not reproduced by these rigs)."""
+    and 0.06 at most (measured 2e-4 to 0.0154 and 5e-4 to 0.029 on this code, PyMO's worst: the
+    split spine's loss; the issue's 0.032 on Bandai is not reproduced by these rigs, 5e-4 here)."""
     src, ex, m = expressed[name]
     rig = parse_bvh(bo.dumps(ir.proportioned(ex, src)), "rig.bvh", check_with_bvhio=False)
     opts = RetargetOptions(method=method)
