@@ -371,6 +371,37 @@ def test_split_spine_bone_keeps_the_paired_bone_directions(cmu):
                  S[:, ssk.index("Spine1")] - S[:, ssk.index("Spine")]) < 1e-6
 
 
+def test_a_rig_bone_spanning_a_moving_source_joint_points_where_the_source_chain_ends(cmu):
+    """CMU without its Spine joint (LowerBack -> Spine1 one bone): on every frame the rig's bone
+    points where the source's LowerBack -> Spine -> Spine1 chain ends (its chord, which turns in
+    LowerBack's frame as Spine moves), and everything from Spine1 up turns as the source's."""
+    sk = _as_rig(cmu.skeleton, cmu)
+    gone = sk.index("Spine")
+    keep = [j for j in range(sk.n_joints) if j != gone]
+    new = {old: i for i, old in enumerate(keep)}
+    parents = [new[int(sk.parents[gone])] if sk.parents[j] == gone else (new[int(sk.parents[j])] if sk.parents[j] >= 0
+               else -1) for j in keep]
+    offsets = np.array([sk.offsets[j] + (sk.offsets[gone] if sk.parents[j] == gone else 0.0) for j in keep])
+    rig_sk = Skeleton([sk.names[j] for j in keep], np.array(parents), offsets, [sk.channels[j] for j in keep],
+                      {new[j]: e for j, e in sk.end_sites.items() if j in new})
+    rc = rotation_copy(cmu, rs.zero_frames(rig_sk))
+    assert "Spine" in rc.joint_map.unmatched_source and len(rc.joint_map.pairs) == rig_sk.n_joints
+    P, S = rc.motion.positions(), cmu.positions()
+    (w_out, _), (w_src, _) = rc.motion.world(), cmu.world()
+    ssk = cmu.skeleton
+    lb, s1 = ssk.index("LowerBack"), ssk.index("Spine1")
+    d_src, d_rig = S[:, s1] - S[:, lb], P[:, rig_sk.index("Spine1")] - P[:, rig_sk.index("LowerBack")]
+
+    def angle(a, b):  # degrees, atan2 of sine and cosine: exact near 0
+        return np.degrees(np.arctan2(np.linalg.norm(np.cross(a, b), axis=-1), np.sum(a * b, -1)))
+
+    local = np.einsum("fji,fj->fi", w_src[:, lb], d_src)  # the chord in LowerBack's frame turns
+    assert angle(local, local[:1]).max() > 1.0
+    assert angle(d_rig, d_src).max() < 1e-6
+    for name in ("Spine1", "Neck", "Head", "LeftArm", "RightHand"):
+        assert _angle(np.swapaxes(w_out[:, rig_sk.index(name)], -1, -2) @ w_src[:, ssk.index(name)]).max() < 1e-6
+
+
 def test_joint_without_rotation_channels(cmu):
     sk = _as_rig(cmu.skeleton, cmu)
     channels = [() if n in ("LThumb", "RThumb") else c for n, c in zip(sk.names, sk.channels)]

@@ -7,22 +7,30 @@ across skeletons, the baseline the distance method is measured against):
   degrees about X, the usual BVH -> Blender convention, so a source facing +Z faces -Y);
 * in BVH every rest local frame is world-aligned, so two rigs differ at rest only in the
   directions of their bones. Each rig joint j gets a rest alignment A_j with A_j d_rig ~ G d_src
-  for its own bones, d the rest direction from the joint to the next paired joint(s) below it
-  (:func:`_targets`: the same bones whichever skeleton is the rig, so round trips come home): a
-  Wahba fit where there are several (pelvis, chest, a hand with fingers; it also aligns the two
-  rigs' rest facings), else the smallest turn after the parent's,
-  A_j = minimal_rotation(A_parent d_rig, G d_src) @ A_parent, which carries the facing and the
-  twist down the chain (an A-pose arm, or any bone swung at rest, is turned as a whole onto the
-  source's). A leaf uses its End Site; a joint with no bone of its own takes its parent's, and
-  the first paired joint with none (CMU's Hips, whose children all start where it is) the axis
-  rotation that best aligns the two rest body frames (:func:`_rest_facing`);
+  for its own bones (:func:`_targets`: the same bones whichever skeleton is the rig, so round
+  trips come home), d the rest vector of the piece of the bone to the next paired joint below
+  that the joint's own rotation turns (:func:`_first_piece`: the whole bone, or, where either
+  skeleton has unpaired joints along it, its first piece): a Wahba fit where there are several
+  (pelvis, chest, a hand with fingers; it also aligns the two rigs' rest facings), else the
+  smallest turn after the parent's, A_j = minimal_rotation(A_parent d_rig, G d_src) @ A_parent,
+  which carries the facing and the twist down the chain (an A-pose arm, or any bone swung at
+  rest, is turned as a whole onto the source's). A joint with no paired joint below uses its
+  End Site (:func:`_leaf`: where only one of the two is a leaf, the End Site stands for the
+  other's point below nearest in direction, a toe or the main finger); a joint with no bone of
+  its own takes its parent's, and the first paired joint with none (CMU's Hips, whose children
+  all start where it is) the axis rotation that best aligns the two rest body frames
+  (:func:`_rest_facing`);
 * a paired rig joint j (source joint k) turns as its source joint does, relative to the rest:
-  W_rig(j) = G W_src(k) G^T A_j. An unpaired rig joint keeps its parent's rotation (local
-  identity relative to the alignment): eyes, twist leaves, a floor root, and the joints that
-  split a source bone (an extra spine joint between two paired ones), since that bone is one
-  rigid segment in the source: turning the pieces apart (sharing the turn between the two paired
-  joints) would move every joint above them off the source's (by 0.15% of the height on a CMU
-  walk with the Spine bone split in two). Local rotations are W_rig(parent)^T W_rig(j);
+  W_rig(j) = G W_src(k) G^T A_j. The rig's joints that split a source bone (chain joints: an
+  extra spine joint between two paired ones) turn with the paired joint above them, each aligned
+  after its parent so its piece lies along the source's bone (the last piece aimed so the bone's
+  end lies on it: :func:`_chain_alignment`), since that bone is one rigid segment in the source:
+  an identity rig with a bone split in two at a bend gives the source back. Where a rig's bone
+  spans source joints that move (a rig with fewer spine joints), the alignment is taken per
+  frame onto the source's chord through them (:func:`_frame_alignments`), so the rig's bone
+  points where the source's chain ends. Any other unpaired rig joint keeps its parent's rotation
+  (local identity relative to the alignment): eyes, twist leaves, a floor root. Local rotations
+  are W_rig(parent)^T W_rig(j);
 * the rig's pelvis is placed at leg ratio x G x the source's pelvis position (leg ratio = rig
   hip-to-ankle length / source's), written into the deepest joint with position channels on the
   rig's root-to-pelvis path (Bandai's ``Hips`` under its static ``joint_Root``); every other
@@ -294,9 +302,13 @@ def _first_paired_below(rv: _View, j: int, src_of: np.ndarray) -> list[int]:
     return sorted(out)
 
 
-def _targets(rv: _View, sv: _View, j: int, src_of: np.ndarray) -> list[tuple[np.ndarray, np.ndarray]]:
+def _targets(rv: _View, sv: _View, j: int, src_of: np.ndarray, spans: "_Spans") -> list[tuple]:
     """(rig, source) rest vectors of paired joint ``j``'s own bones, the same set whichever of
-    the two skeletons is the rig (so a round trip gives the rotations back).
+    the two skeletons is the rig (so a round trip gives the rotations back), with the paired rig
+    joint t each bone ends at: (d_rig, d_src, t). Each vector is the piece of the bone its
+    joint's own rotation turns (:func:`_first_piece`): where either skeleton has unpaired joints
+    along the bone (a split spine bone), its first piece; where the source's joints along it
+    move, the source's chord (:class:`_Spans`).
 
     A paired joint t below ``j`` whose source joint is below ``j``'s counts if no other paired
     joint lies between them in both trees (the 60-joint file's thumb hangs off HandIndex, an
@@ -326,8 +338,22 @@ def _targets(rv: _View, sv: _View, j: int, src_of: np.ndarray) -> list[tuple[np.
         s_path = set(sv.sk.path_to_root(int(src_of[t]))[1:])
         if not any(u in r_path and int(src_of[u]) in s_path and not through
                    for u, (_, _, through, _) in found.items() if u != t):
-            out.append((d_r, d_s))
+            out.append((_first_piece(rv, j, t), spans.rest(k, int(src_of[t])), t))
     return out
+
+
+def _first_piece(v: _View, top: int, bottom: int) -> np.ndarray:
+    """Rest vector from ``top`` to the first joint apart from it on the path down to ``bottom``
+    (its descendant): the piece of the bone to ``bottom`` that ``top``'s own rotation turns (the
+    whole bone where no joint lies between; joints at ``top``'s place are seen through)."""
+    path = v.sk.path_to_root(bottom)
+    path = path[: path.index(top)][::-1]
+    eps = 1e-9 * v.scale
+    for r in path:
+        d = v.rest[r] - v.rest[top]
+        if np.linalg.norm(d) > eps:
+            return d
+    return v.rest[bottom] - v.rest[top]
 
 
 def _tip(v: _View, j: int) -> np.ndarray | None:
@@ -371,44 +397,220 @@ def _rest_facing(source: Motion, rig: Motion | Skeleton, sb, rb, G: np.ndarray, 
 
 
 def _alignments(rv: _View, sv: _View, src_of: np.ndarray, G: np.ndarray, kind: list[str],
-                facing: np.ndarray) -> np.ndarray:
+                facing: np.ndarray, chains: dict[int, tuple[int, int, float]], spans: "_Spans") -> np.ndarray:
     """Rest alignment A_j of every rig joint, shape (J_rig, 3, 3) (see the module's notes);
-    ``facing`` is the reference of the first paired joints (:func:`_rest_facing`)."""
+    ``facing`` is the reference of the first paired joints (:func:`_rest_facing`), ``chains``
+    each chain joint's paired joints above and below (:func:`_kinds`), ``spans`` the source's
+    bones between paired joints."""
     n = rv.sk.n_joints
     A = np.empty((n, 3, 3))
     below_pair = np.zeros(n, dtype=bool)  # a paired joint above
+    x: dict[int, np.ndarray] = {}  # chain joints: where each is from its paired joint above, aligned
     for j in range(n):
         p = int(rv.sk.parents[j])
         below_pair[j] = p >= 0 and (below_pair[p] or kind[p] == "paired")
+        if kind[j] == "chain":
+            x[j] = x.get(p, 0.0) + A[p] @ (rv.rest[j] - rv.rest[p])
+            A[j] = _chain_alignment(rv, sv, src_of, G, j, *chains[j][:2], A[p], x[j], spans)
+            continue
         if kind[j] != "paired":
             A[j] = A[p] if p >= 0 else np.eye(3)
             continue
         ref = A[p] if below_pair[j] else facing
-        pairs = _targets(rv, sv, j, src_of)
-        if not pairs:
-            t_r, t_s = _tip(rv, j), _tip(sv, int(src_of[j]))
-            pairs = [(t_r, t_s)] if t_r is not None and t_s is not None else []
-        if not pairs:
-            A[j] = ref
-            continue
-        d_r = np.array([d for d, _ in pairs])
-        d_s = np.array([s for _, s in pairs]) @ G.T
-        u_r = d_r / np.linalg.norm(d_r, axis=1, keepdims=True)
-        u_s = d_s / np.linalg.norm(d_s, axis=1, keepdims=True)
-        w = np.sqrt(np.linalg.norm(d_r, axis=1) * np.linalg.norm(d_s, axis=1))
-        w = w / w.max()
-        spread = min(np.linalg.svd(u, compute_uv=False)[1] if len(pairs) >= 2 else 0.0 for u in (u_r, u_s))
-        if spread > 1e-6:  # neither side collinear: the fit is unique (no prior needed)
-            A[j] = wahba_rotation(u_r, u_s, w, prior=0.0)
-            continue
-        # one direction (or collinear ones on either side: pymo's chest has its head and both
-        # collars straight up): the smallest turn of their mean after the parent's
-        a, b = w @ u_r, w @ u_s
-        if min(np.linalg.norm(a), np.linalg.norm(b)) < 1e-6 * w.sum():
-            i = int(np.argmax(w))
-            a, b = u_r[i], u_s[i]
-        A[j] = minimal_rotation(ref @ a, b) @ ref
+        A[j] = _fit(*_bones(rv, sv, j, src_of, G, ref, spans), ref)
     return A
+
+
+#: a source chord whose direction in its joint's frame stays this close to its mean on every frame
+#: (a unit vector's components) comes from joints held rigid between (a rig copy's own split bone)
+RIGID = 1e-7
+
+
+class _Spans:
+    """The source's bones between paired joints (k to kd, its descendant), as the alignments take
+    them: where unpaired source joints lie between and move (the chord from k to kd turns in k's
+    frame over the clip by more than :data:`RIGID`: CMU's LowerBack and Spine under a rig's single
+    Hips -> chest bone), the chord, at rest and per frame (:func:`_frame_alignments`); else (a
+    bone, joints between that a rig copy of ours wrote rigid, one seen through a paired joint) the
+    first piece at rest (:func:`_first_piece`), which is the inverse of what wrote it: round trips
+    come home.
+
+    ``w_src`` joint-major (J_s, F, 3, 3), ``p_src`` (F, J_s, 3): the source's motion."""
+
+    def __init__(self, sv: _View, src_of: np.ndarray, G: np.ndarray, w_src: np.ndarray, p_src: np.ndarray):
+        self.sv, self.G, self.w, self.p = sv, G, w_src, p_src
+        self.paired = set(int(k) for k in src_of[src_of >= 0])
+        self._moving: dict[tuple[int, int], bool] = {}
+
+    def chord(self, k: int, kd: int) -> np.ndarray:
+        """(F, 3): the source's k -> kd in k's rest frame on every frame, turned by G."""
+        return np.einsum("fji,fj->fi", self.w[k], self.p[:, kd] - self.p[:, k]) @ self.G.T
+
+    def moving(self, k: int, kd: int) -> bool:
+        key = (k, kd)
+        if key not in self._moving:
+            path = self.sv.sk.path_to_root(kd)
+            between = path[1: path.index(k)] if k in path else []
+            ok = bool(between) and not any(r in self.paired for r in between) and self.p.shape[0] > 1
+            if ok:
+                d = self.chord(k, kd)
+                u = d / np.maximum(np.linalg.norm(d, axis=-1, keepdims=True), 1e-300)
+                ok = bool(np.abs(u - u.mean(axis=0)).max() > RIGID)
+            self._moving[key] = ok
+        return self._moving[key]
+
+    def rest(self, k: int, kd: int) -> np.ndarray:
+        """The source's rest vector (3,) of the bone k -> kd (not turned by G)."""
+        if self.moving(k, kd):
+            return self.sv.rest[kd] - self.sv.rest[k]
+        return _first_piece(self.sv, k, kd)
+
+
+def _frame_alignments(rv: _View, sv: _View, src_of: np.ndarray, G: np.ndarray, kind: list[str],
+                      chains: dict[int, tuple[int, int, float]], A: np.ndarray, facing: np.ndarray,
+                      spans: _Spans) -> dict[int, np.ndarray]:
+    """Alignments per frame, (F, 3, 3), of the rig joints with a bone over source joints that
+    move (:class:`_Spans`), and of the chain joints below them: the fit of :func:`_alignments`
+    onto where each bone of the source goes in its joint's frame on that frame (the source's
+    chord to the next paired joint, through the joints between), so the rig's bone points where
+    the source's chain ends. Every other joint keeps its rest alignment."""
+    n = rv.sk.n_joints
+    out: dict[int, np.ndarray] = {}
+    F = spans.p.shape[0]
+    if F == 0:
+        return out
+    below_pair = np.zeros(n, dtype=bool)
+    x: dict[int, np.ndarray] = {}
+    for j in range(n):
+        p = int(rv.sk.parents[j])
+        below_pair[j] = p >= 0 and (below_pair[p] or kind[p] == "paired")
+        if kind[j] == "paired":
+            ref = A[p] if below_pair[j] else facing
+            d_r, d_s, ends = _bones(rv, sv, j, src_of, G, ref, spans)
+            k = int(src_of[j])
+            moving = [i for i, t in enumerate(ends) if t >= 0 and spans.moving(k, int(src_of[t]))]
+            if moving:
+                d_f = np.broadcast_to(d_s, (F,) + d_s.shape).copy()
+                for i in moving:
+                    d_f[:, i] = spans.chord(k, int(src_of[ends[i]]))
+                out[j] = _fit(d_r, d_f, ends, ref, rest_s=d_s)
+        elif kind[j] == "chain":
+            up, down, _ = chains[j]
+            k, kd = int(src_of[up]), int(src_of[down])
+            if kd not in sv.sk.subtree(k)[1:]:
+                continue
+            ref = out.get(p, A[p])
+            x[j] = x.get(p, 0.0) + np.einsum("...ij,j->...i", ref, rv.rest[j] - rv.rest[p])
+            if p in out or spans.moving(k, kd):
+                out[j] = _chain_alignment(rv, sv, src_of, G, j, up, down, ref, x[j], spans,
+                                          spans.chord(k, kd) if spans.moving(k, kd) else None)
+    return out
+
+
+def _bones(rv: _View, sv: _View, j: int, src_of: np.ndarray, G: np.ndarray, ref: np.ndarray, spans: "_Spans"):
+    """Paired rig joint ``j``'s own bones (:func:`_targets`, else its leaf's: :func:`_leaf`): rig
+    rest vectors (K, 3), the source's turned by G (K, 3), and the paired rig joints they end at
+    (K,) (-1: an End Site). ``ref``: the alignment before ``j``'s (its parent's)."""
+    pairs = _targets(rv, sv, j, src_of, spans)
+    if not pairs:
+        pairs = _leaf(rv, sv, j, int(src_of[j]), G, ref)
+    if not pairs:
+        return np.zeros((0, 3)), np.zeros((0, 3)), np.zeros(0, dtype=np.int64)
+    return (np.array([d for d, _, _ in pairs]), np.array([s for _, s, _ in pairs]) @ G.T,
+            np.array([t for _, _, t in pairs], dtype=np.int64))
+
+
+def _leaf(rv: _View, sv: _View, j: int, k: int, G: np.ndarray, ref: np.ndarray) -> list:
+    """The bone of a paired joint with no paired joint below, [(d_rig, d_src, -1)] or []: where
+    both are leaves, their End Sites; where one is a leaf and the other has joints below (a
+    source hand with fingers onto a rig's hand that ends in an End Site, a source foot with toes
+    onto a rig whose ankle ends in one), the leaf's End Site and, of the other's points below
+    (joints and End Sites apart from it), the one nearest in direction once the parent's
+    alignment ``ref`` has turned the rig's: the End Site stands for that point. The same pick
+    whichever skeleton is the rig (so a round trip gives the rotation back)."""
+    t_r, t_s = _tip(rv, j), _tip(sv, k)
+    if t_r is not None and t_s is not None:
+        return [(t_r, t_s, -1)]
+    if t_r is not None and sv.children[k]:
+        pts = _points_below(sv, k)
+        if len(pts):
+            u = ref @ t_r
+            cos = (pts @ G.T) @ u / np.linalg.norm(pts, axis=1)
+            return [(t_r, pts[int(np.argmax(cos))], -1)]
+    if t_s is not None and rv.children[j]:
+        pts = _points_below(rv, j)
+        if len(pts):
+            u = G @ t_s
+            cos = (pts @ ref.T) @ u / np.linalg.norm(pts, axis=1)
+            return [(pts[int(np.argmax(cos))], t_s, -1)]
+    return []
+
+
+def _points_below(v: _View, j: int) -> np.ndarray:
+    """Rest vectors (P, 3) from joint ``j`` to every joint and End Site below it that is apart
+    from it."""
+    below = v.sk.subtree(j)[1:]
+    pts = [v.rest[t] for t in below] + [v.rest_sites[t] for t in below + [j] if t in v.rest_sites]
+    d = np.array(pts).reshape(-1, 3) - v.rest[j]
+    return d[np.linalg.norm(d, axis=1) > 1e-9 * v.scale]
+
+
+def _fit(d_r: np.ndarray, d_s: np.ndarray, ends: np.ndarray, ref: np.ndarray, rest_s: np.ndarray | None = None):
+    """The alignment taking rig vectors ``d_r`` (K, 3) onto source vectors ``d_s`` ((K, 3), or
+    (F, K, 3): one set per frame), after ``ref`` ((3, 3), or (F, 3, 3)): a Wahba fit where
+    neither side's directions are collinear (at rest: ``rest_s``, default ``d_s``), else the
+    smallest turn of their mean after ``ref``; ``ref`` where there are none. Shape (3, 3) or
+    (F, 3, 3)."""
+    if not len(d_r):
+        return ref
+    rest_s = d_s if rest_s is None else rest_s
+    u_r = d_r / np.linalg.norm(d_r, axis=-1, keepdims=True)
+    u_s = d_s / np.linalg.norm(d_s, axis=-1, keepdims=True)
+    w = np.sqrt(np.linalg.norm(d_r, axis=1) * np.linalg.norm(rest_s, axis=-1))
+    w = w / w.max()
+    rest_u = rest_s / np.linalg.norm(rest_s, axis=-1, keepdims=True)
+    spread = min(np.linalg.svd(u, compute_uv=False)[1] if len(d_r) >= 2 else 0.0 for u in (u_r, rest_u))
+    if spread > 1e-6:  # neither side collinear: the fit is unique (no prior needed)
+        return wahba_rotation(u_r, u_s, w, prior=0.0)
+    # one direction (or collinear ones on either side: pymo's chest has its head and both
+    # collars straight up): the smallest turn of their mean after the parent's
+    a, b = w @ u_r, np.einsum("k,...ki->...i", w, u_s)
+    if min(np.linalg.norm(a), np.linalg.norm(w @ rest_u)) < 1e-6 * w.sum():
+        i = int(np.argmax(w))
+        a, b = u_r[i], u_s[..., i, :]
+    return minimal_rotation(ref @ a, b) @ ref
+
+
+def _chain_alignment(rv: _View, sv: _View, src_of: np.ndarray, G: np.ndarray, j: int, up: int, down: int,
+                     ref: np.ndarray, x: np.ndarray, spans: "_Spans", u: np.ndarray | None = None) -> np.ndarray:
+    """Alignment of chain joint ``j`` (unpaired, between paired ``up`` and ``down``), after its
+    parent's (``ref``, (3, 3) or per frame (F, 3, 3)): its own piece of the rig's bone turned
+    onto the direction ``u`` the source's bone leaves ``up``'s source joint in (default: at rest,
+    :meth:`_Spans.rest`; (F, 3) per frame), by the smallest turn, so every piece of a source
+    bone the rig splits lies along it. The last piece (ending at ``down``) is aimed so ``down``
+    lies on that line from ``up`` (``x``: where ``j`` is from ``up``, aligned): where ``up``
+    could not lay its first piece along the source's (a pelvis fitted to several bones), the
+    rig's chord still follows the source's. ``ref`` where either has no length, and for a joint
+    at its parent's place (CMU's LHipJoint at Hips): its piece is its parent's, which the parent
+    aligned with its other bones."""
+    k, kd = int(src_of[up]), int(src_of[down])
+    p = int(rv.sk.parents[j])
+    if kd not in sv.sk.subtree(k)[1:] or np.linalg.norm(rv.rest[j] - rv.rest[p]) <= 1e-9 * rv.scale:
+        return ref
+    d_s = G @ spans.rest(k, kd) if u is None else u
+    d_r = _first_piece(rv, j, down)
+    if np.linalg.norm(d_r) / rv.scale <= 1e-9 or np.min(np.linalg.norm(d_s, axis=-1)) / sv.scale <= 1e-9:
+        return ref
+    d_s = d_s / np.linalg.norm(d_s, axis=-1, keepdims=True)
+    if np.allclose(rv.rest[j] + d_r, rv.rest[down], rtol=0, atol=1e-9 * rv.scale):  # the last piece: aimed
+        along = np.sum(x * d_s, axis=-1, keepdims=True)
+        off = x - along * d_s
+        reach = np.sqrt(np.maximum(np.sum(d_r * d_r) - np.sum(off * off, axis=-1, keepdims=True), 0.0))
+        d_s = (along + reach) * d_s - x
+        n = np.linalg.norm(d_s, axis=-1, keepdims=True)
+        if np.min(n) <= 1e-9 * rv.scale:
+            return ref
+    return minimal_rotation(np.einsum("...ij,j->...i", ref, d_r), d_s) @ ref
 
 
 def _kinds(rv: _View, src_of: np.ndarray) -> tuple[list[str], list[int], list[int], np.ndarray]:
@@ -471,13 +673,18 @@ def _times(R: np.ndarray, M: np.ndarray) -> np.ndarray:
 
 
 def _write_rotations(w_src: np.ndarray, G: np.ndarray, A: np.ndarray, rig_sk: Skeleton, source: Motion,
-                     src_of: np.ndarray, values: np.ndarray) -> np.ndarray:
+                     src_of: np.ndarray, values: np.ndarray, paired: np.ndarray | None = None,
+                     per_frame: dict[int, np.ndarray] | None = None) -> np.ndarray:
     """Write each rig joint's local rotation into its rotation channels of ``values`` (F, C_rig)
     and return the world rotations the written angles give, joint-major (J_rig, F, 3, 3).
 
-    ``w_src`` are the source's world rotations, joint-major (J_src, F, 3, 3). A paired joint's
-    world rotation is Q_j A_j with Q_j = G W_src G^T (its turn from the aligned rest); an unpaired
-    joint's, its parent's wanted one (local identity relative to the alignment). A joint with
+    ``w_src`` are the source's world rotations, joint-major (J_src, F, 3, 3); ``src_of`` the source
+    joint each rig joint turns with (-1: none), ``paired`` (J_rig,) bool the rig joints that are
+    that joint's pair (default: all that turn with one; a chain joint turns with its paired
+    ancestor's). A joint that turns with source joint k has the world rotation Q_k A_j with
+    Q_k = G W_src(k) G^T (its turn from the aligned rest); any other joint, its parent's wanted
+    one (local identity relative to the alignment). ``per_frame``: joints whose alignment
+    changes from frame to frame, (F, 3, 3) each (:func:`_frame_alignments`). A joint with
     fewer than three rotation channels holds what it can, and its children are written relative
     to what it holds.
     """
@@ -492,7 +699,7 @@ def _write_rotations(w_src: np.ndarray, G: np.ndarray, A: np.ndarray, rig_sk: Sk
         if k >= 0:  # G W G^T A = ((G (W G^T))) A, each a product with one matrix
             q = w_src[k] if identity else np.ascontiguousarray(
                 np.swapaxes(_times(np.ascontiguousarray(np.swapaxes(_times(w_src[k], G.T), -1, -2)), G.T), -1, -2))
-            want = _times(q, A[j])
+            want = _times(q, A[j]) if j not in (per_frame or {}) else _matmul(q, per_frame[j])
         elif p >= 0:
             want = wanted.get(p, world[p])
         else:
@@ -503,8 +710,9 @@ def _write_rotations(w_src: np.ndarray, G: np.ndarray, A: np.ndarray, rig_sk: Sk
             wanted[j] = want
             continue
         local = want if p < 0 else _matmul(world[p], want, transpose_a=True)
+        own = k >= 0 and (paired is None or paired[j])
         near = (first[source.skeleton.rotation_columns(k)]
-                if first is not None and k >= 0 and source.skeleton.rotation_order(k) == order else None)
+                if first is not None and own and source.skeleton.rotation_order(k) == order else None)
         ang = _channel_angles(local, order, near)
         values[:, rig_sk.rotation_columns(j)] = ang
         if len(order) == 3 and len(set(order)) == 3:
@@ -591,14 +799,20 @@ def rig_copy(source: Motion, rig: Motion | Skeleton, joint_map: JointMap | None 
     r_up = up_axis(rig, rig_up, rb, prior=s_up)
     G = minimal_rotation(s_up, r_up)
     kind, anchor, below, frac = _kinds(rv, src_of)
-    A = _alignments(rv, sv, src_of, G, kind, _rest_facing(source, rig, sb, rb, G, s_up, r_up))
     chains = {j: (anchor[j], below[j], float(frac[j])) for j in range(rig_sk.n_joints) if kind[j] == "chain"}
-
     w_src, p_src = source.world()
     w_src = np.ascontiguousarray(np.swapaxes(w_src, 0, 1))  # joint-major: each joint's frames contiguous
+    spans = _Spans(sv, src_of, G, w_src, p_src)
+    facing = _rest_facing(source, rig, sb, rb, G, s_up, r_up)
+    A = _alignments(rv, sv, src_of, G, kind, facing, chains, spans)
+
     values = np.zeros((source.n_frames, rig_sk.n_channels))
-    world = _write_rotations(w_src, G, A, rig_sk, source, src_of, values)
-    del w_src
+    turns_with = src_of.copy()  # the source joint each rig joint turns with: its pair, a chain joint its anchor's
+    for j, (up, _, _) in chains.items():
+        turns_with[j] = src_of[up]
+    per_frame = _frame_alignments(rv, sv, src_of, G, kind, chains, A, facing, spans)
+    world = _write_rotations(w_src, G, A, rig_sk, source, turns_with, values, src_of >= 0, per_frame)
+    del w_src, spans
 
     ratio = _leg_ratio(sv, sb, rv, rb, jm)
     s_pelvis = sb.pelvis if sb.pelvis is not None else 0
