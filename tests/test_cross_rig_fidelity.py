@@ -420,11 +420,11 @@ ROUND_TRIPS = [("cmu_02_01_walk.bvh", "bandai_bow_old_001.bvh"), ("pymo_av_8walk
                ("xsens_style_test2_yxz.bvh", "cmu_02_01_walk.bvh"), ("bandai_bow_old_001.bvh", "h36m17_walk.bvh")]
 #: measured on the code before the method work: posture mean / max, pelvis path mean (of the stature)
 ROUND_TRIP_MISSES = {
-    ("cmu_02_01_walk.bvh", "bandai_bow_old_001.bvh", "distance"): "pelvis path 0.079 (posture 0.016 / 0.040): the "
+    ("cmu_02_01_walk.bvh", "bandai_bow_old_001.bvh", "distance"): "pelvis path 0.111 (posture 0.015 / 0.037): the "
                                                                  "feet stage's body shift drifts",
     ("pymo_av_8walk_xyz.bvh", "mixamo55_rig.bvh", "distance"): "pelvis path 0.078 (posture 0.005 / 0.019): the feet "
                                                                "stage's body shift drifts",
-    ("xsens_style_test2_yxz.bvh", "cmu_02_01_walk.bvh", "distance"): "posture max 0.1005 (mean 0.029, pelvis 0.0495)",
+    ("xsens_style_test2_yxz.bvh", "cmu_02_01_walk.bvh", "distance"): "posture max 0.1013 (mean 0.029, pelvis 0.0495)",
     ("bandai_bow_old_001.bvh", "h36m17_walk.bvh", "distance"): "posture 0.063 / 0.208, pelvis 0.067: the solve onto "
                                                                "the rig turns the arms 30-36 degrees from the "
                                                                "source's on average (the bow's touch on the rig's "

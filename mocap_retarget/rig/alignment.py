@@ -428,12 +428,16 @@ RIGID = 1e-7
 
 class _Spans:
     """The source's bones between paired joints (k to kd, its descendant), as the alignments take
-    them: where unpaired source joints lie between and move (the chord from k to kd turns in k's
-    frame over the clip by more than :data:`RIGID`: CMU's LowerBack and Spine under a rig's single
-    Hips -> chest bone), the chord, at rest and per frame (:func:`_frame_alignments`); else (a
-    bone, joints between that a rig copy of ours wrote rigid, one seen through a paired joint) the
-    first piece at rest (:func:`_first_piece`), which is the inverse of what wrote it: round trips
-    come home.
+    them: where unpaired source joints lie along the bone and move (one apart from k, and the
+    chord from k to kd turns in k's frame over the clip by more than :data:`RIGID`: CMU's Spine
+    under a rig's single LowerBack -> chest bone), the chord, at rest and per frame
+    (:func:`_frame_alignments`); else the first piece at rest (:func:`_first_piece`): a bone,
+    joints between that a rig copy of ours wrote rigid (the inverse of what wrote them: round
+    trips come home), one seen through a paired joint, and joints at k's own place (CMU's
+    LHipJoint and LowerBack at its Hips: a second rotation of k's, as a rig joint at its
+    parent's place takes the parent's alignment). Following those per frame made the pelvis a
+    fit of CMU's hip joints' own turns, which left the distance method's contact error 0.0053
+    where it was 0.0022 (CMU 02_01 onto Bandai; 38 of 54 walks within the bar, from 40).
 
     ``w_src`` joint-major (J_s, F, 3, 3), ``p_src`` (F, J_s, 3): the source's motion."""
 
@@ -451,7 +455,8 @@ class _Spans:
         if key not in self._moving:
             path = self.sv.sk.path_to_root(kd)
             between = path[1: path.index(k)] if k in path else []
-            ok = bool(between) and not any(r in self.paired for r in between) and self.p.shape[0] > 1
+            apart = any(np.linalg.norm(self.sv.rest[r] - self.sv.rest[k]) > 1e-9 * self.sv.scale for r in between)
+            ok = apart and not any(r in self.paired for r in between) and self.p.shape[0] > 1
             if ok:
                 d = self.chord(k, kd)
                 u = d / np.maximum(np.linalg.norm(d, axis=-1, keepdims=True), 1e-300)
