@@ -92,6 +92,12 @@ def test_continuous_euler_is_the_frame_by_frame_nearest():
     assert got[:, 1].max() > 100  # the middle angle went past 90 (the other branch), continuously
 
 
+def test_continuous_euler_is_one_function():
+    """The rig's Euler angles and the core's are one implementation (it was written twice)."""
+    from mocap_retarget.core import kinematics
+    assert continuous_euler is kinematics.continuous_euler
+
+
 def test_continuous_euler_starts_near_the_reference():
     R = _rotation_path(50)
     got = continuous_euler(R, "ZXY", reference=np.array([320.0, 150.0, 510.0]))

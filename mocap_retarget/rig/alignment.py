@@ -59,8 +59,8 @@ import numpy as np
 
 from ..core.kinematics import (
     _matmul,
+    continuous_euler,
     euler_to_matrix,
-    matrix_to_euler,
     minimal_rotation,
     wahba_rotation,
 )
@@ -70,6 +70,7 @@ from .body import AXES, _View, axis_vector, find_body, rest_stands
 from .joint_map import JointMap, find_map
 from .parts import body_parts
 
+# continuous_euler: core.kinematics' (one implementation), still importable from here
 __all__ = ["RigCopy", "up_axis", "rig_copy", "continuous_euler"]
 
 
@@ -160,58 +161,6 @@ def _rest_axis(sk: Skeleton, prior: np.ndarray) -> np.ndarray:
     if body.head is not None and len(body.legs) == 2 and _lying(rest, body):
         return _lying_axis(rest, body)
     return up_axis(sk, body=body, prior=prior)
-
-
-def continuous_euler(R: np.ndarray, order: str, reference: np.ndarray | None = None) -> np.ndarray:
-    """Euler angles (degrees) of rotations over time, continuous from frame to frame.
-
-    Each frame takes, of its two Euler solutions and their 360-degree shifts, the one nearest to
-    the previous frame's (as ``matrix_to_euler(R[t], near_deg=angles[t-1])`` frame by frame,
-    batched: which solution is nearest does not depend on the previous choice, so the branch is
-    a running parity and the shifts an unwrap). Frame 0 is the solution nearest ``reference``.
-
-    Parameters
-    ----------
-    R : ndarray, shape (F, 3, 3)
-    order : str
-        Three distinct axes, e.g. ``"ZXY"``.
-    reference : ndarray, shape (3,), optional
-        Angles frame 0 should be nearest to (default: the principal solution, |middle| <= 90).
-
-    Returns
-    -------
-    ndarray, shape (F, 3)
-
-    Examples
-    --------
-    >>> import numpy as np
-    >>> from mocap_retarget.core.kinematics import euler_to_matrix
-    >>> R = euler_to_matrix(np.array([[170.0, 0, 0], [-170.0, 0, 0]]), "ZXY")  # 20 degrees apart
-    >>> continuous_euler(R, "ZXY").round(6).tolist()
-    [[170.0, 0.0, 0.0], [190.0, 0.0, 0.0]]
-    """
-    sol = matrix_to_euler(R, order)
-    if sol.shape[0] == 0:
-        return sol
-    alt = sol + np.array([180.0, 0.0, 180.0])
-    alt[:, 1] = 180.0 - sol[:, 1]
-
-    def wrap(x):
-        return (x + 180.0) % 360.0 - 180.0
-
-    flip = np.zeros(sol.shape[0], dtype=bool)
-    if sol.shape[0] > 1:
-        same = np.abs(wrap(sol[1:] - sol[:-1])).sum(-1)
-        cross = np.abs(wrap(alt[1:] - sol[:-1])).sum(-1)
-        flip[1:] = cross < same
-    first = False
-    if reference is not None:
-        ref = np.asarray(reference, dtype=np.float64)
-        first = bool(np.abs(wrap(alt[0] - ref)).sum() < np.abs(wrap(sol[0] - ref)).sum())
-    branch = (np.cumsum(flip) % 2).astype(bool) ^ first
-    out = np.unwrap(np.where(branch[:, None], alt, sol), period=360.0, axis=0)
-    ref = np.zeros(3) if reference is None else np.asarray(reference, dtype=np.float64)
-    return out - 360.0 * np.round((out[0] - ref) / 360.0)
 
 
 def _channel_angles(R: np.ndarray, channels_order: str, reference: np.ndarray | None) -> np.ndarray:
