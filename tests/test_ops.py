@@ -293,6 +293,7 @@ def test_bad_values_refused(args, option, tmp_path):
     assert r.returncode == 2, r.stderr
     lines = r.stderr.strip().splitlines()
     assert len(lines) == 1 and option in lines[0], r.stderr
+    assert lines[0].startswith("mocap-retarget retarget: error: "), r.stderr  # as argparse words its own
     past = any("99999999" in a or "-9999:" in a for a in args)
     if past:
         assert "343 frames" in lines[0]

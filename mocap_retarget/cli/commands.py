@@ -516,10 +516,13 @@ def main(argv: list[str] | None = None) -> int:
     if not args.command:
         parser.print_help(sys.stderr)
         return EXIT_USAGE
-    from ..errors import MocapError
+    from ..errors import MocapError, UsageError
 
     try:
         return COMMANDS[args.command](args)
+    except UsageError as exc:  # a bad command line, found after parsing: worded as argparse's own
+        sys.stderr.write(f"mocap-retarget {args.command}: error: {exc}\n")
+        return exc.exit_code
     except MocapError as exc:
         sys.stderr.write(f"mocap-retarget: error: {exc}\n")
         return exc.exit_code
