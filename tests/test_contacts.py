@@ -22,6 +22,7 @@ from mocap_retarget.method import feet as ft
 from mocap_retarget.method.contacts import (
     ENTER_HEIGHT,
     FOLLOW_SPEED,
+    PATH_HOLD,
     HOLD_SPEED,
     clean_runs,
     detect_contacts,
@@ -188,6 +189,44 @@ def test_the_lock_lets_go_after_the_contact(fps):
     steps_out = np.linalg.norm(np.diff(toe, axis=0), axis=-1)
     steps_free = np.linalg.norm(np.diff(out[:, 1], axis=0), axis=-1)
     assert (steps_out <= steps_free + np.abs(corr).max() * 1.6 / n + 1e-12).all()
+
+
+@pytest.mark.parametrize("fps", [30.0, 120.0])
+def test_the_body_shift_does_not_drift(fps):
+    """An output whose whole body slides on at 0.2 leg lengths per second against the source (a
+    target whose steps are shorter): the body's shift that holds the toe does not accumulate
+    (without the high-pass it ends 2.3 leg lengths behind after 20 s and 7 after 60 s), it stays
+    within the slide over PATH_HOLD seconds however long the clip, and the legs' corrections on
+    top still hold the toe still inside every stance."""
+    import dataclasses
+
+    worst = {}
+    for seconds in (20.0, 60.0):
+        src, known = steps(fps, seconds=seconds, phase=0.013)
+        out = src.copy()
+        out[:, :, 0] += 0.2 * LEG * np.arange(src.shape[0])[:, None] / fps
+        fc = foot_contacts(src, [[1]], [1], UP, LEG, 1 / fps, 0.0, 1.0)
+        assert fc.path_hold == PATH_HOLD and fc.frame_time == 1 / fps
+        kw = dict(strength=1.0, blend_frames=0.1 * fps, smooth_frames=0.05 * fps)
+        drift = ft.body_shift(out, dataclasses.replace(fc, path_hold=0.0), **kw)
+        assert abs(drift[-1, 0]) > 0.1 * seconds * LEG  # the accumulated shift: the body falls behind
+        shift = ft.body_shift(out, fc, **kw)
+        worst[seconds] = np.abs(shift).max()
+        assert worst[seconds] <= 0.2 * LEG * PATH_HOLD, worst
+        moved = out + shift[:, None, :]
+        corr = ft.hold_corrections(moved, fc.contacts, [1], UP, 0.1 * fps, fc.guide, fc.hold)
+        toe = moved[:, 1] + corr[:, 0]
+        for a, b in runs(known)[1:-1]:
+            assert np.abs(toe[a + 1:b - 1] - toe[a + 1]).max() < 1e-9
+    assert worst[60.0] <= worst[20.0] + 1e-3 * LEG  # bounded, not growing with the clip
+
+
+def test_a_range_is_solved_with_the_frames_its_body_shift_reads():
+    """``--frames``: the solve reads past a range's end what the body shift's high-pass reads (3
+    sigmas of PATH_HOLD) and the 1 s of the smoothing and the contacts."""
+    from mocap_retarget.ops.steps import CONTEXT
+
+    assert CONTEXT >= 1.0 + 3.0 * PATH_HOLD
 
 
 def test_toe_catch_up_measures_a_pop():

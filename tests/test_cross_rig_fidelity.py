@@ -26,8 +26,10 @@ from conftest import TESTS, Cache, bvhio_positions, shared
 from mocap_retarget.bvh import format_bvh, parse_bvh
 from mocap_retarget.core.motion import Motion
 from mocap_retarget.measures import key_contacts as kc
+from mocap_retarget.method.feet import planted_feet
 from mocap_retarget.method.options import RetargetOptions
 from mocap_retarget.method.pipeline import retarget
+from mocap_retarget.rig.parts import floor_level, foot_joints
 from mocap_retarget.rig.target import make_target
 
 FIXTURES = TESTS / "fixtures"
@@ -388,9 +390,7 @@ def test_contacts_across_rigs(pair, pair_rows):
 
 #: (source, rig) -> the figure measured on the code before the method work, where a bar is missed
 FEET_MISSES = {
-    ("h36m17_walk.bvh", "bandai_bow_old_001.bvh"): "contact skating 0.58x rotation copy's",
-    ("h36m17_walk.bvh", "pymo_av_8walk_xyz.bvh"): "jitter 1.13x rotation copy's",
-    ("bandai_bow_old_001.bvh", "cmu_02_01_walk.bvh"): "jitter 1.29x rotation copy's",
+    ("bandai_bow_old_001.bvh", "cmu_02_01_walk.bvh"): "jitter 1.24x rotation copy's",
 }
 FEET_PAIRS = [("mixamo55_walk.bvh", "bandai_bow_old_001.bvh"), ("mixamo55_walk.bvh", "h36m17_walk.bvh"),
               ("h36m17_walk.bvh", "bandai_bow_old_001.bvh"), ("h36m17_walk.bvh", "pymo_av_8walk_xyz.bvh"),
@@ -415,17 +415,36 @@ def test_feet_jitter_bones_and_up_axis_across_rigs(pair, pair_rows):
         assert row["distance_skating"] <= 0.5 * row["copy_skating"], (row["distance_skating"], row["copy_skating"])
 
 
+def test_the_lock_stands_on_the_rigs_floor():
+    """A source whose foot is its ankle (H36M) onto a rig with toes (PyMO): the floor the feet
+    stage keeps the feet above is where rotation copy's feet are lowest on the rig, not the
+    source's ankle height scaled (1.76 where the rig's toes reach -0.26: the body was lifted
+    whenever a foot came down: this pair's jitter was 1.17x copy's)."""
+    for n in ("h36m17_walk.bvh", "pymo_av_8walk_xyz.bvh"):
+        why = cc.absent(n)
+        if why:
+            pytest.skip(why)
+    src = cc.source("h36m17_walk.bvh", FRAMES)
+    target = make_target(src, target=cc.rig("pymo_av_8walk_xyz.bvh"))
+    copy = retarget(src, target, options=RetargetOptions(method="copy"))
+    side = copy.side
+    planted = side.feet(planted_feet(src, side.source_info, src.positions(), side.ratio, toes=side.toe_sources()))
+    up, pos = side.info.parts.up, copy.motion.positions()
+    size = np.ptp(pos @ up)  # the body's height range on the rig
+    lowest = floor_level(pos, planted.feet, up)
+    assert planted.floor * side.ratio == pytest.approx(lowest, abs=1e-9 * size)
+    ankle = side.ratio * floor_level(src.positions(), foot_joints(src.skeleton, side.source_info.parts),
+                                     side.source_info.parts.up)
+    assert lowest < ankle - 0.02 * size
+
+
 # ------------------------------------------------------------------------------ 4. round trip
 ROUND_TRIPS = [("cmu_02_01_walk.bvh", "bandai_bow_old_001.bvh"), ("pymo_av_8walk_xyz.bvh", "mixamo55_rig.bvh"),
                ("xsens_style_test2_yxz.bvh", "cmu_02_01_walk.bvh"), ("bandai_bow_old_001.bvh", "h36m17_walk.bvh")]
 #: measured on the code before the method work: posture mean / max, pelvis path mean (of the stature)
 ROUND_TRIP_MISSES = {
-    ("cmu_02_01_walk.bvh", "bandai_bow_old_001.bvh", "distance"): "pelvis path 0.111 (posture 0.015 / 0.037): the "
-                                                                 "feet stage's body shift drifts",
-    ("pymo_av_8walk_xyz.bvh", "mixamo55_rig.bvh", "distance"): "pelvis path 0.078 (posture 0.005 / 0.019): the feet "
-                                                               "stage's body shift drifts",
-    ("xsens_style_test2_yxz.bvh", "cmu_02_01_walk.bvh", "distance"): "posture max 0.1013 (mean 0.029, pelvis 0.0495)",
-    ("bandai_bow_old_001.bvh", "h36m17_walk.bvh", "distance"): "posture 0.063 / 0.208, pelvis 0.067: the solve onto "
+    ("xsens_style_test2_yxz.bvh", "cmu_02_01_walk.bvh", "distance"): "posture max 0.1013 (mean 0.029, pelvis 0.0073)",
+    ("bandai_bow_old_001.bvh", "h36m17_walk.bvh", "distance"): "posture 0.064 / 0.209, pelvis 0.011: the solve onto "
                                                                "the rig turns the arms 30-36 degrees from the "
                                                                "source's on average (the bow's touch on the rig's "
                                                                "proportions), which the way back keeps",
@@ -437,9 +456,11 @@ ROUND_TRIP_MISSES = {
                  id=f"{a[:-4]}-{b[:-4]}-{m}") for a, b in ROUND_TRIPS for m in METHODS])
 def test_a_round_trip_comes_home(there, back, method):
     """src -> rig -> src (back onto the source's own file): the key joints relative to the pelvis
-    within 0.03 of the stature on average and 0.10 at most, the pelvis path within 0.05 on average.
-    Rotation copy: posture at most 0.023 / 0.059 (Bandai onto H36M, whose feet End Sites now stand
-    for the source's toes: its sides came back swapped, 0.148 / 0.274)."""
+    within 0.03 of the stature on average and 0.10 at most, the pelvis path within 0.05 on average
+    (the distance method's was 0.111 on CMU -> Bandai and 0.078 on PyMO -> Mixamo while the feet
+    stage's body shift accumulated; 0.042 and 0.040 high-passed). Rotation copy: posture at most
+    0.023 / 0.059 (Bandai onto H36M, whose feet End Sites now stand for the source's toes: its
+    sides came back swapped, 0.148 / 0.274)."""
     for n in (there, back):
         why = cc.absent(n)
         if why:

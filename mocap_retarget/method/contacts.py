@@ -31,28 +31,25 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..core.filters import smoothstep
+from ..rig.parts import floor_level
 
-__all__ = ["PLANT_HEIGHT", "PLANT_SPEED", "heights", "floor_level", "planted", "runs", "frame_speeds", "hysteresis",
-           "clean_runs", "detect_contacts", "hold_strength", "FootContacts", "toe_guide", "foot_contacts"]
+__all__ = ["PLANT_HEIGHT", "PLANT_SPEED", "PATH_HOLD", "heights", "floor_level", "planted", "runs", "frame_speeds",
+           "hysteresis", "clean_runs", "detect_contacts", "hold_strength", "FootContacts", "toe_guide", "foot_contacts"]
 
 #: a source foot is planted while its lowest joint is within PLANT_HEIGHT leg lengths of the
 #: clip's floor and moves slower than PLANT_SPEED leg lengths per second
 PLANT_HEIGHT = 0.1
 PLANT_SPEED = 0.5
 
+#: seconds: over times longer than this the body's shift that holds the feet keeps the body on
+#: the path of the source's pelvis scaled (the legs hold the feet for the rest):
+#: :attr:`FootContacts.path_hold`
+PATH_HOLD = 2.0
+
 
 def heights(positions: np.ndarray, up: np.ndarray) -> np.ndarray:
     """Height of every joint along ``up``, shape (F, J)."""
     return positions @ up
-
-
-def floor_level(positions: np.ndarray, feet: list[list[int]], up: np.ndarray) -> float:
-    """Floor of a clip: the 2nd percentile over frames of the lowest foot joint's height."""
-    if not feet or positions.shape[0] == 0:
-        return 0.0
-    h = heights(positions, up)
-    lowest = np.min(np.stack([h[:, f].min(axis=1) for f in feet], axis=1), axis=1)
-    return float(np.percentile(lowest, 2))
 
 
 def planted(positions: np.ndarray, feet: list[list[int]], up: np.ndarray, leg: float,
@@ -234,6 +231,13 @@ class FootContacts:
         For each foot, a joint below ``toes[k]`` held still with it by turning the foot about it
         (:func:`~.feet.flat_feet`: the rig's toe when the source's foot is its ankle alone, so the
         foot stays flat), -1 for none; None: none for any foot.
+    frame_time : float
+        The clip's frame time in seconds.
+    path_hold : float
+        Seconds (0: none; :func:`foot_contacts` gives :data:`PATH_HOLD`): over times longer than
+        this the body's shift (:func:`~.feet.body_shift`) keeps the body on rotation copy's path
+        (the source's pelvis scaled; the shift is high-passed, it does not drift), the legs' IK
+        holding the feet for the rest.
     """
 
     feet: list
@@ -244,6 +248,8 @@ class FootContacts:
     guide: np.ndarray
     hold: np.ndarray
     flat: list | None = None
+    frame_time: float = 0.0
+    path_hold: float = 0.0
 
 
 def toe_guide(positions: np.ndarray, toes: list[int], up: np.ndarray, leg: float, frame_time: float,
@@ -267,4 +273,4 @@ def foot_contacts(positions: np.ndarray, feet: list[list[int]], toes: list[int],
     target whose legs are ``ratio`` times as long."""
     contacts = detect_contacts(positions, toes, up, leg, frame_time)
     guide, hold = toe_guide(positions, toes, up, leg, frame_time, ratio)
-    return FootContacts(feet, toes, contacts, floor, up, guide, hold)
+    return FootContacts(feet, toes, contacts, floor, up, guide, hold, frame_time=frame_time, path_hold=PATH_HOLD)

@@ -8,8 +8,10 @@ and minimum durations) shape the solve: the reference walks on feet that stand s
 A post-process on local rotations (bone lengths stay exact), in three parts:
 
 * a rigid horizontal shift of the whole body (:func:`root_shift`; no distance between joints
-  changes) so the toes in contact move as the lock asks, and an upward one where a foot would
-  go below the floor (:func:`floor_lift`);
+  changes) so the toes in contact move as the lock asks, high-passed so that over times longer
+  than :data:`~.contacts.PATH_HOLD` seconds the body keeps to rotation copy's path (the shift
+  does not drift), and an upward one where a foot would go below the floor (:func:`floor_lift`; the
+  target's floor is where rotation copy's feet are lowest);
 * for what is left (double support, legs that disagree), horizontal corrections of each foot
   (:func:`hold_corrections`): over every step touching a contact of the source
   (:mod:`.contacts`) the toe makes its own step, never longer than the source's
@@ -119,7 +121,9 @@ def body_shift(positions: np.ndarray, plant: FootContacts, *, strength: float, b
                smooth_frames: float, toes: list[int] | None = None) -> np.ndarray:
     """Horizontal shift of the whole body that keeps the toes in contact where the lock wants them.
 
-    :func:`root_shift` times ``strength``, low-passed over ``smooth_frames`` (Gaussian sigma).
+    :func:`root_shift` times ``strength``, high-passed over ``plant.path_hold`` seconds (over longer
+    times the body keeps to the path it had: it does not drift), low-passed over ``smooth_frames``
+    (Gaussian sigmas).
 
     Parameters
     ----------
@@ -134,7 +138,9 @@ def body_shift(positions: np.ndarray, plant: FootContacts, *, strength: float, b
     ndarray, shape (F, 3)
     """
     toes = plant.toes if toes is None else toes
-    shift = strength * root_shift(positions, plant.contacts, toes, plant.up, blend_frames, plant.guide, plant.hold)
+    leash = plant.path_hold / plant.frame_time if plant.frame_time > 0 else 0.0
+    shift = strength * root_shift(positions, plant.contacts, toes, plant.up, blend_frames, plant.guide, plant.hold,
+                                  leash)
     if smooth_frames > 0:
         shift = gaussian_smooth(shift, smooth_frames)
     return shift
@@ -394,12 +400,16 @@ def hold_corrections(positions: np.ndarray, contacts: np.ndarray, toes: list[int
 
 
 def root_shift(positions: np.ndarray, contacts: np.ndarray, toes: list[int], up: np.ndarray,
-               blend_frames: float, guide: np.ndarray | None = None, hold: np.ndarray | None = None) -> np.ndarray:
+               blend_frames: float, guide: np.ndarray | None = None, hold: np.ndarray | None = None,
+               leash_frames: float = 0.0) -> np.ndarray:
     """Horizontal shift of the whole body that holds the toes in contact still.
 
     The body moves rigidly, so no distance between joints changes. While feet are in contact,
     the shift cancels the mean horizontal velocity of their toes (double support: the mean of
-    both); elsewhere it keeps its value. Contact weights fade over ``blend_frames``.
+    both); elsewhere it keeps its value. Contact weights fade over ``blend_frames``. With
+    ``leash_frames``, the sum is high-passed (its Gaussian low-pass of that sigma taken off, zero
+    phase): over longer times the body keeps to the path it had, the correction does not
+    accumulate. A frame's shift then depends on the frames up to 3 sigmas after it.
 
     Parameters
     ----------
@@ -412,11 +422,13 @@ def root_shift(positions: np.ndarray, contacts: np.ndarray, toes: list[int], up:
     guide, hold : ndarray, optional
         As in :func:`hold_corrections`: the steps the toes should make (:func:`held_steps`);
         default: stand still.
+    leash_frames : float
+        Sigma, in frames, of the high-pass (0: none, the shift accumulates).
 
     Returns
     -------
     ndarray, shape (F, 3)
-        World-space shift to add to the body in each frame (0 in frame 0).
+        World-space shift to add to the body in each frame (0 in frame 0 without ``leash_frames``).
     """
     F, K = contacts.shape
     shift = np.zeros((F, 3))
@@ -431,6 +443,8 @@ def root_shift(positions: np.ndarray, contacts: np.ndarray, toes: list[int], up:
     total = both.sum(axis=1)
     step = -(both[..., None] * vel).sum(axis=1) / np.maximum(total, 1.0)[:, None]
     shift[1:] = np.cumsum(step, axis=0)
+    if leash_frames > 0:
+        shift -= gaussian_smooth(shift, leash_frames)
     return shift
 
 

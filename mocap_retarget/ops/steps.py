@@ -14,11 +14,12 @@ clips; the bar: 0.2%), its postures up to 2.1%; a clip solved at 30 frames/s is 
 from the full-rate solve at the same times (median over the key joints, four 120 frames/s clips;
 the bar, 0.5%, missed on two). So the mirror runs on the source before the solve (the solve sees
 the mirrored clip: the target's own left takes the source's right), the solve reads the source's
-frames from the first to the range's end and :data:`CONTEXT` seconds more (its smoothing and its
-contacts look that far ahead), and the range and the rate are taken of the output (:class:`Kept`):
-at 120 -> 30 frames/s the output's frames are the full-rate run's frames exactly. A downsampled
-retarget so costs the full-rate solve (2.4-3.6x the 30 frames/s one on a 2,752-frame clip, two
-runs), a range the frames from the first to its end.
+frames from the first to the range's end and :data:`CONTEXT` seconds more (its smoothing, its
+contacts and the high-pass of the body's shift look that far ahead), and the range and the rate
+are taken of the output (:class:`Kept`): at 120 -> 30 frames/s the output's frames are the
+full-rate run's frames exactly. A downsampled retarget so costs the full-rate solve (2.4-3.6x
+the 30 frames/s one on a 2,752-frame clip, two runs), a range the frames from the first to its
+end and :data:`CONTEXT` more.
 
 :func:`prepare` (``retarget()``'s stage 0), :class:`Kept` and :func:`finish` (its last stage) run
 them; their errors name the command line's options.
@@ -39,8 +40,10 @@ __all__ = ["ORDER", "CONTEXT", "Kept", "prepare", "finish", "check_steps", "form
 
 #: the steps in the order they mean; ``retarget`` is the method's own stages, the last two exclusive
 ORDER = ("frames", "fps", "mirror", "retarget", "in_place", "root_motion")
-#: seconds of the source after a range's end that the solve still reads
-CONTEXT = 1.0
+#: seconds of the source after a range's end that the solve still reads: 1 s for its smoothing
+#: and its contacts, 3 x the feet stage's ``PATH_HOLD`` (2 s: its body shift is high-passed over
+#: that sigma, :func:`~mocap_retarget.method.feet.root_shift`)
+CONTEXT = 7.0
 
 
 @dataclass(frozen=True)

@@ -15,7 +15,7 @@ import numpy as np
 from ..core.skeleton import Skeleton
 from .body import AXES, Body, axis_vector, find_body
 
-__all__ = ["GROUP_NAMES", "BodyParts", "body_parts", "leg_length", "toe_joints", "foot_joints"]
+__all__ = ["GROUP_NAMES", "BodyParts", "body_parts", "leg_length", "toe_joints", "foot_joints", "floor_level"]
 
 GROUP_NAMES = ("spine", "legs", "arms", "head", "hips", "shoulders", "all")
 
@@ -236,3 +236,34 @@ def foot_joints(skeleton: Skeleton, parts: BodyParts) -> list[list[int]]:
         elif ends:
             feet.append([ends[-1]])
     return feet
+
+
+def floor_level(positions: np.ndarray, feet: list[list[int]], up: np.ndarray) -> float:
+    """Floor of a clip: the 2nd percentile over frames of the lowest foot joint's height.
+
+    Parameters
+    ----------
+    positions : ndarray, shape (F, J, 3)
+    feet : list of list of int
+        Each foot's joints.
+    up : ndarray, shape (3,)
+
+    Returns
+    -------
+    float
+        Along ``up``; 0 without frames or feet.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from mocap_retarget.rig.parts import floor_level
+    >>> pos = np.zeros((100, 2, 3))
+    >>> pos[:, 1, 1] = np.linspace(-1.0, 1.0, 100)  # joint 1 goes from -1 up to 1
+    >>> round(floor_level(pos, [[1]], np.array([0.0, 1.0, 0.0])), 2)
+    -0.96
+    """
+    if not feet or positions.shape[0] == 0:
+        return 0.0
+    h = positions @ up
+    lowest = np.min(np.stack([h[:, f].min(axis=1) for f in feet], axis=1), axis=1)
+    return float(np.percentile(lowest, 2))

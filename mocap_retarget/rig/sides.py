@@ -38,7 +38,7 @@ from .alignment import _kinds, rig_copy
 from .analysis import SourceAnalysis, analyse, bone_lengths, leg_ratio
 from .body import _View
 from .joint_map import JointMap, find_map
-from .parts import foot_joints, toe_joints
+from .parts import floor_level, foot_joints, toe_joints
 from .reference import Postures, copy_motion, reference_postures
 
 __all__ = ["ProblemTrees", "TargetSide", "RigTarget", "SameSkeleton", "OtherRig", "target_side"]
@@ -249,8 +249,18 @@ class TargetSide:
         toes = toe_joints(feet)
         held = [to_rig[j] if to_rig.get(j, -1) in foot else t for j, t, foot in zip(planted.toes, toes, feet)]
         flat = [t if h != t else -1 for h, t in zip(held, toes)]
+        # the floor the target's feet keep above: where the copy has them lowest (another foot
+        # stands otherwise on the same ground: H36M's ankle is the lowest joint of its foot, a
+        # foot with toes reaches lower), in the source's units as ``planted.floor`` is
+        floor = planted.floor
+        if self.ratio > 0:
+            floor = floor_level(self.copy_positions(), feet, self.info.parts.up) / self.ratio
         return dataclasses.replace(planted, feet=feet, toes=held, up=self.info.parts.up, guide=planted.guide @ self.G.T,
-                                   flat=flat if any(t >= 0 for t in flat) else None)
+                                   flat=flat if any(t >= 0 for t in flat) else None, floor=floor)
+
+    def copy_positions(self) -> np.ndarray:
+        """FK of :attr:`copy`, (F, J_t, 3)."""
+        return self.copy.positions()
 
 
 @dataclass
@@ -463,6 +473,10 @@ class OtherRig(TargetSide):
         """FK of the source, and the copy's positions on the rig (the same array as
         ``rig_copy.positions``: the feet stage's shift of the reference moves both)."""
         return Postures(motion.positions(), self.rig_copy.positions)
+
+    def copy_positions(self) -> np.ndarray:
+        """The copy's positions on the rig, ``rig_copy.positions`` (F, J_rig, 3)."""
+        return self.rig_copy.positions
 
     def solve_problem(self):
         """The problem the solve poses: :meth:`problem`'s, and on a rig that is the source's
