@@ -14,7 +14,9 @@ Usage::
     python scripts/compare_outputs.py --save out/outputs_before.json     # on the old code
     python scripts/compare_outputs.py --check out/outputs_before.json    # on the new code
 
-``--check`` prints every case that differs and exits with 1 if any does. Compiled kernels may
+``--check`` prints every case that differs and exits with 1 if any does; with ``--lean`` each
+case is run a second time as ``--quiet`` alone (no report: the command line's path that measures
+nothing) and its BVH must be the recorded one too. Compiled kernels may
 round differently on another CPU, so compare on one machine: this is a check you run, not a
 committed hash. ``--quick`` runs a smaller matrix (short clips only).
 """
@@ -153,17 +155,19 @@ def run_printed(args: list[str], work: Path) -> dict:
     return res
 
 
-def run_case(args: list[str], work: Path) -> dict:
+def run_case(args: list[str], work: Path, lean: bool = False) -> dict:
+    """Digests of one run (``lean``: without ``--report``, the BVH's alone)."""
     if args[0] in ("info", "map"):
         return run_printed(args, work)
     out, rep = work / "out.bvh", work / "out.json"
-    cmd = [sys.executable, "-m", "mocap_retarget", "retarget", args[0], "-o", str(out), "--report", str(rep),
-           "--quiet", *args[1:]]
+    cmd = [sys.executable, "-m", "mocap_retarget", "retarget", args[0], "-o", str(out),
+           *([] if lean else ["--report", str(rep)]), "--quiet", *args[1:]]
     r = subprocess.run(cmd, capture_output=True, cwd=ROOT)
     res = {"exit": r.returncode}
     if r.returncode == 0:
         res["bvh"] = _digest(out.read_bytes())
-        res["report"] = _report_digest(rep)
+        if not lean:
+            res["report"] = _report_digest(rep)
     else:  # the error line, with the checkout's paths left out (recordings of two checkouts compare)
         res["stderr"] = _clean(r.stderr.decode(errors="replace").strip(), work)
     return res
@@ -193,6 +197,8 @@ def main(argv: list[str] | None = None) -> int:
     g.add_argument("--check", metavar="FILE.json", help="compare this code's outputs with a recording")
     ap.add_argument("--quick", action="store_true", help="short clips only")
     ap.add_argument("--jobs", type=int, default=2, help="runs in parallel (default 2)")
+    ap.add_argument("--lean", action="store_true",
+                    help="with --check: also run each case without --report and compare its BVH")
     args = ap.parse_args(argv)
     t0 = time.time()
     with tempfile.TemporaryDirectory() as tmp:
@@ -205,6 +211,16 @@ def main(argv: list[str] | None = None) -> int:
 
         with ThreadPoolExecutor(args.jobs) as ex:
             results = dict(ex.map(one, enumerate(todo)))
+        lean = {}
+        if args.lean and args.check:
+            def one_lean(item):
+                i, (name, a) = item
+                work = Path(tmp) / f"lean{i}"
+                work.mkdir()
+                return name, run_case(a, work, lean=True)
+
+            with ThreadPoolExecutor(args.jobs) as ex:
+                lean = dict(ex.map(one_lean, [(i, c) for i, c in enumerate(todo) if c[1][0] not in ("info", "map")]))
         bdir = Path(tmp) / "batch"
         bdir.mkdir()
         results["batch legs=1.3 --workers 2"] = run_batch(bdir)
@@ -226,7 +242,20 @@ def main(argv: list[str] | None = None) -> int:
     same = len(results) - len(differ) - len(new)
     print(f"{same} of {len(before)} recorded runs identical, {len(differ)} differ, {len(new)} new, "
           f"{len(missing)} not run")
-    return 1 if differ or missing else 0
+    lean_differ = []
+    for n, r in lean.items():
+        want = before.get(n)
+        if want is None:
+            continue
+        ok = r["exit"] == want["exit"] and (r["exit"] != 0 or r["bvh"] == want["bvh"]) and (
+            r["exit"] == 0 or r.get("stderr") == want.get("stderr"))
+        if not ok:
+            lean_differ.append(n)
+            print(f"DIFFERS without --report: {n}\n  before {want}\n  after  {r}")
+    if lean:
+        print(f"without --report: {len(lean) - len(lean_differ)} of {len(lean)} runs write the recorded BVH "
+              f"(or the same error)")
+    return 1 if differ or missing or lean_differ else 0
 
 
 if __name__ == "__main__":

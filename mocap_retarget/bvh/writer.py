@@ -3,12 +3,14 @@
 The hierarchy is written as the skeleton holds it (names, OFFSETs exactly, CHANNELS in their
 order, End Sites), the frames one line each with a fixed number of decimals (by the compiled
 formatter of :mod:`._fastio` where it is loaded, byte for byte the same text as the numpy path).
-:func:`write_bvh` writes the whole file to a temporary file beside the target and renames it into
-place, so a failure never leaves a partial file.
+:func:`write_bvh` writes the file block by block of frames to a temporary file beside the target
+and renames it into place, so a failure never leaves a partial file (and a long clip's text is
+never held whole).
 """
 
 from __future__ import annotations
 
+import itertools
 import os
 
 import numpy as np
@@ -66,6 +68,25 @@ def _jobs(n_jobs: int | None, n_frames: int) -> int:
     return max(1, int(n_jobs)) if n_jobs is not None else _jit.default_jobs(n_frames)
 
 
+#: values (bytes of float64) formatted at a time by :func:`_value_blocks`
+BLOCK_BYTES = 4 << 20
+
+
+def _value_blocks(values: np.ndarray, precision: int, n_jobs: int | None):
+    """:func:`_value_chunks` of consecutive blocks of frames (about ``BLOCK_BYTES`` of values
+    each), one block after the other: the same bytes, never the whole text (nor a cleaned copy of
+    the values) at once. Yields ASCII chunks."""
+    values = np.asarray(values, dtype=np.float64)
+    n_frames, n_channels = values.shape
+    step = max(1, BLOCK_BYTES // (8 * max(n_channels, 1)))
+    if n_frames <= step:
+        yield from _value_chunks(values, precision, n_jobs)
+        return
+    jobs = _jobs(n_jobs, n_frames)  # the whole clip's thread count
+    for a in range(0, n_frames, step):
+        yield from _value_chunks(values[a:a + step], precision, jobs)
+
+
 def _value_chunks(values: np.ndarray, precision: int, n_jobs: int | None) -> list[bytes]:
     """Frame lines of values (F, C) as ASCII chunks (see :func:`format_values`)."""
     values = np.asarray(values, dtype=np.float64)
@@ -102,14 +123,19 @@ def format_values(values: np.ndarray, precision: int = 6, n_jobs: int | None = N
     return b"".join(_value_chunks(values, precision, n_jobs)).decode("ascii")
 
 
-def _bvh_chunks(motion: Motion, precision: int, n_jobs: int | None) -> list[bytes]:
+def _bvh_head(motion: Motion) -> bytes:
+    """The hierarchy and the MOTION header, checking the values first."""
     if motion.values.shape[1] != motion.skeleton.n_channels:
         raise ValueError("motion values do not match the skeleton's channels")
     if not np.isfinite(motion.values).all():
         raise ValueError("motion values contain NaN or inf")
     head = _format_hierarchy(motion.skeleton)
     head += ["MOTION", f"Frames: {motion.n_frames}", f"Frame Time: {_fmt(motion.frame_time)}"]
-    return [("\n".join(head) + "\n").encode("utf-8")] + _value_chunks(motion.values, precision, n_jobs)
+    return ("\n".join(head) + "\n").encode("utf-8")
+
+
+def _bvh_chunks(motion: Motion, precision: int, n_jobs: int | None) -> list[bytes]:
+    return [_bvh_head(motion)] + _value_chunks(motion.values, precision, n_jobs)
 
 
 def format_bvh(motion: Motion, precision: int = 6, n_jobs: int | None = None) -> str:
@@ -172,4 +198,5 @@ def write_bvh(motion: Motion, path: str | os.PathLike, precision: int = 6, n_job
     >>> bool(abs(again.values - walk.values).max() < 1e-6)
     True
     """
-    atomic_write_bytes(path, _bvh_chunks(motion, precision, n_jobs))
+    head = _bvh_head(motion)  # bad values raise before any file is made
+    atomic_write_bytes(path, itertools.chain([head], _value_blocks(motion.values, precision, n_jobs)))

@@ -57,7 +57,7 @@ OUTPUT_LOCK_BUCKETS = 1024
 OUTPUT_LOCK_WAIT = 600.0  # seconds a task waits for another one converting the same output
 MAX_ATTEMPTS = 3
 #: run_retarget parameters that are not conversion options (the batch sets them per file)
-_NOT_OPTIONS = ("source_path", "output_path", "report_path", "plot_path", "quiet", "command")
+_NOT_OPTIONS = ("source_path", "output_path", "report_path", "plot_path", "quiet", "command", "measure")
 
 
 # ------------------------------------------------------------------------------ planning

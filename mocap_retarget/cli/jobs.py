@@ -34,7 +34,7 @@ def run_retarget(source_path: str, output_path: str, *, scales: dict[str, str] |
                  quiet: bool = True, command: list[str] | None = None, precision: int = 6,
                  extra_options: dict[str, Any] | None = None,
                  stage: Callable[[str, float], None] | None = None, map_path: str | None = None,
-                 target_up: str | None = None) -> dict[str, Any]:
+                 target_up: str | None = None, measure: bool = True) -> dict[str, Any]:
     """Retarget one file; returns the report (also written to ``report_path`` if given).
 
     ``target_path`` is a file with the source's joints (its bones are taken) or another
@@ -50,6 +50,9 @@ def run_retarget(source_path: str, output_path: str, *, scales: dict[str, str] |
     (anchor, bone_weight, contact_weight, smooth, foot_lock, foot_strength...). ``stage``, when
     given, is called as each stage starts with its name and a rough fraction of the run done:
     ``read`` 0, ``solve`` 0.1, ``fit`` 0.6, ``write`` 0.8, then ``done`` 1.
+
+    ``measure=False`` (the command line's ``--quiet`` without ``--report`` or ``--plot``): the
+    output is written and nothing is measured (no metrics, no report; see :func:`_write_only`).
     """
     def at(name: str, fraction: float) -> None:
         if stage is not None:
@@ -57,15 +60,14 @@ def run_retarget(source_path: str, output_path: str, *, scales: dict[str, str] |
 
     from ..bvh import format_bvh_bytes, parse_bvh, read_bvh
     from ..files import atomic_write_bytes, atomic_write_text
-    from ..measures.report import copy_baseline, dumps, evaluate, make_report
     from ..rig.analysis import analyse
     from ..method.options import RetargetOptions
     from ..method.pipeline import retarget
 
     t0 = time.perf_counter()
     at("read", 0.0)
-    motion = read_bvh(source_path)
-    other = read_bvh(target_path) if target_path else None
+    motion = read_bvh(source_path, check_with_bvhio=False)  # (see _write_only)
+    other = read_bvh(target_path, check_with_bvhio=False) if target_path else None
     method = steps_alone(method, scales, bone_scales, target_path, extra_options)
     options = RetargetOptions(mode=mode, method=method, solver=solver, tol=tol, max_iter=max_iter,
                               start=start, n_jobs=n_jobs, up=up, **(extra_options or {}))
@@ -88,12 +90,14 @@ def run_retarget(source_path: str, output_path: str, *, scales: dict[str, str] |
             bar.close()
     at("write", 0.8)
     motion = result.source  # the clip the stages read (the source's range, rate, mirror): the output's frames
+    if not (measure or report_path or plot_path):
+        return _write_only(result, output_path, precision, n_jobs, warnings, max_iter, t0, at)
+    from ..measures.report import copy_baseline, dumps, evaluate, make_report
+
     data = format_bvh_bytes(result.motion, precision, n_jobs=n_jobs)
     written = parse_bvh(data, output_path, check_with_bvhio=False)  # exactly what the file holds
     metrics = evaluate(motion, measured_clip(result, written, precision, n_jobs), result)
-    n_bad = int((~metrics["converged"]).sum())
-    if n_bad:
-        warnings.append(f"{n_bad} frame(s) did not converge within {max_iter} iterations (see per_frame.converged)")
+    _unconverged(metrics["converged"], max_iter, warnings)
     atomic_write_bytes(output_path, [data])
     seconds = time.perf_counter() - t0
     baseline = None
@@ -121,7 +125,6 @@ def _target(motion, other, info, *, source_path, target_path, map_path, scales, 
     """The target (:func:`~mocap_retarget.rig.target.make_target`) and, onto another character's
     rig, the joint map; errors name the file at fault."""
     from ..errors import MapError, TargetError
-    from ..rig.joint_map import find_map
     from ..rig.target import make_target, same_tree
 
     joint_map = None
@@ -129,6 +132,8 @@ def _target(motion, other, info, *, source_path, target_path, map_path, scales, 
         if scales or bone_scales:
             raise TargetError(f"{target_path}: --scale and --scale-bone change the source's own skeleton; with "
                               "another character's rig as --target, its bones are the rig's")
+        from ..rig.joint_map import find_map
+
         # another character's rig: its errors name the files themselves
         joint_map = find_map(motion, other, map_path, source_label=str(source_path), rig_label=str(target_path),
                              rig_up=target_up)
@@ -163,6 +168,38 @@ def measured_clip(result, written, precision: int, n_jobs: int | None):
 
     return parse_bvh(format_bvh_bytes(result.retargeted, precision, n_jobs=n_jobs), "<before the travel step>",
                      check_with_bvhio=False)
+
+
+def _unconverged(converged, max_iter: int, warnings: list[str]) -> int:
+    """The frames that did not converge (a warning added to ``warnings`` if any): their count."""
+    n_bad = int((~np.asarray(converged, dtype=bool)).sum())
+    if n_bad:
+        warnings.append(f"{n_bad} frame(s) did not converge within {max_iter} iterations (see per_frame.converged)")
+    return n_bad
+
+
+def _write_only(result, output_path: str, precision: int, n_jobs: int | None, warnings: list[str],
+                max_iter: int, t0: float, at: Callable[[str, float], None]) -> dict[str, Any]:
+    """:func:`run_retarget`'s end when nothing is measured: the output written block by block
+    (:func:`~mocap_retarget.bvh.writer.write_bvh`, atomically), the warnings that need no
+    measure, and a report of the run without metrics (``frames``, ``output``, ``warnings``,
+    ``summary`` with ``frames``, ``unconverged_frames`` and ``total_seconds``).
+
+    What this leaves out was computed for nobody with ``--quiet``: reading the output back, the
+    metrics and the report (and the printed summary line that shows two of them). The reads of
+    :func:`run_retarget` leave out bvhio's second parse of the hierarchy for the same reason: the
+    reader's own checks refuse every file it refuses (5,600 mutated files of the fuzz test's
+    generator: the same error or the same clip with and without it).
+    """
+    from ..bvh import write_bvh
+
+    frames = result.motion.n_frames
+    n_bad = _unconverged(result.converged, max_iter, warnings)
+    write_bvh(result.motion, output_path, precision, n_jobs=n_jobs)
+    seconds = time.perf_counter() - t0
+    at("done", 1.0)
+    return {"frames": frames, "output": str(output_path), "warnings": warnings,
+            "summary": {"frames": frames, "unconverged_frames": n_bad, "total_seconds": seconds}}
 
 
 def check_target(motion, target, info) -> list[str]:
