@@ -46,6 +46,7 @@ EXPORTS: dict[str, tuple[str, str, str, tuple[str, ...]]] = {
     "fk": ("core._fastkin", "_fk", "void", ("i81", "f84", "f83", "f84o", "f83o")),
     "fk_pos": ("core._fastkin", "_fk_pos", "void", ("i81", "f84", "f83", "f83o")),
     "compose": ("core._fastkin", "_compose", "void", ("f82", "f82", "i81", "f83o")),
+    "rot_channels": ("core._fastkin", "_rot_channels", "void", ("f82", "i82", "i81", "f84o")),
     "fit": ("core._fastkin", "_fit", "void", ("i81", "f83", "f83", "f84", "b11", "i81", "i81", "f81",
                                          "f8", "f8", "i8", "i8", "f84o")),
     "convolve": ("core._fastkin", "_convolve", "void", ("f82", "f81", "i8", "i8", "f82o")),

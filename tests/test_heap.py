@@ -26,12 +26,27 @@ class FakeLibc:
 @pytest.fixture
 def libc(monkeypatch):
     fake = FakeLibc()
+    monkeypatch.delenv("MALLOC_ARENA_MAX", raising=False)
     monkeypatch.setattr(_heap, "_libc", fake)
     monkeypatch.setattr(_heap, "_running", 0)
     return fake
 
 
-RAISE = [("mallopt", _heap._M_MMAP_THRESHOLD, _heap.KEPT_MMAP), ("mallopt", _heap._M_TRIM_THRESHOLD, _heap.KEPT_TRIM)]
+RAISE = [("mallopt", _heap._M_MMAP_THRESHOLD, _heap.KEPT_MMAP), ("mallopt", _heap._M_TRIM_THRESHOLD, _heap.KEPT_TRIM),
+         ("mallopt", _heap._M_ARENA_MAX, 1)]
+
+
+def test_one_arena_unless_the_environment_says_otherwise(libc, monkeypatch):
+    """Threads share the main heap while conversions run (their temporaries reused by the next
+    stage), unless MALLOC_ARENA_MAX fixes the arenas."""
+    with _heap.heap_kept():
+        pass
+    assert ("mallopt", _heap._M_ARENA_MAX, 1) in libc.calls
+    libc.calls.clear()
+    monkeypatch.setenv("MALLOC_ARENA_MAX", "4")
+    with _heap.heap_kept():
+        pass
+    assert all(c[1] != _heap._M_ARENA_MAX for c in libc.calls)
 
 
 def test_raised_once_and_kept_without_an_environment(libc, monkeypatch):
@@ -154,5 +169,5 @@ def test_environment_values_are_clipped_or_defaulted(libc, monkeypatch, trim, ex
     monkeypatch.delenv("MALLOC_MMAP_THRESHOLD_", raising=False)
     with _heap.heap_kept():
         pass
-    assert libc.calls[2:] == [("mallopt", _heap._M_TRIM_THRESHOLD, expected),
+    assert libc.calls[len(RAISE):] == [("mallopt", _heap._M_TRIM_THRESHOLD, expected),
                               ("mallopt", _heap._M_MMAP_THRESHOLD, _heap._GLIBC_MMAP), ("malloc_trim", 0)]

@@ -17,6 +17,13 @@ Dask does), its values are put back when the last running block ends and the fre
 returned to the OS (``malloc_trim``), which is what the environment asked for. Elsewhere the
 raised thresholds stay (glibc's dynamic sizing ends with the first ``mallopt`` anyway).
 
+While it runs, threads that start their first allocation share the main heap (glibc's
+``M_ARENA_MAX`` of 1, unless ``MALLOC_ARENA_MAX`` says otherwise) instead of an arena each:
+the kernels' worker threads (frame blocks, the solver's chunks, the writer) allocate their
+temporaries there, and an arena of their own would keep its largest blocks for itself (with the
+thresholds raised nothing is trimmed), where in the one heap the next stage's arrays reuse them
+(27,520 frames: peak RSS 233 -> 207 MB). Arenas made before stay as they are.
+
 The command line's conversions run inside it (``retarget``, and every file of ``batch``, in both
 runners, reading and writing included): processes the project owns. The library's
 :func:`mocap_retarget.retarget` does not: a library call leaves the caller's process (a notebook, a
@@ -35,7 +42,7 @@ from contextlib import contextmanager
 
 __all__ = ["heap_kept", "release_heap"]
 
-_M_TRIM_THRESHOLD, _M_MMAP_THRESHOLD = -1, -3  # mallopt parameters (malloc.h)
+_M_TRIM_THRESHOLD, _M_MMAP_THRESHOLD, _M_ARENA_MAX = -1, -3, -8  # mallopt parameters (malloc.h)
 _GLIBC_TRIM, _GLIBC_MMAP = 128 * 1024, 128 * 1024  # glibc's initial values
 _INT_MAX = (1 << 31) - 1  # mallopt takes a C int
 #: while converting: blocks under 1 GiB from the heap, which is not trimmed below 2 GiB free
@@ -97,6 +104,8 @@ def heap_kept():
         if lib is not None and _running == 1:
             lib.mallopt(_M_MMAP_THRESHOLD, KEPT_MMAP)
             lib.mallopt(_M_TRIM_THRESHOLD, KEPT_TRIM)
+            if os.environ.get("MALLOC_ARENA_MAX") is None:
+                lib.mallopt(_M_ARENA_MAX, 1)
     if lib is None:  # not glibc: nothing to do
         yield
         return

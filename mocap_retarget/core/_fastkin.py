@@ -156,6 +156,65 @@ def compose_axes(cos: np.ndarray, sin: np.ndarray, axes: np.ndarray) -> np.ndarr
 
 
 @njit(cache=True, nogil=True)
+def _rot_channels(values, cols, axes, out):
+    """out[f, j] = _compose of the angles values[f, cols[j]] (degrees, to radians as np.deg2rad
+    does) about ``axes``: the rotation channels of F frames straight to (F, J, 3, 3), with no
+    (F, J, K) arrays of angles, cosines and sines between."""
+    F = values.shape[0]
+    J = cols.shape[0]
+    K = axes.size
+    deg = np.pi / 180.0
+    for f in range(F):
+        for j in range(J):
+            r00 = 1.0
+            r01 = 0.0
+            r02 = 0.0
+            r10 = 0.0
+            r11 = 1.0
+            r12 = 0.0
+            r20 = 0.0
+            r21 = 0.0
+            r22 = 1.0
+            for k in range(K):
+                a = values[f, cols[j, k]] * deg
+                ck = np.cos(a)
+                sk = np.sin(a)
+                ax = axes[k]
+                if ax == 0:  # columns 1, 2
+                    r01, r02 = r01 * ck + r02 * sk, r01 * -sk + r02 * ck
+                    r11, r12 = r11 * ck + r12 * sk, r11 * -sk + r12 * ck
+                    r21, r22 = r21 * ck + r22 * sk, r21 * -sk + r22 * ck
+                elif ax == 1:  # columns 2, 0
+                    r02, r00 = r02 * ck + r00 * sk, r02 * -sk + r00 * ck
+                    r12, r10 = r12 * ck + r10 * sk, r12 * -sk + r10 * ck
+                    r22, r20 = r22 * ck + r20 * sk, r22 * -sk + r20 * ck
+                else:  # columns 0, 1
+                    r00, r01 = r00 * ck + r01 * sk, r00 * -sk + r01 * ck
+                    r10, r11 = r10 * ck + r11 * sk, r10 * -sk + r11 * ck
+                    r20, r21 = r20 * ck + r21 * sk, r20 * -sk + r21 * ck
+            out[f, j, 0, 0] = r00
+            out[f, j, 0, 1] = r01
+            out[f, j, 0, 2] = r02
+            out[f, j, 1, 0] = r10
+            out[f, j, 1, 1] = r11
+            out[f, j, 1, 2] = r12
+            out[f, j, 2, 0] = r20
+            out[f, j, 2, 1] = r21
+            out[f, j, 2, 2] = r22
+
+
+def rotations_from_channels(values: np.ndarray, cols: np.ndarray, axes: np.ndarray) -> np.ndarray:
+    """Rotation matrices (F, J, 3, 3) of channel values (F, C) in degrees, joint j's angles in
+    columns ``cols[j]`` (J, K), applied about ``axes`` (K,) in order: the same matrices as
+    :func:`compose_axes` of the cosines and sines of ``np.deg2rad`` of the gathered angles."""
+    values = np.ascontiguousarray(values, dtype=np.float64)
+    cols = np.ascontiguousarray(cols, dtype=np.int64)
+    out = np.empty((values.shape[0], cols.shape[0], 3, 3))
+    _rot_channels(values, cols, np.ascontiguousarray(axes, dtype=np.int64), out)
+    return out
+
+
+@njit(cache=True, nogil=True)
 def _min_rot(a, b, q):
     """Smallest rotation turning a onto b (both non-zero), into q; as kinematics.minimal_rotation."""
     na = np.sqrt(a[0] * a[0] + a[1] * a[1] + a[2] * a[2])

@@ -53,15 +53,24 @@ def gaussian_smooth(x: np.ndarray, sigma: float, n_jobs: int | None = None) -> n
     radius = int(min(max(1, round(3.0 * sigma)), F - 1))
     k = np.exp(-0.5 * (np.arange(-radius, radius + 1) / sigma) ** 2)
     k /= k.sum()
-    padded = np.concatenate([x[radius:0:-1], x, x[-2:-radius - 2:-1]], axis=0)
     from .. import _jit
 
     if _jit.ready() and F >= 256:  # compiled (both cores on long clips): one pass, not k.size
         from ._fastkin import convolve_frames
 
-        flat = padded.reshape(padded.shape[0], -1)
         jobs = min(2, os.cpu_count() or 1) if n_jobs is None else n_jobs
-        return convolve_frames(flat, k, F, n_jobs=jobs).reshape(x.shape)
+        flat = x.reshape(F, -1)
+        out = np.empty(flat.shape)
+        # block by block of frames, each with its edges (reflected at the clip's ends): the same
+        # sums as over the whole padded clip, without a padded copy of it
+        step = max(4096, (4 << 20) // (8 * max(flat.shape[1], 1)))
+        for a in range(0, F, step):
+            b = min(F, a + step)
+            i = np.abs(np.arange(a - radius, b + radius))
+            i = np.where(i > F - 1, 2 * (F - 1) - i, i)
+            out[a:b] = convolve_frames(flat[i], k, b - a, n_jobs=jobs)
+        return out.reshape(x.shape)
+    padded = np.concatenate([x[radius:0:-1], x, x[-2:-radius - 2:-1]], axis=0)
     out = np.zeros_like(x)
     for i, w in enumerate(k):
         out += w * padded[i:i + F]

@@ -6,12 +6,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .kinematics import _matmul, euler_to_matrix, fk_positions, forward_kinematics
+from .kinematics import _AXIS, _compiled, _matmul, euler_to_matrix, fk_positions, forward_kinematics
 from .skeleton import Skeleton
 
 _POS_AXIS = {"Xposition": 0, "Yposition": 1, "Zposition": 2}
 #: bytes of (n, J, 3, 3) rotations per block of :func:`frame_blocks`
-BLOCK_BYTES = 16 << 20
+BLOCK_BYTES = 4 << 20
 #: fewest frames in a block: the compiled kernels run on 256 frames or more (numpy below, which
 #: agrees only to rounding), so a clip of 256 frames or more has no block below that
 MIN_BLOCK = 256
@@ -107,8 +107,10 @@ class Motion:
         (default all), shape (F, k) degrees."""
         return self.values[start:stop, self.skeleton.rotation_columns(j)]
 
-    def local_translations(self, offsets: np.ndarray | None = None) -> np.ndarray:
-        """Local translation of every joint: OFFSET with position channels replacing it.
+    def local_translations(self, offsets: np.ndarray | None = None, start: int = 0,
+                           stop: int | None = None) -> np.ndarray:
+        """Local translation of every joint: OFFSET with position channels replacing it, for
+        frames ``start:stop`` (default all).
 
         Returns
         -------
@@ -116,11 +118,12 @@ class Motion:
         """
         sk = self.skeleton
         off = sk.offsets if offsets is None else offsets
-        t = np.broadcast_to(off, (self.n_frames, sk.n_joints, 3)).copy()
+        values = self.values[start:stop]
+        t = np.broadcast_to(off, (values.shape[0], sk.n_joints, 3)).copy()
         for j in range(sk.n_joints):
             for name, col in sk.channel_columns(j).items():
                 if name in _POS_AXIS:
-                    t[:, j, _POS_AXIS[name]] = self.values[:, col]
+                    t[:, j, _POS_AXIS[name]] = values[:, col]
         return t
 
     def local_rotations(self, start: int = 0, stop: int | None = None) -> np.ndarray:
@@ -134,6 +137,9 @@ class Motion:
             (order, joints), = by_order.items()
             cols = [sk.rotation_columns(j) for j in joints]
             if order and all(len(c) == len(order) for c in cols):  # one order for all: no copy
+                fast = _compiled(values.shape[0] * len(joints))  # where euler_to_matrix compiles
+                if fast is not None:  # straight from the channels, the same matrices
+                    return fast.rotations_from_channels(values, np.array(cols), np.array([_AXIS[a] for a in order]))
                 return euler_to_matrix(values[:, np.array(cols)], order)
         out = np.empty((values.shape[0], sk.n_joints, 3, 3))
         for order, joints in by_order.items():

@@ -27,8 +27,9 @@ def channel_values(fitted, reference: Motion, solved: np.ndarray, *, mode: str, 
         From :func:`~mocap_retarget.method.fit.fit_target` (and the foot stage).
     reference : Motion
         Rotation copy on the target skeleton (Euler branches, frame time).
-    solved : ndarray, shape (F, J, 3)
-        The solved positions (read again in ``positions`` mode and for moving links).
+    solved : ndarray, shape (F, J, 3), or None
+        The solved positions (read again in ``positions`` mode and for moving links; None where
+        neither is).
     mode : {'rotations', 'positions'}
     body : int
         The joint whose translation carries the body.
@@ -54,7 +55,7 @@ def channel_values(fitted, reference: Motion, solved: np.ndarray, *, mode: str, 
     written = Motion(out_sk, values, reference.frame_time)  # (a view of the values as written so far)
     if mode == "positions":
         for a, b in blocks:  # the parents' world rotations as the written angles give them
-            w_r, _ = forward_kinematics(sk.parents, _written_rotations(written, a, b), fitted.translations[a:b])
+            w_r, _ = forward_kinematics(sk.parents, _written_rotations(written, a, b), fitted.translations.block(a, b))
             for j in range(J):
                 p = sk.parents[j]
                 t = solved[a:b, j] if p < 0 else np.einsum("fba,fb->fa", w_r[:, p], solved[a:b, j] - solved[a:b, p])
@@ -96,13 +97,17 @@ def put_angles(values: np.ndarray, out_sk: Skeleton, reference: Motion, joints, 
             values[a:b, cols[axis + "rotation"]] = ang[:, k]
 
 
-def put_translations(values: np.ndarray, out_sk: Skeleton, trans: np.ndarray) -> None:
-    """Write the local translations (F, J, 3) into the position channels of ``values``."""
+def put_translations(values: np.ndarray, out_sk: Skeleton, trans) -> None:
+    """Write the local translations (F, J, 3) (an array or a :class:`~.fit.Translations`) into the
+    position channels of ``values``."""
     for j in range(out_sk.n_joints):
         cols = out_sk.channel_columns(j)
+        t = None
         for axis, name in enumerate(POSITION_CHANNELS):
             if name in cols:
-                values[:, cols[name]] = trans[:, j, axis]
+                if t is None:
+                    t = trans[:, j] if isinstance(trans, np.ndarray) else trans.column(j)
+                values[:, cols[name]] = t[:, axis]
 
 
 def _written_rotations(written: Motion, a: int, b: int) -> np.ndarray:

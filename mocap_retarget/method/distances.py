@@ -405,6 +405,17 @@ class DistanceProblem:
         """Target joint positions (..., J_tgt, 3) -> point positions (..., n, 3)."""
         return self.points.to_points(X if self.target_joints is None else X[..., self.target_joints, :])
 
+    def taken_source_points(self, X: np.ndarray) -> np.ndarray:
+        """:meth:`source_points` as a new C-contiguous array (``np.take``: one gather, where the
+        indexing's result would be copied again to be made contiguous)."""
+        idx = self.points.point_joint if self.source_joints is None else self.source_joints[self.points.point_joint]
+        return np.take(np.asarray(X), idx, axis=-2)
+
+    def taken_target_points(self, X: np.ndarray) -> np.ndarray:
+        """:meth:`target_points` as a new C-contiguous array (see :meth:`taken_source_points`)."""
+        idx = self.points.point_joint if self.target_joints is None else self.target_joints[self.points.point_joint]
+        return np.take(np.asarray(X), idx, axis=-2)
+
     def target_point_of(self, n_target_joints: int) -> np.ndarray:
         """Point of each target joint, shape (J_tgt,) (-1 for a joint the source does not share)."""
         if self.target_joints is None:

@@ -36,7 +36,7 @@ from ..core.kinematics import (
     minimal_rotation,
     world_rotation,
 )
-from ..core.motion import Motion
+from ..core.motion import Motion, frame_blocks, run_blocks
 from . import contacts
 from ..rig.analysis import SourceAnalysis, bone_lengths
 from ..rig.sides import TargetSide
@@ -170,19 +170,22 @@ def planted_anchors(copy_positions: np.ndarray, plant: FootContacts, problem, *,
     """
     corr, weight = hold_corrections(copy_positions, plant.contacts, plant.toes, plant.up, blend_frames, plant.guide,
                                     plant.hold, with_weights=True)
-    anchors = copy_positions.copy()
+    # the feet moved on the points (each point is its representative joint's position), not on
+    # a copy of every joint: the same values
+    anchors = problem.taken_target_points(copy_positions)
+    rep = problem.target_points(np.arange(copy_positions.shape[1])[:, None])[:, 0]  # joint of each point
     mu = np.full((copy_positions.shape[0], problem.n_points), anchor)
     point_of = problem.target_point_of(copy_positions.shape[1])
     for k, joints in enumerate(plant.feet):
-        anchors[:, joints] += strength * corr[:, k, None, :]
+        anchors[:, np.flatnonzero(np.isin(rep, joints))] += strength * corr[:, k, None, :]
         pts = np.unique(point_of[joints])
         pts = pts[pts >= 0]  # a foot joint the source lacks has no point
         mu[:, pts] = np.maximum(mu[:, pts], strength * foot_weight * weight[:, k, None])
-    return np.ascontiguousarray(problem.target_points(anchors)), mu
+    return anchors, mu
 
 
 def hold_feet(fitted: Fitted, reference: Motion, info: SourceAnalysis, plant: FootContacts, ratio: float, *,
-              strength: float, blend: float, root_smooth: float) -> np.ndarray:
+              strength: float, blend: float, root_smooth: float, n_jobs: int = 1) -> np.ndarray:
     """Keep the toes where the source's feet are in contact, and the feet above the floor.
 
     Moves the whole body (no distance changes) so the toes in contact move as the lock asks
@@ -193,7 +196,8 @@ def hold_feet(fitted: Fitted, reference: Motion, info: SourceAnalysis, plant: Fo
 
     ``fitted.local`` (the kept joints: legs, feet and their ancestors) and the body's translation
     in ``fitted.translations`` are changed in place. ``reference`` is rotation copy on the target
-    skeleton, ``info`` the target skeleton's bones and body parts.
+    skeleton, ``info`` the target skeleton's bones and body parts. ``n_jobs`` threads turn the legs'
+    blocks of frames (the results do not depend on it).
 
     Returns
     -------
@@ -205,7 +209,7 @@ def hold_feet(fitted: Fitted, reference: Motion, info: SourceAnalysis, plant: Fo
     up = plant.up
     local_k, keep, trans = fitted.local, fitted.kept, fitted.translations
     sub, parents_k = fitted.index, fitted.kept_parents
-    trans_k = np.ascontiguousarray(trans[:, keep])
+    trans_k = trans.joints(keep)
     foot_k = [[int(sub[j]) for j in f] for f in plant.feet]
     toes_k = [int(sub[j]) for j in plant.toes]
     # of the kept joints only, on the path (compiled or numpy) the whole skeleton would take
@@ -219,7 +223,7 @@ def hold_feet(fitted: Fitted, reference: Motion, info: SourceAnalysis, plant: Fo
     body = body_joint(info)
     p = parents_k[sub[body]]
     delta = shift if p < 0 else np.einsum("fba,fb->fa", world_rotation(parents_k, local_k, p), shift)
-    trans[:, body] += delta
+    trans.add(body, delta)
     trans_k[:, sub[body]] += delta
     pos += shift[:, None, :]
     # 2. what is left (double support, legs that disagree): two-bone IK on each leg
@@ -228,7 +232,7 @@ def hold_feet(fitted: Fitted, reference: Motion, info: SourceAnalysis, plant: Fo
     legs = [next(c for c in info.parts.leg_chains if foot[0] in c) for foot in plant.feet]  # in the feet's order
     legs_k = [[int(sub[j]) for j in chain] for chain in legs]
     fitted.local = lock_feet(parents_k, local_k, trans_k, legs_k, lengths, strength * corr, ratio * plant.floor, up,
-                             foot_k, lift=strength, positions=pos)
+                             foot_k, lift=strength, positions=pos, n_jobs=n_jobs)
     # 3. a foot held at its ankle (a source without toes onto a rig with them): turned about the
     #    ankle so its toe stands still too
     if plant.flat is not None:
@@ -517,7 +521,8 @@ def two_bone_ik(hip: np.ndarray, knee: np.ndarray, ankle: np.ndarray, target: np
 
 def lock_feet(parents: np.ndarray, local_r: np.ndarray, trans: np.ndarray, legs: list[list[int]],
               bone_lengths: np.ndarray, corrections: np.ndarray, floor: float, up: np.ndarray,
-              feet: list[list[int]], lift: float = 1.0, positions: np.ndarray | None = None) -> np.ndarray:
+              feet: list[list[int]], lift: float = 1.0, positions: np.ndarray | None = None,
+              n_jobs: int = 1) -> np.ndarray:
     """Apply per-foot corrections (and the floor) to a leg's rotations by two-bone IK.
 
     Parameters
@@ -542,6 +547,8 @@ def lock_feet(parents: np.ndarray, local_r: np.ndarray, trans: np.ndarray, legs:
         Forward kinematics of ``local_r`` and ``trans``, if already computed. The world
         rotations of the few joints a leg needs are computed along their paths (no (F, J, 3, 3)
         array), before that leg's rotations change.
+    n_jobs : int
+        Threads turning the blocks of frames (the results do not depend on it).
 
     Returns
     -------
@@ -551,6 +558,31 @@ def lock_feet(parents: np.ndarray, local_r: np.ndarray, trans: np.ndarray, legs:
     """
     out = local_r
     pos = positions if positions is not None else fk_positions(parents, out, trans)
+    plan = []
+    for k, chain in enumerate(legs):
+        ends = [j for j in chain[1:] if bone_lengths[j] > 0]
+        if len(ends) < 2:
+            continue
+        c = corrections[:, k].copy()
+        # lift to the floor: the lowest foot joint after the horizontal correction
+        h = (pos[:, feet[k]] @ up).min(axis=1)
+        c += lift * np.maximum(0.0, floor - h)[:, None] * up
+        moving = np.linalg.norm(c, axis=-1) > 0
+        if moving.any():
+            plan.append((k, ends[0], ends[1], c, moving))
+    # block by block of frames (each frame is turned on its own: the same rotations as all frames
+    # at once, without (F, 3, 3) arrays of every step)
+    if plan:
+        run_blocks(lambda a, b: _lock_block(parents, out, pos, feet, plan, a, b),
+                   frame_blocks(out.shape[0], out.shape[1], n_jobs=n_jobs), n_jobs)
+    return out
+
+
+def _lock_block(parents: np.ndarray, local_r: np.ndarray, pos: np.ndarray, feet: list[list[int]], plan: list,
+                a: int, b: int) -> None:
+    """:func:`lock_feet` on frames a:b: each leg of ``plan`` (k, knee, ankle, correction (F, 3),
+    moving (F,)) turned by two-bone IK, in place in ``local_r``."""
+    out = local_r[a:b]
     eye = np.eye(3)
     cache: dict[int, np.ndarray] = {}
 
@@ -570,21 +602,11 @@ def lock_feet(parents: np.ndarray, local_r: np.ndarray, trans: np.ndarray, legs:
             cache[k] = out[:, k].copy() if p < 0 else _matmul(cache[p], out[:, k])
         return cache[j]
 
-    for k, chain in enumerate(legs):
-        ends = [j for j in chain[1:] if bone_lengths[j] > 0]
-        if len(ends) < 2:
-            continue
-        knee_j, ankle_j = ends[0], ends[1]
+    for k, knee_j, ankle_j, c, moving in plan:
         r1, r2 = int(parents[knee_j]), int(parents[ankle_j])
-        c = corrections[:, k].copy()
-        # lift to the floor: the lowest foot joint after the horizontal correction
-        h = (pos[:, feet[k]] @ up).min(axis=1)
-        c += lift * np.maximum(0.0, floor - h)[:, None] * up
-        moving = np.linalg.norm(c, axis=-1) > 0
-        if not moving.any():
-            continue
-        hip_p, knee_p, ankle_p = pos[:, r1], pos[:, knee_j], pos[:, ankle_j]
-        hint = pos[:, feet[k][-1]] - ankle_p if feet[k][-1] != ankle_j else None  # the toes point forward
+        c, moving = c[a:b], moving[a:b]
+        hip_p, knee_p, ankle_p = pos[a:b, r1], pos[a:b, knee_j], pos[a:b, ankle_j]
+        hint = pos[a:b, feet[k][-1]] - ankle_p if feet[k][-1] != ankle_j else None  # the toes point forward
         knee_n, ankle_n = two_bone_ik(hip_p, knee_p, ankle_p, ankle_p + c, hint)
         q1 = minimal_rotation(knee_p - hip_p, knee_n - hip_p)
         thigh_child = _matvec(q1, ankle_p - knee_p)
@@ -603,4 +625,4 @@ def lock_feet(parents: np.ndarray, local_r: np.ndarray, trans: np.ndarray, legs:
         # the ankle keeps its world orientation: the foot moves rigidly (about the held toe)
         wpa = _matmul(q21, w_pa)
         out[:, ankle_j] = _matmul(wpa, w_a, transpose_a=True)
-    return out
+

@@ -20,7 +20,75 @@ from ..core.skeleton import POSITION_CHANNELS, Skeleton
 from ..rig.analysis import SourceAnalysis
 from .channels import put_angles
 
-__all__ = ["Fitted", "fit_target", "sub_tree", "body_joint", "output_skeleton"]
+__all__ = ["Fitted", "Translations", "fit_target", "sub_tree", "body_joint", "output_skeleton"]
+
+
+class Translations:
+    """Local translations of a clip, (F, J, 3), stored as the skeleton's offsets and the (F, 3)
+    columns of the joints whose translation varies (roots, moving links): never an (F, J, 3)
+    array of offsets repeated.
+
+    Parameters
+    ----------
+    offsets : ndarray, shape (J, 3)
+    n_frames : int
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> t = Translations(np.array([[0.0, 1, 0], [0, 2, 0]]), 3)
+    >>> t.set(0, np.arange(9.0).reshape(3, 3))
+    >>> t.block(1, 3)[:, :, 1].tolist()  # frames 1 and 2: the root's column, the offset
+    [[4.0, 2.0], [7.0, 2.0]]
+    >>> t.joints([1]).shape
+    (3, 1, 3)
+    """
+
+    def __init__(self, offsets: np.ndarray, n_frames: int):
+        self.offsets = np.asarray(offsets, dtype=np.float64)
+        self.n_frames = int(n_frames)
+        self.varying: dict[int, np.ndarray] = {}
+
+    @property
+    def shape(self) -> tuple[int, int, int]:
+        return (self.n_frames, self.offsets.shape[0], 3)
+
+    def set(self, joint: int, values: np.ndarray) -> None:
+        """Give ``joint`` its own translations, (F, 3) (copied)."""
+        self.varying[int(joint)] = np.array(np.broadcast_to(values, (self.n_frames, 3)), dtype=np.float64)
+
+    def add(self, joint: int, delta: np.ndarray) -> None:
+        """Add ``delta`` (F, 3) to ``joint``'s translations, in place."""
+        j = int(joint)
+        if j not in self.varying:
+            self.set(j, self.offsets[j])
+        self.varying[j] += delta
+
+    def column(self, joint: int) -> np.ndarray:
+        """Translations of one joint, (F, 3) (a read-only view of its offset where it varies not)."""
+        j = int(joint)
+        return self.varying[j] if j in self.varying else np.broadcast_to(self.offsets[j], (self.n_frames, 3))
+
+    def block(self, a: int, b: int) -> np.ndarray:
+        """Every joint's translations over frames a:b, (b - a, J, 3) (a new array)."""
+        n = max(0, min(b, self.n_frames) - a)
+        out = np.broadcast_to(self.offsets, (n, self.offsets.shape[0], 3)).copy()
+        for j, v in self.varying.items():
+            out[:, j] = v[a:a + n]
+        return out
+
+    def joints(self, joints) -> np.ndarray:
+        """Translations of ``joints`` (k,) over the clip, (F, k, 3) (a new array)."""
+        joints = [int(j) for j in joints]
+        out = np.broadcast_to(self.offsets[joints], (self.n_frames, len(joints), 3)).copy()
+        for i, j in enumerate(joints):
+            if j in self.varying:
+                out[:, i] = self.varying[j]
+        return out
+
+    def full(self) -> np.ndarray:
+        """Every joint's translations over the clip, (F, J, 3)."""
+        return self.block(0, self.n_frames)
 
 
 @dataclass
@@ -41,9 +109,9 @@ class Fitted:
         Parents of the kept joints, as positions in ``kept``.
     local : ndarray, shape (F, k, 3, 3)
         Local rotations of the kept joints.
-    translations : ndarray, shape (F, J, 3)
-        Local translations: the target's offsets on bones (rotation copy's on bones the source
-        animates), roots and moving links as solved.
+    translations : Translations
+        Local translations, (F, J, 3): the target's offsets on bones (rotation copy's on bones the
+        source animates), roots and moving links as solved (only those are stored per frame).
     moving_links : list of int
         Non-root joints whose translation moves (Bandai's ``Hips``).
     """
@@ -54,7 +122,7 @@ class Fitted:
     index: np.ndarray
     kept_parents: np.ndarray
     local: np.ndarray
-    translations: np.ndarray
+    translations: Translations
     moving_links: list[int]
 
 
@@ -89,12 +157,17 @@ def fit_target(reference: Motion, info: SourceAnalysis, solved: np.ndarray, *, m
     """
     sk = reference.skeleton
     F, J = reference.n_frames, sk.n_joints
-    trans = np.broadcast_to(sk.offsets, (F, J, 3)).copy()
+    trans = Translations(sk.offsets, F)
     if info.animated is not None:  # bones the clip animates: the copy's translations, per frame
-        trans[:, info.animated] = reference.local_translations()[:, info.animated]
+        animated = reference.local_translations()
+        for j in np.flatnonzero(info.animated):
+            trans.set(j, animated[:, j])
+        del animated
     moving_links = [j for j in np.flatnonzero(info.moving) if sk.parents[j] >= 0]
     moved = _moving_translations(reference, solved, trans, moving_links)
-    children = fit_children(sk.parents, sk.offsets, moved, varying=info.moving)
+    # (a varying root is no joint's child: its translations are not read, the first frame does)
+    children = fit_children(sk.parents, sk.offsets, moved.full() if moving_links else moved.block(0, 1),
+                            varying=info.moving)
     if targets is not None:
         children = _followed(children, targets)
     keep = _kept_joints(sk, info, moving_links, keep_legs, mode)
@@ -106,17 +179,17 @@ def fit_target(reference: Motion, info: SourceAnalysis, solved: np.ndarray, *, m
 
     def fit_block(a, b):
         r = reference.local_rotations(a, b)
-        fit_rotations(sk.parents, sk.offsets, solved[a:b], r, translations=moved[a:b], out=r,
+        fit_rotations(sk.parents, sk.offsets, solved[a:b], r, translations=moved.block(a, b), out=r,
                       children=children, n_jobs=1)
         local_k[a:b] = r[:, keep]
         put_angles(values, out_sk, reference, others, r[:, others], a, b)
 
     run_blocks(fit_block, frame_blocks(F, J, n_jobs=n_jobs), n_jobs)
     for j in np.flatnonzero(info.moving & (sk.parents < 0)):
-        trans[:, j] = solved[:, j]
+        trans.set(j, solved[:, j])
     for j in moving_links:  # translation in the parent's frame, from the parent's world rotation
         p = sk.parents[j]
-        trans[:, j] = np.einsum("fba,fb->fa", world_rotation(parents_k, local_k, sub[p]), solved[:, j] - solved[:, p])
+        trans.set(j, np.einsum("fba,fb->fa", world_rotation(parents_k, local_k, sub[p]), solved[:, j] - solved[:, p]))
     return Fitted(out_sk, values, keep, sub, parents_k, local_k, trans, moving_links)
 
 
@@ -170,16 +243,20 @@ def _kept_joints(sk: Skeleton, info: SourceAnalysis, moving_links: list[int], le
     return np.array(sorted(keep), dtype=np.int64)
 
 
-def _moving_translations(reference: Motion, solved: np.ndarray, trans: np.ndarray, links: list[int]) -> np.ndarray:
+def _moving_translations(reference: Motion, solved: np.ndarray, trans: Translations,
+                         links: list[int]) -> Translations:
     """Local translations used while fitting: ``trans`` (target offsets), with the moving links
     ``links`` (non-root joints) as solved, in their parent's frame of the reference rotations
     (block by block)."""
     sk = reference.skeleton
     if not links:
         return trans
-    out = trans.copy()
+    out = Translations(trans.offsets, trans.n_frames)
+    out.varying.update({j: v.copy() for j, v in trans.varying.items()})  # (animated bones: the copy's)
+    cols = {j: np.empty((trans.n_frames, 3)) for j in links}
     for a, b in frame_blocks(reference.n_frames, sk.n_joints):
         for j in links:
             p = sk.parents[j]
-            out[a:b, j] = np.einsum("fba,fb->fa", reference.world_rotation(p, a, b), solved[a:b, j] - solved[a:b, p])
+            cols[j][a:b] = np.einsum("fba,fb->fa", reference.world_rotation(p, a, b), solved[a:b, j] - solved[a:b, p])
+    out.varying.update(cols)
     return out

@@ -191,17 +191,21 @@ def retarget(motion: Motion, target: Skeleton, mode: str | None = None,
     if progress:
         progress(F)
     with _timed(clock, "place"):  # 6. placed on rotation copy, the correction low-passed
-        solved = side.joints(place(solution, anchored=opts.anchor > 0, smooth_frames=opts.smooth / motion.frame_time,
-                                   n_jobs=jobs), solve_problem)
+        placed = place(solution, anchored=opts.anchor > 0, smooth_frames=opts.smooth / motion.frame_time, n_jobs=jobs)
+        solution.points = solution.reference = None  # each stage's arrays freed once the next has read them
+        solved = side.joints(placed, solve_problem)
+        del placed
     with _timed(clock, "fit"):
         # 7. rotations fitted on the target skeleton
         fitted = fit_target(side.copy, side.info, solved, mode=opts.mode, keep_legs=planted is not None,
                             targets=side.fit_targets, n_jobs=jobs)
+        if opts.mode != "positions" and not fitted.moving_links:
+            solved = None  # stage 9 reads the solution only there
         # 8. feet: the body shifted and the legs turned so the planted feet stand still
         shift = None
         if planted is not None:
             shift = hold_feet(fitted, side.copy, side.info, planted, side.ratio, strength=strength,
-                              blend=opts.foot_blend, root_smooth=opts.root_smooth)
+                              blend=opts.foot_blend, root_smooth=opts.root_smooth, n_jobs=jobs)
         # 9. channel values
         out = channel_values(fitted, side.copy, solved, mode=opts.mode, body=body_joint(side.info), shift=shift,
                              n_jobs=jobs)
@@ -240,15 +244,19 @@ def _solve(motion, side, problem, strength, opts, jobs, clock, t0):
         planted = side.feet(planted_feet(motion, side.source_info, postures.source, side.ratio,
                                          toes=side.toe_sources()))
         # the reference (and so the solution) walks on feet that stand still
-        postures.copy[:, side.skeleton.subtree(body_joint(side.info))] += body_shift(
-            postures.copy, planted, strength=strength, blend_frames=opts.foot_blend / motion.frame_time,
-            smooth_frames=opts.root_smooth / motion.frame_time)[:, None, :]
+        shift = body_shift(postures.copy, planted, strength=strength, blend_frames=opts.foot_blend / motion.frame_time,
+                           smooth_frames=opts.root_smooth / motion.frame_time)
+        for j in side.skeleton.subtree(body_joint(side.info)):  # in place, joint by joint (no copy of the subtree)
+            postures.copy[:, j] += shift
     postures = side.solve_postures(postures)
     with _timed(clock, "solve"):
         setup = solve_input(problem, postures, planted, anchor=opts.anchor, bone_weight=opts.bone_weight,
                             contact_weight=opts.contact_weight, start=opts.start, foot_weight=opts.foot_weight,
-                            foot_strength=strength, foot_blend_frames=opts.foot_blend / motion.frame_time)
-        solution = solve(setup, method=opts.solver, tol=opts.tol, max_iter=opts.max_iter, n_jobs=jobs)
+                            foot_strength=strength, foot_blend_frames=opts.foot_blend / motion.frame_time,
+                            release=True)
+        del postures
+        solution = solve(setup, method=opts.solver, tol=opts.tol, max_iter=opts.max_iter, n_jobs=jobs,
+                         overwrite=True)
     return solution, planted
 
 

@@ -42,10 +42,16 @@ def place(solution: Solution, *, anchored: bool, smooth_frames: float, n_jobs: i
     main = solution.points
     if not anchored:  # unanchored solutions drift in orientation: turn them back onto the source's
         main = _kabsch_about(main, ref[:, body], 0)
-    pts = ref.copy()
-    pts[:, body] = main + (ref[:, centre:centre + 1] - main[:, :1])
-    if smooth_frames > 0 and ref.shape[0] > 2:
-        pts = ref + gaussian_smooth(pts - ref, smooth_frames, n_jobs=n_jobs)
+    moved = ref[:, centre:centre + 1] - main[:, :1]  # (F, 1, 3)
+    if body.all():
+        pts = np.add(main, moved, out=np.empty_like(ref))
+    else:
+        pts = ref.copy()
+        pts[:, body] = main + moved
+    if smooth_frames > 0 and ref.shape[0] > 2:  # (in place: the same values as ref + smooth(pts - ref))
+        pts -= ref
+        pts = gaussian_smooth(pts, smooth_frames, n_jobs=n_jobs)
+        pts += ref
     return pts
 
 

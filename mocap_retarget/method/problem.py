@@ -148,7 +148,8 @@ class SolveInput:
 
 def solve_input(problem: distances.DistanceProblem, postures: Postures, planted: FootContacts | None, *,
                 anchor: float, bone_weight: float, contact_weight: float, start: str,
-                foot_weight: float, foot_strength: float, foot_blend_frames: float) -> SolveInput:
+                foot_weight: float, foot_strength: float, foot_blend_frames: float,
+                release: bool = False) -> SolveInput:
     """The weighted problem of every frame.
 
     Parameters
@@ -172,6 +173,10 @@ def solve_input(problem: distances.DistanceProblem, postures: Postures, planted:
         How strongly the feet are held (:func:`~.feet.lock_strength`).
     foot_blend_frames : float
         Release of the feet's anchors after a contact, in frames.
+    release : bool
+        Drop ``postures.source`` and ``postures.copy`` (set them to None) once they are read, for
+        a caller that needs them no more (the pipeline): the (F, J, 3) postures are not all held
+        at once with the points made of them.
 
     Returns
     -------
@@ -180,8 +185,10 @@ def solve_input(problem: distances.DistanceProblem, postures: Postures, planted:
         above a moving link, as Bandai's ``joint_Root``) share no weighted pair with it.
     """
     pm = problem.points
-    src_pts = np.ascontiguousarray(problem.source_points(postures.source))
-    copy_pts = np.ascontiguousarray(problem.target_points(postures.copy))
+    src_pts = problem.taken_source_points(postures.source)
+    if release:
+        postures.source = None
+    copy_pts = problem.taken_target_points(postures.copy)
     W = problem.pi.copy()
     if bone_weight != 1.0:
         W[problem.counts == 2] *= bone_weight
@@ -198,6 +205,8 @@ def solve_input(problem: distances.DistanceProblem, postures: Postures, planted:
         mode = "warm_start" if start == "warm" else "start"
     else:
         mode = "warm" if start == "warm" else "start"
+    if release:
+        postures.copy = None
     cw = inv_tau = None
     if contact_weight > 0:
         cw = np.where(problem.counts >= 4, contact_weight, 0.0)
@@ -270,7 +279,7 @@ class Solution:
 
 
 def solve(setup: SolveInput, *, method: str = "spectral", tol: float = 1e-5, max_iter: int = 2000,
-          n_jobs: int = 1) -> Solution:
+          n_jobs: int = 1, overwrite: bool = False) -> Solution:
     """Solve every frame (see :func:`~mocap_retarget.method.solver.solve_sequence`).
 
     Parameters
@@ -283,6 +292,10 @@ def solve(setup: SolveInput, *, method: str = "spectral", tol: float = 1e-5, max
         Iteration cap per frame (then the other method finishes it).
     n_jobs : int
         Threads, each solving a contiguous chunk of frames warm-started inside.
+    overwrite : bool
+        Centre ``setup.source`` and ``setup.anchors`` in place (each frame about its first point)
+        instead of centred copies, and drop them from ``setup`` when solved: for a caller that
+        needs them no more (the pipeline), two (F, m, 3) arrays fewer. Same solution.
 
     Returns
     -------
@@ -294,16 +307,32 @@ def solve(setup: SolveInput, *, method: str = "spectral", tol: float = 1e-5, max
     for the posture) and moved back, so where the clip is in the world (300 units from its
     origin, or at it) changes no rounding of the solve.
     """
-    src = setup.source - setup.source[:, :1]
-    start, centre = (None, setup.source[:, :1]) if setup.anchors is None else (
-        setup.anchors - setup.anchors[:, :1], setup.anchors[:, :1])
+    if overwrite:
+        (src, centre), start = _centre(setup.source), None
+        if setup.anchors is not None:  # (rotation copy's points themselves without a foot lock: not in place)
+            start, centre = _centre(setup.anchors.copy() if np.may_share_memory(setup.anchors, setup.reference)
+                                    else setup.anchors)
+        setup.source = setup.anchors = None
+    else:
+        src = setup.source - setup.source[:, :1]
+        start, centre = (None, setup.source[:, :1]) if setup.anchors is None else (
+            setup.anchors - setup.anchors[:, :1], setup.anchors[:, :1])
     sol = solver.solve_sequence(src, setup.ratio, setup.weights, tol=tol, max_iter=max_iter, method=method,
                                 n_jobs=n_jobs, start=start, anchor_weight=setup.anchor_weight,
                                 mode=setup.mode, contact_weight=setup.contact_weight, inv_tau=setup.inv_tau,
                                 fixed=setup.fixed)
+    del src, start
     X = sol.X
     X += centre  # in place: X is the solver's own
     return Solution(X, setup.body, setup.reference, sol.iterations, sol.stress, sol.converged)
+
+
+def _centre(points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``points - points[:, :1]`` computed in ``points`` itself (the same values), and the first
+    point's positions before, (F, 1, 3)."""
+    centre = points[:, :1].copy()
+    points -= centre
+    return points, centre
 
 
 def _components(parents: np.ndarray) -> np.ndarray:

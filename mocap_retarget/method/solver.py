@@ -33,7 +33,6 @@ is continued with the other method (``fallback=True``) for up to
 """
 from __future__ import annotations
 
-from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 import numpy as np
@@ -671,7 +670,6 @@ def _as_frames(a, name, n=None) -> np.ndarray:
 def _run(src, pu, pv, w, rp, dlf, use_dlf, start, has_start, mode, blend, method, fallback, tol,
          max_iter, fb_max_iter, memory, lbfgs_m, n_jobs, overlap, extras=None):
     F, n, _ = src.shape
-    X = np.empty((F, n, 3))
     iters = np.zeros(F, dtype=np.int64)
     fval = np.zeros(F)
     conv = np.zeros(F, dtype=np.bool_)
@@ -682,38 +680,55 @@ def _run(src, pu, pv, w, rp, dlf, use_dlf, start, has_start, mode, blend, method
         extras = (np.zeros(P), np.zeros(P), 0.0, 1.0, np.zeros((1, n)))
     args = (pu, pv, w, rp, dlf, use_dlf, start, has_start, mode, blend, *extras)
     tail = (method, fallback, tol, max_iter, fb_max_iter, memory, 1e-4, lbfgs_m)
+    if F == 0:
+        return np.empty((0, n, 3)), iters, fval, conv, fell, grel
+    n_jobs = max(1, min(int(n_jobs), F))
+    edges = np.linspace(0, F, n_jobs + 1).round().astype(int)
+    bounds = [(int(edges[k]), int(edges[k + 1])) for k in range(n_jobs) if edges[k + 1] > edges[k]]
+    # each chunk with its warm-up frames before it (mode depends on the previous solution), laid
+    # out one after the other in one buffer the kernels write into; the warm-up frames are then
+    # closed up in place, so the solved frames are never copied out of chunk arrays
+    starts = [a if (a == 0 or mode == 1) else max(0, a - overlap) for a, _ in bounds]
+    offsets = np.cumsum([0] + [b - aw for (_, b), aw in zip(bounds, starts)])
+    buf = np.empty((int(offsets[-1]), n, 3))
 
-    def work(bounds):
-        a, b = bounds
-        # warm-up frames before a chunk start (mode depends on the previous solution)
-        aw = a if (a == 0 or mode == 1) else max(0, a - overlap)
+    def work(k):
+        (a, b), aw, o = bounds[k], starts[k], int(offsets[k])
         m = b - aw
-        Xc = np.empty((m, n, 3))
         ic = np.zeros(m, dtype=np.int64)
         fc = np.zeros(m)
         cc = np.zeros(m, dtype=np.bool_)
         bc = np.zeros(m, dtype=np.bool_)
         gc = np.zeros(m)
-        _solve_range(src, *args, aw, b, *tail, Xc, ic, fc, cc, bc, gc)
+        _solve_range(src, *args, aw, b, *tail, buf[o:o + m], ic, fc, cc, bc, gc)
         s = a - aw
-        X[a:b] = Xc[s:]
         iters[a:b] = ic[s:]
         fval[a:b] = fc[s:]
         conv[a:b] = cc[s:]
         fell[a:b] = bc[s:]
         grel[a:b] = gc[s:]
 
-    if F == 0:
-        return X, iters, fval, conv, fell, grel
-    n_jobs = max(1, min(int(n_jobs), F))
-    edges = np.linspace(0, F, n_jobs + 1).round().astype(int)
-    bounds = [(int(edges[k]), int(edges[k + 1])) for k in range(n_jobs) if edges[k + 1] > edges[k]]
     if len(bounds) == 1:
-        work(bounds[0])
+        work(0)
     else:
+        from concurrent.futures import ThreadPoolExecutor
+
         with ThreadPoolExecutor(max_workers=len(bounds)) as ex:
-            list(ex.map(work, bounds))
-    return X, iters, fval, conv, fell, grel
+            list(ex.map(work, range(len(bounds))))
+    for k in range(1, len(bounds)):  # chunk k's solved frames down to frame a_k (memmove: they overlap)
+        (a, b), s = bounds[k], bounds[k][0] - starts[k]
+        if s:
+            src_at = buf[int(offsets[k]) + s:int(offsets[k + 1])]
+            _move_rows(buf[a:b], src_at)
+    return buf[:F], iters, fval, conv, fell, grel
+
+
+def _move_rows(dst: np.ndarray, src: np.ndarray) -> None:
+    """``dst[...] = src`` for two C-contiguous views of one buffer that may overlap."""
+    import ctypes
+
+    assert dst.shape == src.shape and dst.flags.c_contiguous and src.flags.c_contiguous
+    ctypes.memmove(dst.ctypes.data, src.ctypes.data, dst.nbytes)
 
 
 def solve_sequence(
@@ -849,7 +864,7 @@ def solve_sequence(
     if anchor_weight is not None:
         aw = np.asarray(anchor_weight, dtype=np.float64)
         shape = (F, n) if aw.ndim == 2 else (1, n)
-        mu = np.ascontiguousarray(np.broadcast_to(aw, shape).copy())
+        mu = np.ascontiguousarray(np.broadcast_to(aw, shape))  # (a new array unless aw is one already)
         if not (np.all(np.isfinite(mu)) and np.all(mu >= 0)):
             raise ValueError("anchor_weight must be finite and >= 0")
         if mu.any() and not has_start:

@@ -81,18 +81,18 @@ def reference_postures(motion: Motion, info: SourceAnalysis, target: Skeleton, r
     """
     sk = motion.skeleton
     F, J = motion.n_frames, sk.n_joints
-    src_t_local = motion.local_translations()
     static = info.bones
     src_pos, copy_pos = np.empty((F, J, 3)), np.empty((F, J, 3))
 
     def fk_block(a, b):
         r = motion.local_rotations(a, b)
-        src_pos[a:b] = fk_positions(sk.parents, r, src_t_local[a:b])
-        copy_t = src_t_local[a:b].copy()
+        src_t = motion.local_translations(start=a, stop=b)
+        src_pos[a:b] = fk_positions(sk.parents, r, src_t)
+        copy_t = src_t.copy()
         copy_t[:, static] = target.offsets[static]
         copy_t[:, info.moving] *= ratio
         if info.animated is not None:
-            copy_t[:, info.animated] = animated_translations(src_t_local[a:b, info.animated], info, target)
+            copy_t[:, info.animated] = animated_translations(src_t[:, info.animated], info, target)
         copy_pos[a:b] = fk_positions(sk.parents, r, copy_t)
 
     run_blocks(fk_block, frame_blocks(F, J, n_jobs=n_jobs), n_jobs)
