@@ -152,10 +152,18 @@ def parse_rows(rows: list[str], n_cols: int) -> np.ndarray | None:
     return parse_buffer(data, 0, len(rows), n_cols)
 
 
-def parse_buffer(data: bytes, offset: int, n_rows: int, n_cols: int) -> np.ndarray | None:
+def parse_buffer(data: bytes, offset: int, n_rows: int, n_cols: int, n_jobs: int = 1) -> np.ndarray | None:
     """The frame lines in ``data[offset:]`` (blank lines and LF, CR or CRLF ends allowed) ->
     (n_rows, n_cols) float64 without copying the text, or None (not exactly ``n_rows`` lines of
-    ``n_cols`` numbers: let the exact path decide)."""
+    ``n_cols`` numbers: let the exact path decide).
+
+    ``n_jobs`` > 1 on a long clip: the text cut at the line end nearest its middle, each half
+    parsed in a thread of its own (its rows counted as its LFs: where that count is not its rows,
+    blank lines or CR ends, a half fails the kernel's checks and the whole text is parsed in one)."""
+    if n_jobs > 1 and n_rows >= 4096:
+        values = _parse_halves(data, offset, n_rows, n_cols)
+        if values is not None:
+            return values
     buf = np.frombuffer(data, dtype=np.uint8)[offset:]
     out = np.empty(n_rows * n_cols)
     slow = np.empty((min(n_rows * n_cols, 4096), 3), dtype=np.int64)
@@ -167,6 +175,44 @@ def parse_buffer(data: bytes, offset: int, n_rows: int, n_cols: int) -> np.ndarr
         return None
     for s, e, k in slow[:n_slow].tolist():
         out[k] = float(data[offset + s:offset + e])
+    return out.reshape(n_rows, n_cols)
+
+
+def _parse_halves(data: bytes, offset: int, n_rows: int, n_cols: int) -> np.ndarray | None:
+    """:func:`parse_buffer` of two halves of the text in two threads; None where a half does not
+    hold exactly the rows its line ends count (the kernel refuses it: the caller parses it whole)."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    cut = data.find(b"\n", offset + (len(data) - offset) // 2)
+    if cut < 0:
+        return None
+    cut += 1
+    n_a = data.count(b"\n", offset, cut)
+    if not 0 < n_a < n_rows:
+        return None
+    buf = np.frombuffer(data, dtype=np.uint8)
+    out = np.empty(n_rows * n_cols)
+    parts = [(offset, cut, 0, n_a), (cut, len(data), n_a, n_rows - n_a)]
+
+    def one(part):
+        a, b, r0, n = part
+        dst = out[r0 * n_cols:(r0 + n) * n_cols]
+        slow = np.empty((min(n * n_cols, 4096), 3), dtype=np.int64)
+        n_slow = _parse(buf[a:b], n, n_cols, _P10, dst, slow)
+        if n_slow == -2:  # many long tokens: room for all of them
+            slow = np.empty((n * n_cols, 3), dtype=np.int64)
+            n_slow = _parse(buf[a:b], n, n_cols, _P10, dst, slow)
+        if n_slow < 0:
+            return None
+        return [(a + s, a + e, r0 * n_cols + k) for s, e, k in slow[:n_slow].tolist()]
+
+    with ThreadPoolExecutor(2) as ex:
+        slow_parts = list(ex.map(one, parts))
+    if any(p is None for p in slow_parts):
+        return None
+    for part in slow_parts:
+        for s, e, k in part:
+            out[k] = float(data[s:e])
     return out.reshape(n_rows, n_cols)
 
 

@@ -513,7 +513,9 @@ def _parse_lean(raw: bytes, path: str, check_with_bvhio: bool) -> Motion | None:
             return None
         if n_frames * n_channels * 2 > len(raw) - end + 1:  # cannot hold that many values (a
             return None                                       # value and a separator each)
-        values = fast.parse_buffer(raw, end, n_frames, n_channels)
+        from .. import _jit
+
+        values = fast.parse_buffer(raw, end, n_frames, n_channels, n_jobs=_jit.default_jobs(n_frames))
         if values is None or not np.isfinite(values).all():
             return None
         if check_with_bvhio:
