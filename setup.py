@@ -1,4 +1,5 @@
-"""Build hook: the AOT-compiled kernels (``mocap_retarget._aot_kernels``, numba.pycc).
+"""Build hook: the AOT-compiled kernels (``mocap_retarget._aot_kernels``, numba.pycc), and the
+package's bytecode.
 
 Everything else is declared in ``pyproject.toml``. The extension is optional: when it cannot be
 built (no C compiler, numba without ``numba.pycc``, ``MOCAP_RETARGET_NO_AOT=1``), the install
@@ -18,13 +19,15 @@ HERE = os.path.dirname(os.path.abspath(__file__))
 
 
 class OptionalBuildExt(build_ext):
-    """``build_ext`` that warns instead of failing when the AOT extension cannot be built."""
+    """``build_ext`` that warns instead of failing when the AOT extension cannot be built; it also
+    compiles the package's bytecode beside its sources (see :func:`compile_bytecode`)."""
 
     def run(self):
         try:
             super().run()
         except Exception as exc:  # noqa: BLE001
             warnings.warn(f"mocap_retarget: AOT kernels not built ({exc}); numba's JIT will be used")
+        compile_bytecode()
 
     def build_extension(self, ext):
         try:
@@ -33,6 +36,20 @@ class OptionalBuildExt(build_ext):
             super().build_extension(ext)
         except Exception as exc:  # noqa: BLE001
             warnings.warn(f"mocap_retarget: AOT kernels not built ({exc}); numba's JIT will be used")
+
+
+def compile_bytecode() -> None:
+    """The package's ``__pycache__`` written at install time, as pip does for a wheel's files: an
+    editable install (whose modules are the checkout's) then starts without compiling every module
+    it imports, even where the environment writes no bytecode (``PYTHONDONTWRITEBYTECODE``), which
+    cost a fresh process about 0.1 s on this project's machines. A module edited afterwards is
+    compiled again as Python always does (its bytecode no longer matches its source's time)."""
+    try:
+        import compileall
+
+        compileall.compile_dir(os.path.join(HERE, "mocap_retarget"), quiet=1)
+    except Exception as exc:  # noqa: BLE001
+        warnings.warn(f"mocap_retarget: bytecode not compiled ({exc})")
 
 
 def aot_extensions() -> list:

@@ -22,9 +22,9 @@ the build machine's CPU for the AOT module), so they agree to rounding.
 
 from __future__ import annotations
 
-import hashlib
 import os
 import sys
+import zlib
 from pathlib import Path
 
 import numpy as np
@@ -80,11 +80,15 @@ def aot_module():
 
 
 def source_hash() -> int:
-    """Hash of the kernel modules' text: the extension is used only with the sources it was built from."""
-    h = hashlib.sha1()
+    """Hash of the kernel modules' text: the extension is used only with the sources it was built
+    from (CRC-32 and length of each file: zlib loads in well under a millisecond, where hashlib's
+    OpenSSL cost every start-up 5-20 ms)."""
+    h = 0
     for m in sorted({v[0] for v in EXPORTS.values()} | {"_jit"}):
-        h.update((PACKAGE / (m.replace(".", "/") + ".py")).read_bytes())
-    return int.from_bytes(h.digest()[:7], "little")
+        data = (PACKAGE / (m.replace(".", "/") + ".py")).read_bytes()
+        h = zlib.crc32(data, h)
+        h = (h * 1_000_003 + len(data)) % (1 << 56)
+    return h
 
 
 def default_jobs(n_frames: int, min_frames: int = 2000) -> int:

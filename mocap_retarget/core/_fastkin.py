@@ -428,8 +428,6 @@ def fit_rotations(parents, trans, positions, reference, fit_mask, kids, kid_weig
     """Compiled :func:`mocap_retarget.kinematics.fit_rotations` (same algorithm and results to
     rounding), frames split over ``n_jobs`` threads. ``out`` may be ``reference`` (in place:
     :func:`_fit` reads each reference rotation before it writes that slot)."""
-    from concurrent.futures import ThreadPoolExecutor
-
     F, J = positions.shape[:2]
     ptr = np.zeros(J + 1, dtype=np.int64)
     idx, wts = [], []
@@ -449,6 +447,8 @@ def fit_rotations(parents, trans, positions, reference, fit_mask, kids, kid_weig
     if n_jobs == 1:
         _fit(*args, 0, F, out)
     else:
+        from concurrent.futures import ThreadPoolExecutor
+
         with ThreadPoolExecutor(n_jobs) as ex:
             list(ex.map(lambda i: _fit(*args, bounds[i], bounds[i + 1], out), range(n_jobs)))
     return out

@@ -72,8 +72,16 @@ def cleanup_strength(src_lengths: np.ndarray, tgt_lengths: np.ndarray) -> float:
     if not ok.any():
         return 0.0
     ratios = tgt_lengths[ok] / src_lengths[ok]
-    change = float(np.max(np.abs(ratios / np.median(ratios) - 1.0)))
+    change = float(np.max(np.abs(ratios / _median(ratios) - 1.0)))
     return smoothstep(min(change / CLEANUP_CHANGE, 1.0))
+
+
+def _median(x: np.ndarray) -> float:
+    """``np.median`` of a 1-D float array without NaN, the same value (the middle one, or the two
+    middle ones' sum halved), without importing numpy.ma as np.median does."""
+    s = np.sort(x)
+    n = s.size
+    return float(s[n // 2]) if n % 2 else float((s[n // 2 - 1] + s[n // 2]) / 2.0)
 
 
 def lock_strength(side: TargetSide, problem, n_frames: int, *, foot_lock: bool, foot_strength: float) -> float:
