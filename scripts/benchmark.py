@@ -1,8 +1,22 @@
-"""Speed benchmark of mocap_retarget against its peers (pybvh, bvhio), issue #5.
+"""Speed benchmark of mocap_retarget against its peers (pybvh, bvhio), issues #5 and #24.
 
-    python scripts/benchmark.py [--quick] [--reps N] [--md out/benchmark.md] [--json out/benchmark.json]
+    python scripts/benchmark.py [--quick] [--reps N] [--only fresh] [--code DIR]
+                                [--md out/benchmark.md] [--json out/benchmark.json]
 
-Measures, in one run on this machine and on the same files (``tests/data/``, then ``../shared/bvh``
+First the table of issue 24, fresh processes as a user runs them, side by side with pybvh 0.9's
+rotation copy (read, the legs' offsets x1.3, ``retarget()``, write) in the same run, the runs of
+the two taking turns (medians of ``--reps``, at least 3): read + retarget + write in-process after
+a warm-up (and onto PyMO's rig against the same tree); the whole ``mocap-retarget retarget ...
+--scale legs=1.3 --quiet`` process against the pybvh script on the clip tiled to 27,520 frames
+and on 2,752 frames, with both peak RSS (``os.wait4``); ``--method copy``; a 10-frame file
+(start-up); the peak RSS at 100k frames; ``batch`` of 20 clips on 2 workers against the
+single-file command run 20 times (files/s), with each worker's peak RSS. Each row has its ratio
+and target; the header gives the load average and whether the package's bytecode was cached.
+``--only fresh`` measures that table alone; ``--code DIR`` measures another checkout's package
+(its AOT extension built) with this script, e.g. the branch point of a change for the figures
+before it.
+
+Then, in one run on this machine and on the same files (``tests/data/``, then ``../shared/bvh``
 or ``$MOCAP_SHARED_BVH``), with several repetitions (median and min-max spread):
 
 * reading ``cmu_01_01_jumps_long.bvh`` (2752 frames): ``read_bvh`` against ``pybvh.read_bvh_file``
@@ -36,12 +50,15 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
+#: the checkout whose mocap_retarget is measured (``--code DIR``, e.g. a branch point for the
+#: figures before a change; its AOT extension built): this one by default
+CODE = Path(os.environ.get("MOCAP_BENCH_CODE") or ROOT).resolve()
 CLIP = "cmu_01_01_jumps_long.bvh"
 JOINT_FILES = {22: "bandai_bow_old_001.bvh", 31: CLIP, 60: "pybvh_test3_60j_mixed_orders.bvh"}
 LEGS = {"legs": 1.3}
 RIG = "pymo_av_8walk_xyz.bvh"  # another family's rig (PyMO/Bandai-style names, 38 joints) for the cross-skeleton row
-if str(ROOT) not in sys.path:
-    sys.path.insert(0, str(ROOT))
+if str(CODE) not in sys.path:
+    sys.path.insert(0, str(CODE))
 sys.path.insert(0, str(ROOT / "tests"))
 from real_files import absent_reason, real_path  # noqa: E402  (tests/data/, then the shared folder)
 
@@ -49,13 +66,14 @@ from real_files import absent_reason, real_path  # noqa: E402  (tests/data/, the
 # ------------------------------------------------------------------------------------ helpers
 def _env() -> dict:
     env = dict(os.environ)
-    env["PYTHONPATH"] = str(ROOT) + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
+    env["PYTHONPATH"] = str(CODE) + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
+    env["MOCAP_BENCH_CODE"] = str(CODE)
     return env
 
 
 def stats(samples: list[float]) -> dict:
     return {"median": statistics.median(samples), "min": min(samples), "max": max(samples), "n": len(samples),
-            "first": samples[0]}
+            "first": samples[0], "samples": list(samples)}
 
 
 def timeit(fn, reps: int, warmup: int = 1) -> dict:
@@ -246,6 +264,29 @@ def child_read_numpy(path: str, reps: int) -> dict:
     return {"total": s, "numba_loaded": "numba" in sys.modules}
 
 
+def _bytecode_note() -> str:
+    """Whether the measured package's modules start from cached bytecode (a fresh process compiles
+    those that have none, where the environment writes none: ``PYTHONDONTWRITEBYTECODE``)."""
+    import importlib.util
+
+    files = sorted((CODE / "mocap_retarget").rglob("*.py"))
+    fresh = 0
+    for f in files:
+        pyc = Path(importlib.util.cache_from_source(str(f)))
+        fresh += pyc.is_file() and pyc.stat().st_mtime >= f.stat().st_mtime
+    writes = "not written by the runs (PYTHONDONTWRITEBYTECODE)" if sys.dont_write_bytecode else "written by the runs"
+    return f"bytecode of {fresh} of {len(files)} package modules cached, {writes}"
+
+
+def _pybvh_version() -> str:
+    try:
+        from importlib import metadata
+
+        return metadata.version("pybvh")
+    except Exception:  # pragma: no cover
+        return "?"
+
+
 PYBVH_SCRIPT = """import sys, pybvh
 src = pybvh.read_bvh_file(sys.argv[1])
 tgt = src.copy()
@@ -325,6 +366,192 @@ def measure_process(reps: int, work: Path) -> dict:
         out["process_cold_cache"] = wall(ours, env)
         out["process_warm_cache"] = wall(ours, env)
     return out
+
+
+# ------------------------------------------------------------------------------------ issue 24: fresh processes
+#: the issue's rows: (key, what, target ratio or seconds, compared with)
+FRESH_TARGETS = {
+    "inprocess": 1.0,    # read + retarget + write in-process after a warm-up, over pybvh's in-process copy
+    "cross": 1.2,        # the same onto PyMO's rig, over the same-tree run
+    "process": 1.3,      # whole process, 27,520 frames, over the pybvh script
+    "process_small": 1.6,  # whole process, 2,752 frames
+    "rss": 1.5,          # peak RSS of the 27,520-frame process over pybvh's
+    "copy": 1.0,         # whole process --method copy over the pybvh script
+    "startup": 0.25,     # whole process on a 10-frame file, seconds
+    "rss_big": 1.5,      # peak RSS of the 100k-frame process over pybvh's
+}
+
+
+def run_process(cmd: list[str], env: dict | None = None) -> tuple[float, float]:
+    """Wall seconds and peak RSS (MB) of one fresh process (``os.wait4``: the child's own)."""
+    with tempfile.TemporaryFile() as err:
+        t = time.perf_counter()
+        p = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=err, env=env or _env())
+        _, status, usage = os.wait4(p.pid, 0)
+        dt = time.perf_counter() - t
+        p.returncode = os.waitstatus_to_exitcode(status)
+        if p.returncode != 0:
+            err.seek(0)
+            raise RuntimeError(f"{cmd} failed ({p.returncode}): {err.read().decode(errors='replace')[-2000:]}")
+    return dt, usage.ru_maxrss / 1024.0
+
+
+def interleaved(cmds: dict[str, list[str]], reps: int) -> dict[str, dict]:
+    """Each command once to warm the page cache (not counted), then ``reps`` rounds of all of them
+    one after the other: {name: {"seconds": stats, "rss_mb": stats}}."""
+    out: dict[str, dict] = {name: {"t": [], "rss": []} for name in cmds}
+    for cmd in cmds.values():
+        run_process(cmd)
+    for _ in range(reps):
+        for name, cmd in cmds.items():
+            dt, rss = run_process(cmd)
+            out[name]["t"].append(dt)
+            out[name]["rss"].append(rss)
+    return {name: {"seconds": stats(v["t"]), "rss_mb": stats(v["rss"])} for name, v in out.items()}
+
+
+def interleaved_children(specs: dict[str, list[str]], rounds: int) -> dict[str, dict]:
+    """In-process rows: ``rounds`` rounds of child processes (each warms up, then times its
+    repetitions), taking turns; every child's samples pooled: {name: {"total": stats, "rss_mb"}}."""
+    pooled: dict[str, dict] = {name: {"t": [], "rss": [], "last": None} for name in specs}
+    for _ in range(rounds):
+        for name, args in specs.items():
+            r = child(args)
+            pooled[name]["t"] += r["total"]["samples"]
+            pooled[name]["rss"].append(r["rss_mb"])
+            pooled[name]["last"] = r
+    return {name: {**v["last"], "total": stats(v["t"]), "rss_mb": max(v["rss"])} for name, v in pooled.items()}
+
+
+def ours_cmd(src: Path, out: Path, *extra: str) -> list[str]:
+    return [sys.executable, "-m", "mocap_retarget", "retarget", str(src), "-o", str(out), "--quiet", *extra]
+
+
+def measure_fresh(work: Path, quick: bool, reps: int) -> dict:
+    """The rows of issue 24, side by side with pybvh in the same run (see :data:`FRESH_TARGETS`)."""
+    script = work / "pybvh_copy.py"
+    script.write_text(PYBVH_SCRIPT)
+    n_long, n_big = (5504, 22_016) if quick else (27_520, 100_000)
+    clip = real_path(CLIP)
+    long = tile_bvh(clip, work / "fresh_long.bvh", n_long)
+    small = tile_bvh(clip, work / "fresh_small.bvh", 2752)
+    tiny = tile_bvh(clip, work / "fresh_tiny.bvh", 10)
+    peer = lambda src: [sys.executable, str(script), str(src), str(work / "fresh_p.bvh")]  # noqa: E731
+    legs = ("--scale", "legs=1.3")
+    R: dict = {"frames": n_long, "frames_big": n_big}
+    log = lambda msg: print(f"  [fresh] {msg}", file=sys.stderr)  # noqa: E731
+    log(f"in-process, {n_long} frames (ours and pybvh's children taking turns)")
+    rounds = max(3, reps // 2)
+    R["inprocess"] = interleaved_children({
+        "ours": ["retarget", str(long), "spectral", "2", str(work / "fresh_o.bvh")],
+        "pybvh": ["pybvh", str(long), "2", str(work / "fresh_p.bvh")]}, rounds)
+    if real_path(RIG) is not None:
+        log(f"in-process onto {RIG}'s rig against the same tree")
+        R["cross"] = interleaved_children({
+            "ours": ["retarget", str(long), "spectral", "2", str(work / "fresh_x.bvh"), "heap", str(real_path(RIG))],
+            "same": ["retarget", str(long), "spectral", "2", str(work / "fresh_o.bvh")]}, rounds)
+    log(f"whole processes, {n_long} and 2752 frames, --method copy, a 10-frame file")
+    R["process"] = interleaved({"ours": ours_cmd(long, work / "fresh_o.bvh", *legs),
+                                "copy": ours_cmd(long, work / "fresh_c.bvh", *legs, "--method", "copy"),
+                                "pybvh": peer(long)}, reps)
+    R["process_small"] = interleaved({"ours": ours_cmd(small, work / "fresh_o.bvh", *legs),
+                                      "pybvh": peer(small)}, reps)
+    R["startup"] = interleaved({"ours": ours_cmd(tiny, work / "fresh_o.bvh", *legs),
+                                "pybvh": peer(tiny)}, reps)
+    log(f"peak RSS, {n_big} frames")
+    big = tile_bvh(clip, work / "fresh_big.bvh", n_big)
+    R["rss_big"] = interleaved({"ours": ours_cmd(big, work / "fresh_o.bvh", *legs), "pybvh": peer(big)},
+                               1 if quick else 2)
+    big.unlink()
+    log("batch of 20 clips on 2 workers against the single-file command 20 times")
+    R["batch"] = measure_batch20(work, quick, rounds=1 if quick else 3)
+    return R
+
+
+def measure_batch20(work: Path, quick: bool, rounds: int) -> dict:
+    """``mocap-retarget batch`` of 20 clips (the real files, whole; cut to 200 frames with
+    ``quick``) on 2 workers, and the single-file command run on each of them one after the
+    other, in turns: files/s of each, and the peak RSS of each worker (from the batch report)."""
+    sys.path.insert(0, str(ROOT / "scripts"))
+    import bench_batch as bb
+
+    db = work / "batch20"
+    if db.exists():
+        import shutil
+
+        shutil.rmtree(db)
+    frames = bb.make_clips(db, 20, 200 if quick else None)
+    files = sorted(db.rglob("*.bvh"))
+    legs = ("--scale", "legs=1.3")
+    out = {"files": len(files), "frames": frames, "batch_s": [], "cli_s": [], "worker_rss_mb": {}}
+    report = work / "batch20.json"
+    for _ in range(rounds):
+        cmd = [sys.executable, "-m", "mocap_retarget", "batch", str(db), str(work / "batch20_out"), *legs,
+               "--workers", "2", "--quiet", "--force", "--report", str(report)]
+        dt, _ = run_process(cmd)
+        out["batch_s"].append(dt)
+        rep = json.loads(report.read_text())
+        assert rep["totals"]["converted"] == len(files), rep["totals"]
+        for e in rep["files"]:
+            w = e.get("worker") or "?"
+            if e.get("peak_rss_mb") is not None:
+                out["worker_rss_mb"][w] = max(out["worker_rss_mb"].get(w, 0.0), float(e["peak_rss_mb"]))
+        t = time.perf_counter()
+        for k, f in enumerate(files):
+            run_process(ours_cmd(f, work / f"cli_{k}.bvh", *legs))
+        out["cli_s"].append(time.perf_counter() - t)
+    out["batch"] = stats(out.pop("batch_s"))
+    out["cli"] = stats(out.pop("cli_s"))
+    return out
+
+
+def fresh_rows(F: dict) -> list[list[str]]:
+    """The issue-24 table: measure, mocap_retarget, peer, ratio, target, status."""
+    rows = []
+
+    def add(measure, ours, peer, ratio, target, ok):
+        rows.append([measure, ours, peer, ratio, target, "met" if ok else ("missed" if ok is not None else "-")])
+
+    def ratio_row(key, measure, a, b, peer_name, what="seconds"):
+        ra = med(a[what]) / med(b[what])
+        fmt = fmt_s if what == "seconds" else (lambda v: f"{med(v):.0f} MB ({v['min']:.0f}-{v['max']:.0f})")
+        add(measure, fmt(a[what]), f"{peer_name} {fmt(b[what])}", f"{ra:.2f}x", f"<= {FRESH_TARGETS[key]}x",
+            ra <= FRESH_TARGETS[key] + 1e-9)
+
+    n = F["frames"]
+    ip = F["inprocess"]
+    add(f"read + retarget (legs=1.3) + write in-process after a warm-up, {n} frames", fmt_s(ip["ours"]["total"]),
+        "pybvh copy " + fmt_s(ip["pybvh"]["total"]), f"{med(ip['ours']['total']) / med(ip['pybvh']['total']):.2f}x",
+        "<= 1.0x", med(ip["ours"]["total"]) <= FRESH_TARGETS["inprocess"] * med(ip["pybvh"]["total"]))
+    if "cross" in F:
+        x = F["cross"]
+        add(f"the same onto {RIG}'s rig, {n} frames", fmt_s(x["ours"]["total"]), "same tree " + fmt_s(x["same"]["total"]),
+            f"{med(x['ours']['total']) / med(x['same']['total']):.2f}x", "<= 1.2x",
+            med(x["ours"]["total"]) <= FRESH_TARGETS["cross"] * med(x["same"]["total"]))
+    pr = F["process"]
+    ratio_row("process", f"whole process `retarget --scale legs=1.3 --quiet`, {n} frames", pr["ours"], pr["pybvh"],
+              "pybvh script")
+    ratio_row("process_small", "the same, 2752 frames", F["process_small"]["ours"], F["process_small"]["pybvh"],
+              "pybvh script")
+    ratio_row("rss", f"peak RSS of the {n}-frame process", pr["ours"], pr["pybvh"], "pybvh", what="rss_mb")
+    ratio_row("copy", f"whole process `--method copy`, {n} frames", pr["copy"], pr["pybvh"], "pybvh script")
+    st = F["startup"]
+    add("whole process on a 10-frame file (start-up)", fmt_s(st["ours"]["seconds"]),
+        "pybvh script " + fmt_s(st["pybvh"]["seconds"]), f"{med(st['ours']['seconds']) / med(st['pybvh']['seconds']):.2f}x",
+        f"<= {FRESH_TARGETS['startup']} s", med(st["ours"]["seconds"]) <= FRESH_TARGETS["startup"])
+    ratio_row("rss_big", f"peak RSS of the {F['frames_big']}-frame process", F["rss_big"]["ours"], F["rss_big"]["pybvh"],
+              "pybvh", what="rss_mb")
+    b = F.get("batch")
+    if b:
+        fb, fc = b["files"] / med(b["batch"]), b["files"] / med(b["cli"])
+        mem = b["worker_rss_mb"]
+        add(f"batch of {b['files']} clips ({b['frames']} frames), 2 workers", f"{fb:.2f} files/s ({fmt_s(b['batch'])})",
+            f"single-file command x{b['files']}: {fc:.2f} files/s ({fmt_s(b['cli'])})", f"{fb / fc:.2f}x", "(info)",
+            None)
+        if mem:
+            add("peak RSS per batch worker", ", ".join(f"{v:.0f} MB" for v in sorted(mem.values())), "-", "-", "(info)",
+                None)
+    return rows
 
 
 # ------------------------------------------------------------------------------------ table
@@ -482,7 +709,18 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--md", default=str(ROOT / "out" / "benchmark.md"), help="Markdown table path")
     ap.add_argument("--json", default=None, help="also write the raw measurements as JSON")
     ap.add_argument("--no-batch", action="store_true", help="skip scripts/bench_batch.py's rows")
+    ap.add_argument("--only", choices=("all", "fresh"), default="all",
+                    help="'fresh': issue 24's table only (fresh processes side by side with pybvh)")
+    ap.add_argument("--code", default=None, metavar="DIR",
+                    help="measure the mocap_retarget of another checkout (its AOT extension built), e.g. the "
+                         "branch point of a change, with this script")
     args = ap.parse_args(argv)
+    if args.code:
+        global CODE
+        CODE = Path(args.code).resolve()
+        if not (CODE / "mocap_retarget" / "__init__.py").is_file():
+            print(f"benchmark: {CODE} holds no mocap_retarget package", file=sys.stderr)
+            return 1
     if real_path(CLIP) is None:
         print(f"benchmark: {absent_reason(CLIP)}", file=sys.stderr)
         return 1
@@ -493,10 +731,15 @@ def main(argv: list[str] | None = None) -> int:
     n_big = 22_016 if quick else 100_000
     n_joint = 5504 if quick else 27_520
     t_start = time.perf_counter()
-    R: dict = {}
+    R: dict = {"load_before": os.getloadavg()}
     with tempfile.TemporaryDirectory(prefix="mocap-bench-") as work:
         work = Path(work)
         log = lambda msg: print(f"[{time.perf_counter() - t_start:6.1f} s] {msg}", file=sys.stderr)  # noqa: E731
+        log("fresh processes (issue 24)")
+        R["fresh"] = measure_fresh(work, quick, reps=max(3, args.reps or 5))
+        R["load_fresh"] = os.getloadavg()
+        if args.only == "fresh":
+            return _report(R, quick, reps, args, t_start, only_fresh=True)
         log("reading and writing")
         R["io"] = measure_io(reps)
         small = tile_bvh(real_path(CLIP), work / "tiled_small.bvh", n_small)
@@ -547,25 +790,47 @@ def main(argv: list[str] | None = None) -> int:
                 R["batch"] = batch_rows
             except Exception as exc:  # the batch rows are extra: report, don't fail the benchmark
                 R["batch_error"] = f"{type(exc).__name__}: {exc}"
-    rows, notes = build_rows(R, quick)
+    return _report(R, quick, reps, args, t_start, batch_rows=batch_rows, bb=bb if batch_rows else None)
+
+
+def _report(R: dict, quick: bool, reps: int, args, t_start: float, only_fresh: bool = False, batch_rows=None,
+            bb=None) -> int:
+    """Print the tables, write the Markdown (and JSON); returns the exit code."""
     import platform
 
-    header = (f"Benchmark (`python scripts/benchmark.py{' --quick' if quick else ''}`): {os.cpu_count()} cores, "
+    R["load_after"] = os.getloadavg()
+    fresh = fresh_rows(R["fresh"])
+    rows, notes = ([], []) if only_fresh else build_rows(R, quick)
+    bytecode = _bytecode_note()
+    header = (f"Benchmark (`python scripts/benchmark.py{' --quick' if quick else ''}"
+              f"{' --only fresh' if only_fresh else ''}`): {os.cpu_count()} cores, "
               f"Python {platform.python_version()}, {reps} repetitions (median, min-max), "
-              f"OPENBLAS_CORETYPE={os.environ.get('OPENBLAS_CORETYPE', 'unset')}")
-    table = text_table(rows)
+              f"OPENBLAS_CORETYPE={os.environ.get('OPENBLAS_CORETYPE', 'unset')}; code measured: "
+              f"{'this checkout' if CODE == ROOT else CODE.name}; load average (1 min) "
+              f"{R['load_before'][0]:.1f} before, {R['load_fresh'][0]:.1f} after the fresh-process rows, "
+              f"{R['load_after'][0]:.1f} at the end; {bytecode}")
+    fresh_head = (f"Fresh processes (issue 24), side by side with pybvh {_pybvh_version()} in this run, the runs "
+                  "taking turns (medians):")
     print(header)
-    print(table)
+    print()
+    print(fresh_head)
+    print(text_table(fresh))
+    if rows:
+        print()
+        print(text_table(rows))
     for n in notes:
         print("- " + n)
-    md = markdown(rows, notes, header)
+    md = markdown(fresh, [], header + "\n\n" + fresh_head)
+    if rows:
+        md += "\n" + markdown(rows, notes, "All rows (earlier issues' targets):")
     if batch_rows:
         print(bb.table(batch_rows))
         md += "\n```\n" + bb.table(batch_rows) + "\n```\n"
     elif "batch_error" in R:
         print(f"batch rows failed: {R['batch_error']}")
-    missed = sum(1 for r in rows if r[-1] == "missed")
-    print(f"{sum(1 for r in rows if r[-1] == 'met')} targets met, {missed} missed "
+    every = fresh + rows
+    missed = sum(1 for r in every if r[-1] == "missed")
+    print(f"{sum(1 for r in every if r[-1] == 'met')} targets met, {missed} missed "
           f"({time.perf_counter() - t_start:.0f} s)")
     if args.md:
         Path(args.md).parent.mkdir(parents=True, exist_ok=True)

@@ -227,7 +227,8 @@ def convert_one(job: Job) -> dict:
     """Convert one file (the task of both runners); never raises for bad input.
 
     Returns a dict: file, input, output, status ("ok", "skipped" or "failed"), frames, seconds,
-    error ("file:line: message" or None), line, summary (run_retarget's report summary), warnings.
+    error ("file:line: message" or None), line, summary (run_retarget's report summary), warnings,
+    peak_rss_mb (the worker's peak resident memory after it).
     """
     from .heap import heap_kept
 
@@ -238,7 +239,19 @@ def convert_one(job: Job) -> dict:
         # process CPU (in a Dask worker: the worker's own threads too) and this thread's CPU
         res["cpu_seconds"] = time.process_time() - c0
         res["thread_cpu_seconds"] = time.thread_time() - th0
+    res["peak_rss_mb"] = _peak_rss_mb()
     return res
+
+
+def _peak_rss_mb() -> float | None:
+    """The worker process's peak resident memory so far, MB (None where it cannot be read)."""
+    try:
+        import resource
+
+        rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    except (ImportError, OSError, ValueError):  # pragma: no cover - not POSIX
+        return None
+    return rss / (1 << 20) if sys.platform == "darwin" else rss / 1024.0
 
 
 _bucket_locks: dict[int, threading.Lock] = {}
