@@ -552,19 +552,7 @@ def _negative_frames(argv: list[str]) -> list[str]:
     return out
 
 
-#: thread pools of the BLAS libraries numpy may load, held to one thread in the command's own process
-BLAS_THREAD_VARS = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
-
-
 def run() -> None:
-    """The console script (and ``python -m mocap_retarget``): :func:`main` in a process of its own.
-
-    The kernels spread a long clip's frames over the cores themselves; a BLAS thread pool beside
-    them only competes for the same cores (a (3F, 3) x (3, 3) product of the rig copy took 4x
-    longer with two OpenBLAS threads than with one, same values), so it is held to one thread
-    unless the environment says otherwise (set before numpy is imported)."""
-    for var in BLAS_THREAD_VARS:
-        os.environ.setdefault(var, "1")
     sys.exit(main())
 
 
