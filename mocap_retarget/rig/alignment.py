@@ -671,10 +671,15 @@ def _carrier(sk: Skeleton, pelvis: int) -> int | None:
 
 
 def _times(R: np.ndarray, M: np.ndarray) -> np.ndarray:
-    """``R @ M`` for a C-contiguous stack R (F, 3, 3) and one matrix M (3, 3), as one
-    (3F, 3) x (3, 3) product (M made contiguous: numpy's product with a transposed 3x3 view
-    runs about 100x slower than through BLAS)."""
-    return (R.reshape(-1, 3) @ np.ascontiguousarray(M)).reshape(R.shape)
+    """``R @ M`` for a C-contiguous stack R (F, 3, 3) and one matrix M (3, 3), as (3n, 3) x (3, 3)
+    products of 2048 frames at a time (M made contiguous: numpy's product with a transposed 3x3
+    view runs about 100x slower than through BLAS; in blocks, each product stays below the size
+    OpenBLAS spreads over threads, which made it 5-7x slower here: the same values)."""
+    M = np.ascontiguousarray(M)
+    out = np.empty(R.shape)
+    for a in range(0, R.shape[0], 2048):
+        out[a:a + 2048] = (R[a:a + 2048].reshape(-1, 3) @ M).reshape(-1, 3, 3)
+    return out
 
 
 def _write_rotations(w_src: np.ndarray, G: np.ndarray, A: np.ndarray, rig_sk: Skeleton, source: Motion,
