@@ -130,7 +130,7 @@ def tile_bvh(src: Path, dst: Path, n_frames: int) -> Path:
 
 def child(args: list[str], timeout: float = 3600) -> dict:
     r = subprocess.run([sys.executable, str(Path(__file__).resolve()), "--child", *args], capture_output=True,
-                       text=True, env=_env(), timeout=timeout)
+                       text=True, env=_env(), timeout=timeout, cwd=CODE)
     if r.returncode != 0:
         raise RuntimeError(f"child {args} failed:\n{r.stderr[-3000:]}")
     return json.loads(r.stdout.strip().splitlines()[-1])
@@ -349,7 +349,7 @@ def measure_process(reps: int, work: Path) -> dict:
 
     def wall(cmd, env=None):
         t = time.perf_counter()
-        r = subprocess.run(cmd, capture_output=True, text=True, env=env or _env())
+        r = subprocess.run(cmd, capture_output=True, text=True, env=env or _env(), cwd=CODE)
         dt = time.perf_counter() - t
         if r.returncode != 0:
             raise RuntimeError(f"{cmd} failed: {r.stderr[-2000:]}")
@@ -386,7 +386,7 @@ def run_process(cmd: list[str], env: dict | None = None) -> tuple[float, float]:
     """Wall seconds and peak RSS (MB) of one fresh process (``os.wait4``: the child's own)."""
     with tempfile.TemporaryFile() as err:
         t = time.perf_counter()
-        p = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=err, env=env or _env())
+        p = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=err, env=env or _env(), cwd=CODE)
         _, status, usage = os.wait4(p.pid, 0)
         dt = time.perf_counter() - t
         p.returncode = os.waitstatus_to_exitcode(status)
@@ -429,6 +429,13 @@ def ours_cmd(src: Path, out: Path, *extra: str) -> list[str]:
 
 def measure_fresh(work: Path, quick: bool, reps: int) -> dict:
     """The rows of issue 24, side by side with pybvh in the same run (see :data:`FRESH_TARGETS`)."""
+    probe = subprocess.run([sys.executable, "-c", "import mocap_retarget, mocap_retarget._jit as j; "
+                            "print(mocap_retarget.__file__); print(j.path())"],
+                           capture_output=True, text=True, env=_env(), cwd=CODE)
+    where, kernels = probe.stdout.split()
+    if Path(where).resolve().parent.parent != CODE:
+        raise RuntimeError(f"the processes import mocap_retarget from {where}, not {CODE}")
+    R_kernels = kernels  # "aot" or "jit"
     script = work / "pybvh_copy.py"
     script.write_text(PYBVH_SCRIPT)
     n_long, n_big = (5504, 22_016) if quick else (27_520, 100_000)
@@ -438,7 +445,7 @@ def measure_fresh(work: Path, quick: bool, reps: int) -> dict:
     tiny = tile_bvh(clip, work / "fresh_tiny.bvh", 10)
     peer = lambda src: [sys.executable, str(script), str(src), str(work / "fresh_p.bvh")]  # noqa: E731
     legs = ("--scale", "legs=1.3")
-    R: dict = {"frames": n_long, "frames_big": n_big}
+    R: dict = {"frames": n_long, "frames_big": n_big, "kernels": R_kernels}
     log = lambda msg: print(f"  [fresh] {msg}", file=sys.stderr)  # noqa: E731
     log(f"in-process, {n_long} frames (ours and pybvh's children taking turns)")
     rounds = max(3, reps // 2)
@@ -806,7 +813,8 @@ def _report(R: dict, quick: bool, reps: int, args, t_start: float, only_fresh: b
               f"{' --only fresh' if only_fresh else ''}`): {os.cpu_count()} cores, "
               f"Python {platform.python_version()}, {reps} repetitions (median, min-max), "
               f"OPENBLAS_CORETYPE={os.environ.get('OPENBLAS_CORETYPE', 'unset')}; code measured: "
-              f"{'this checkout' if CODE == ROOT else CODE.name}; load average (1 min) "
+              f"{'this checkout' if CODE == ROOT else CODE.name} ({R['fresh'].get('kernels', '?')} kernels); "
+              f"load average (1 min) "
               f"{R['load_before'][0]:.1f} before, {R['load_fresh'][0]:.1f} after the fresh-process rows, "
               f"{R['load_after'][0]:.1f} at the end; {bytecode}")
     fresh_head = (f"Fresh processes (issue 24), side by side with pybvh {_pybvh_version()} in this run, the runs "
