@@ -1,8 +1,8 @@
 """What a run computes and holds (issue 24), by structure, never by time.
 
 * ``retarget --quiet`` without ``--report`` or ``--plot`` measures nothing: it imports neither
-  matplotlib nor scipy (nor bvhio, numba or the report), and writes the same file as a run that
-  measures;
+  matplotlib nor scipy (nor bvhio, numba or the report; on the source's own skeleton, nor the
+  rig's joint map, alignment or refinement), and writes the same file as a run that measures;
 * the stages that run block by block of frames (forward kinematics, the fit, the feet's IK, the
   Gaussian filter, the writer) give the same bytes with tiny blocks as with the default ones;
 * memory per frame does not hold an (F, n, n) array of the points' pairs: the traced peak of
@@ -24,7 +24,8 @@ from mocap_retarget.bvh import format_bvh, read_bvh
 
 #: what a --quiet conversion (nothing measured) must not import
 NOT_IMPORTED = ("matplotlib", "scipy", "bvhio", "numba", "mocap_retarget.measures.report",
-                "mocap_retarget.measures.metrics")
+                "mocap_retarget.measures.metrics", "mocap_retarget.rig.joint_map", "mocap_retarget.rig.alignment",
+                "mocap_retarget.method.refine")
 
 _PROBE = """
 import json, sys

@@ -52,7 +52,6 @@ from .fit import body_joint, fit_target
 from .options import RetargetOptions
 from .placement import place
 from .problem import pose_problem, solve, solve_input
-from .refine import refine_target
 from ..rig.sides import RigTarget, target_side
 
 __all__ = ["RetargetResult", "retarget", "rotation_copy"]
@@ -210,7 +209,10 @@ def retarget(motion: Motion, target: Skeleton, mode: str | None = None,
         out = channel_values(fitted, side.copy, solved, mode=opts.mode, body=body_joint(side.info), shift=shift,
                              n_jobs=jobs)
     with _timed(clock, "refine"):  # 10. onto another rig: its upper body re-solved on its own bones
-        out = refine_target(out, motion, problem, side.info, opts)
+        if problem.target_joints is not None:  # (refine_target's own first test: the module loaded where needed)
+            from .refine import refine_target
+
+            out = refine_target(out, motion, problem, side.info, opts)
     return _finished(RetargetResult(out, solution.iterations, solution.stress, solution.converged, clock, problem,
                                     side.ratio, info, side.skeleton, side, source=motion), kept, opts)
 

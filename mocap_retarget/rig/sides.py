@@ -28,18 +28,19 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass
-from typing import Callable
+from typing import TYPE_CHECKING, Callable
 
 import numpy as np
 
 from ..core.motion import Motion
 from ..core.skeleton import Skeleton
-from .alignment import _kinds, rig_copy
 from .analysis import SourceAnalysis, analyse, bone_lengths, leg_ratio
 from .body import _View
-from .joint_map import JointMap, find_map
 from .parts import foot_joints, toe_joints
 from .reference import Postures, copy_motion, reference_postures
+
+if TYPE_CHECKING:  # (.joint_map and .alignment are imported where a rig is met)
+    from .joint_map import JointMap
 
 __all__ = ["ProblemTrees", "TargetSide", "RigTarget", "SameSkeleton", "OtherRig", "target_side"]
 
@@ -292,6 +293,8 @@ class RigTarget:
         """``rig`` (a file, or a skeleton alone: a rig without frames) as the target of ``motion``,
         with ``joint_map`` if it is a :class:`~.joint_map.JointMap`, else the automatic map with the
         user's map (its JSON object or file) applied (:func:`~.joint_map.find_map`)."""
+        from .joint_map import JointMap, find_map
+
         if not isinstance(rig, Motion):
             rig = Motion(rig, np.zeros((0, rig.n_channels)), motion.frame_time)
         jm = joint_map if isinstance(joint_map, JointMap) else find_map(motion, rig, joint_map, rig_up=up)
@@ -405,6 +408,8 @@ class OtherRig(TargetSide):
     """
 
     def __init__(self, motion: Motion, info: SourceAnalysis, target: RigTarget, pose: Callable):
+        from .alignment import _kinds, rig_copy
+
         rc = rig_copy(motion, target.rig, target.joint_map, source_up=_axis_name(info.parts.up), rig_up=target.up)
         self.rig_copy = rc
         self.source_skeleton = motion.skeleton

@@ -9,6 +9,7 @@ joints matched to the source's by :func:`~.joint_map.find_map`.
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -17,8 +18,10 @@ from ..core.motion import Motion
 from ..core.skeleton import Skeleton
 from ..errors import TargetError
 from .analysis import SourceAnalysis, analyse
-from .joint_map import JointMap
 from .sides import RigTarget
+
+if TYPE_CHECKING:  # (imported where a rig is met)
+    from .joint_map import JointMap
 
 __all__ = ["make_target", "same_tree"]
 
