@@ -382,8 +382,9 @@ FRESH_TARGETS = {
 }
 
 
-def run_process(cmd: list[str], env: dict | None = None) -> tuple[float, float]:
-    """Wall seconds and peak RSS (MB) of one fresh process (``os.wait4``: the child's own)."""
+def run_process(cmd: list[str], env: dict | None = None) -> tuple[float, float, float]:
+    """Wall seconds, peak RSS (MB) and CPU seconds (user + system, all its threads) of one fresh
+    process (``os.wait4``: the child's own)."""
     with tempfile.TemporaryFile() as err:
         t = time.perf_counter()
         p = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=err, env=env or _env(), cwd=CODE)
@@ -393,21 +394,23 @@ def run_process(cmd: list[str], env: dict | None = None) -> tuple[float, float]:
         if p.returncode != 0:
             err.seek(0)
             raise RuntimeError(f"{cmd} failed ({p.returncode}): {err.read().decode(errors='replace')[-2000:]}")
-    return dt, usage.ru_maxrss / 1024.0
+    return dt, usage.ru_maxrss / 1024.0, usage.ru_utime + usage.ru_stime
 
 
 def interleaved(cmds: dict[str, list[str]], reps: int) -> dict[str, dict]:
     """Each command once to warm the page cache (not counted), then ``reps`` rounds of all of them
-    one after the other: {name: {"seconds": stats, "rss_mb": stats}}."""
-    out: dict[str, dict] = {name: {"t": [], "rss": []} for name in cmds}
+    one after the other: {name: {"seconds": stats, "rss_mb": stats, "cpu_s": stats}}."""
+    out: dict[str, dict] = {name: {"t": [], "rss": [], "cpu": []} for name in cmds}
     for cmd in cmds.values():
         run_process(cmd)
     for _ in range(reps):
         for name, cmd in cmds.items():
-            dt, rss = run_process(cmd)
+            dt, rss, cpu = run_process(cmd)
             out[name]["t"].append(dt)
             out[name]["rss"].append(rss)
-    return {name: {"seconds": stats(v["t"]), "rss_mb": stats(v["rss"])} for name, v in out.items()}
+            out[name]["cpu"].append(cpu)
+    return {name: {"seconds": stats(v["t"]), "rss_mb": stats(v["rss"]), "cpu_s": stats(v["cpu"])}
+            for name, v in out.items()}
 
 
 def interleaved_children(specs: dict[str, list[str]], rounds: int) -> dict[str, dict]:
@@ -495,7 +498,7 @@ def measure_batch20(work: Path, quick: bool, rounds: int) -> dict:
     for _ in range(rounds):
         cmd = [sys.executable, "-m", "mocap_retarget", "batch", str(db), str(work / "batch20_out"), *legs,
                "--workers", "2", "--quiet", "--force", "--report", str(report)]
-        dt, _ = run_process(cmd)
+        dt, _, _ = run_process(cmd)
         out["batch_s"].append(dt)
         rep = json.loads(report.read_text())
         assert rep["totals"]["converted"] == len(files), rep["totals"]
@@ -548,6 +551,12 @@ def fresh_rows(F: dict) -> list[list[str]]:
         f"<= {FRESH_TARGETS['startup']} s", med(st["ours"]["seconds"]) <= FRESH_TARGETS["startup"])
     ratio_row("rss_big", f"peak RSS of the {F['frames_big']}-frame process", F["rss_big"]["ours"], F["rss_big"]["pybvh"],
               "pybvh", what="rss_mb")
+    for key, name, what in (("process", "ours", f"{n} frames"), ("process", "copy", f"`--method copy`, {n} frames"),
+                            ("process_small", "ours", "2752 frames"), ("startup", "ours", "10-frame file")):
+        a, p = F[key][name], F[key]["pybvh"]
+        if "cpu_s" in a and "cpu_s" in p:  # what a loaded machine moves less than wall seconds
+            add(f"CPU seconds (user + system, all threads) of the whole process, {what}", f"{med(a['cpu_s']):.2f} s",
+                f"pybvh script {med(p['cpu_s']):.2f} s", f"{med(a['cpu_s']) / med(p['cpu_s']):.2f}x", "(info)", None)
     b = F.get("batch")
     if b:
         fb, fc = b["files"] / med(b["batch"]), b["files"] / med(b["cli"])
