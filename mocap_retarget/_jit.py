@@ -22,9 +22,9 @@ the build machine's CPU for the AOT module), so they agree to rounding.
 
 from __future__ import annotations
 
-import hashlib
 import os
 import sys
+import zlib
 from pathlib import Path
 
 import numpy as np
@@ -46,6 +46,7 @@ EXPORTS: dict[str, tuple[str, str, str, tuple[str, ...]]] = {
     "fk": ("core._fastkin", "_fk", "void", ("i81", "f84", "f83", "f84o", "f83o")),
     "fk_pos": ("core._fastkin", "_fk_pos", "void", ("i81", "f84", "f83", "f83o")),
     "compose": ("core._fastkin", "_compose", "void", ("f82", "f82", "i81", "f83o")),
+    "rot_channels": ("core._fastkin", "_rot_channels", "void", ("f82", "i82", "i81", "f84o")),
     "fit": ("core._fastkin", "_fit", "void", ("i81", "f83", "f83", "f84", "b11", "i81", "i81", "f81",
                                          "f8", "f8", "i8", "i8", "f84o")),
     "convolve": ("core._fastkin", "_convolve", "void", ("f82", "f81", "i8", "i8", "f82o")),
@@ -79,11 +80,15 @@ def aot_module():
 
 
 def source_hash() -> int:
-    """Hash of the kernel modules' text: the extension is used only with the sources it was built from."""
-    h = hashlib.sha1()
+    """Hash of the kernel modules' text: the extension is used only with the sources it was built
+    from (CRC-32 and length of each file: zlib loads in well under a millisecond, where hashlib's
+    OpenSSL cost every start-up 5-20 ms)."""
+    h = 0
     for m in sorted({v[0] for v in EXPORTS.values()} | {"_jit"}):
-        h.update((PACKAGE / (m.replace(".", "/") + ".py")).read_bytes())
-    return int.from_bytes(h.digest()[:7], "little")
+        data = (PACKAGE / (m.replace(".", "/") + ".py")).read_bytes()
+        h = zlib.crc32(data, h)
+        h = (h * 1_000_003 + len(data)) % (1 << 56)
+    return h
 
 
 def default_jobs(n_frames: int, min_frames: int = 2000) -> int:

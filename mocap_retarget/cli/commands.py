@@ -379,7 +379,8 @@ def cmd_retarget(args: argparse.Namespace) -> int:
             target_path=args.target, mode=args.mode, method=args.method, solver=args.solver, tol=args.tol,
             max_iter=args.max_iter, start=args.start, n_jobs=args.jobs, up=args.up, report_path=args.report,
             plot_path=args.plot, quiet=args.quiet, command=["mocap-retarget"] + sys.argv[1:],
-            extra_options={**_quality_options(args), **_clip_values(args)}, stage=stage, map_path=args.map_path, target_up=args.target_up)
+            extra_options={**_quality_options(args), **_clip_values(args)}, stage=stage, map_path=args.map_path,
+            target_up=args.target_up, measure=not args.quiet)  # --quiet without --report or --plot: nothing is measured
     if not args.quiet:
         s = summary["summary"]
         sys.stderr.write(
