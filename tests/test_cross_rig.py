@@ -183,8 +183,11 @@ def test_a_pair_the_rig_holds_rigid_is_measured_against_the_rigs_own_distance(ru
     d_out = np.linalg.norm(P[:, iu[0]] - P[:, iu[1]], axis=-1)
     d_src = np.linalg.norm(S[:, iu[0]] - S[:, iu[1]], axis=-1)
     w, rigid = pr.pi[iu], held[iu]
-    delta = np.where(rigid, fixed[iu], pr.ratio[iu] * d_src)
-    num = (w * (~rigid) * (d_out - pr.ratio[iu] * d_src) ** 2).sum(axis=1)
+    # the pairs that follow the source: ratio x its distance, the statures' ratio where it holds
+    # them in touch (method.problem.Touches: the target the solve is given there)
+    follow = pr.touches.target_ratio(pr.ratio[iu], d_src, pr.touches.pairs[iu], pr.touches.scale[iu]) * d_src
+    delta = np.where(rigid, fixed[iu], follow)
+    num = (w * (~rigid) * (d_out - follow) ** 2).sum(axis=1)
     assert np.allclose(np.sqrt(num / (w * delta ** 2).sum(axis=1)), m["distance_error"], rtol=1e-6, atol=1e-12)
     literal = pair_metrics(P, S, pr.ratio, pr.pi)["distance_error"]
     assert np.all(literal > m["distance_error"])

@@ -330,21 +330,23 @@ def pair_rows():
     return Cache(make)
 
 
-#: (source, rig) -> the contact error measured on the code before the method work (distance /
-#: rotation copy, of the stature), where it misses the bar
+#: (source, rig) -> the contact error measured on this code (distance / rotation copy, of the
+#: stature), where it misses the bar
 CONTACT_MISSES = {
-    ("clasp:cmu_02_01_walk.bvh", "bvhio_biovision_example.bvh"): "0.0151 / 0.0138 = 1.09x",
-    ("clasp:cmu_02_01_walk.bvh", "xsens_style_test2_yxz.bvh"): "0.0117 / 0.0133 = 0.88x",
-    ("hip:pymo_av_8walk_xyz.bvh", "bandai_bow_old_001.bvh"): "0.0098 / 0.0120 = 0.81x",
-    ("hip:pymo_av_8walk_xyz.bvh", "bvhtoolbox_walk01_exp3.bvh"): "0.0067 / 0.0072 = 0.93x",
-    ("pymo_av_8walk_xyz.bvh", "bvhio_biovision_example.bvh"): "0.0115 / 0.0092 = 1.24x",
-    ("pymo_av_8walk_xyz.bvh", "pybvh_test3_60j_mixed_orders.bvh"): "0.0171 / 0.0147 = 1.17x",
-    ("bvhtoolbox_walk01_exp3.bvh", "pymo_av_8walk_xyz.bvh"): "0.0078 / 0.0072 = 1.09x",
-    ("mixamo55_walk.bvh", "pybvh_test3_60j_mixed_orders.bvh"): "0.0276 / 0.0164 = 1.68x",
-    ("cmu_12_01_walk.bvh", "mixamo55_rig.bvh"): "0.0506 / 0.0564 = 0.90x",
-    # rotation copy's own error fell from 0.0545 (the rig's extra spine and neck joints, which kept
-    # their parents' rotations, are turned onto the source's bones) and the method's from 0.0391
-    ("h36m17_walk.bvh", "mixamo55_rig.bvh"): "0.0060 / 0.0048 = 1.25x (bar 0.0058)",
+    # onto the 60-joint file: its hands hang further from the hips than the touch asks (the solve
+    # meets 5.97 where 5.56 is asked, the fit and stage 10 take it to 6.46, rotation copy 6.34)
+    ("pymo_av_8walk_xyz.bvh", "pybvh_test3_60j_mixed_orders.bvh"): "0.0157 / 0.0147 = 1.07x (was 1.17x)",
+    ("mixamo55_walk.bvh", "pybvh_test3_60j_mixed_orders.bvh"): "0.0249 / 0.0165 = 1.51x (was 1.68x)",
+    # just over the bar (1.09x before the touches); with stage 10's contact weight told as the
+    # solve's is (the touch's measure), 0.62x, but the stage then raised the distance error (CMU 12
+    # onto PyMO +1.3%, the 60-joint file onto bvh-toolbox's rig 0.92x rotation copy's)
+    ("clasp:cmu_02_01_walk.bvh", "bvhio_biovision_example.bvh"): "0.0091 / 0.0138 = 0.66x (bar 0.0089)",
+    # the knees passing end further apart than rotation copy's (0.0046 of the stature on average,
+    # copy's 0.0008) with the touch's contact weight on the hands near the thighs: the solved knees
+    # are where they were without it, the fit and the feet stage spread them (told by the tree
+    # path's measure: 0.0025, but 10 bars of the cross-rig table missed instead of 3); 0.0022
+    # before the touches
+    ("cmu_02_01_walk.bvh", "bandai_bow_old_001.bvh"): "0.0067 / 0.0026 = 2.58x (bar 0.0041)",
 }
 CONTACT_PAIRS = [
     # sustained touches: the Bandai bow, CMU 02_01 with the hands clasped, PyMO with a hand on the hip
@@ -355,7 +357,8 @@ CONTACT_PAIRS = [
     ("hip:pymo_av_8walk_xyz.bvh", "cmu_02_01_walk.bvh"), ("hip:pymo_av_8walk_xyz.bvh", "bandai_bow_old_001.bvh"),
     ("hip:pymo_av_8walk_xyz.bvh", "bvhtoolbox_walk01_exp3.bvh"), ("hip:pymo_av_8walk_xyz.bvh", "h36m17_walk.bvh"),
     # walks
-    ("cmu_02_01_walk.bvh", "bvhtoolbox_walk01_exp3.bvh"), ("cmu_12_01_walk.bvh", "mixamo55_rig.bvh"),
+    ("cmu_02_01_walk.bvh", "bvhtoolbox_walk01_exp3.bvh"), ("cmu_02_01_walk.bvh", "bandai_bow_old_001.bvh"),
+    ("cmu_12_01_walk.bvh", "mixamo55_rig.bvh"),
     ("pymo_av_8walk_xyz.bvh", "bvhio_biovision_example.bvh"), ("pymo_av_8walk_xyz.bvh", "pybvh_test3_60j_mixed_orders.bvh"),
     ("bvhtoolbox_walk01_exp3.bvh", "pymo_av_8walk_xyz.bvh"), ("mixamo55_walk.bvh", "cmu_02_01_walk.bvh"),
     ("mixamo55_walk.bvh", "pybvh_test3_60j_mixed_orders.bvh"), ("h36m17_walk.bvh", "cmu_02_01_walk.bvh"),

@@ -32,7 +32,7 @@ def cmu_onto_pymo():
 def _distance_error(res, src, problem=None) -> float:
     pr = res.problem if problem is None else problem
     m = pair_metrics(pr.target_points(res.motion.positions()), pr.source_points(src.positions()), pr.ratio, pr.pi,
-                     fixed=pr.fixed)
+                     fixed=pr.fixed, touches=pr.touches)  # the report's measure: the targets the stage is given
     return float(np.median(m["distance_error"]))
 
 

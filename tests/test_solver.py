@@ -258,3 +258,38 @@ def test_fixed_distances_replace_the_sources_on_their_pairs_only(problem, method
         assert solver.relative_gradient(res.X[f], delta[f], prob.pi) <= 1e-8 * 1.01
     with pytest.raises(ValueError, match="fixed distances"):
         solver.solve_sequence(src, prob.ratio, prob.pi, fixed=np.where(held, -1.0, np.nan))
+
+
+@pytest.mark.parametrize("method", ["spectral", "lbfgs"])
+def test_touch_ratios_blend_by_the_sources_distance(problem, method):
+    """A pair given a touch ratio takes it while its source distance (times ``touch_scale``) is
+    within ``touch_range[0]``, its own ratio from ``touch_range[1]`` on, a smooth step between:
+    the solve is that of explicit per-frame targets computed so (numpy, outside the kernel)."""
+    from mocap_retarget.method.problem import Touches
+
+    bl, prob = problem
+    src = prob.points.to_points(_motion(30, PARENTS, bl, seed=7))
+    n = src.shape[1]
+    ds = _pdist(src)
+    u, v = np.nonzero(np.triu(prob.pi > 0, 1))
+    spread = ds[:, u, v].max(axis=0) - ds[:, u, v].min(axis=0)
+    chosen = np.argsort(-spread)[:6]  # the pairs whose distance moves most: in and out of touch
+    pairs = np.zeros((n, n), dtype=bool)
+    pairs[u[chosen], v[chosen]] = pairs[v[chosen], u[chosen]] = True
+    scale = np.full((n, n), 0.15 / np.median(ds[:, u[chosen], v[chosen]]))  # about half the frames in touch
+    touches = Touches(1.7, scale, pairs)
+    res = solver.solve_sequence(src, prob.ratio, prob.pi, tol=1e-8, method=method,
+                                touch_ratio=np.where(pairs, touches.ratio, 0.0), touch_scale=scale,
+                                touch_range=touches.range)
+    assert res.all_converged
+    delta = np.stack([touches.target_ratio(prob.ratio, ds[f], pairs, scale) * ds[f] for f in range(len(src))])
+    t = ds[:, u[chosen], v[chosen]] * scale[u[chosen], v[chosen]]
+    assert (t <= touches.range[0]).any() and (t >= touches.range[1]).any()  # both ends are met
+    assert not np.allclose(delta, prob.target_distances(src))
+    for f in (0, 11, 29):
+        assert res.stress[f] == pytest.approx(solver.stress(res.X[f], delta[f], prob.pi), rel=1e-9)
+        assert solver.relative_gradient(res.X[f], delta[f], prob.pi) <= 1e-8 * 1.01
+    with pytest.raises(ValueError, match="touch_scale"):
+        solver.solve_sequence(src, prob.ratio, prob.pi, touch_ratio=np.where(pairs, 1.7, 0.0))
+    with pytest.raises(ValueError, match="finite"):
+        solver.solve_sequence(src, prob.ratio, prob.pi, touch_ratio=np.where(pairs, -1.0, 0.0), touch_scale=scale)

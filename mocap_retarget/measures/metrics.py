@@ -8,7 +8,9 @@ bone error
     bone of non-zero target length).
 distance error
     sqrt(sum pi (d - delta)^2 / sum pi delta^2) per frame, over the pairs of the distance
-    problem: d the output's inter-joint distances, delta = tau2 * D_source, pi the priorities.
+    problem: d the output's inter-joint distances, delta = tau2 * D_source, pi the priorities
+    (on another rig, the pairs it holds rigid against its own distance and the pairs the source
+    holds in touch against the statures' ratio: :func:`pair_metrics`).
 """
 
 from __future__ import annotations
@@ -360,7 +362,7 @@ def contact_error(out_points: np.ndarray, src_points: np.ndarray, tau1: np.ndarr
 
 def pair_metrics(out_points: np.ndarray, src_points: np.ndarray, ratio: np.ndarray, weights: np.ndarray,
                  tau1: np.ndarray | None = None, tau2: np.ndarray | None = None,
-                 counts: np.ndarray | None = None, fixed: np.ndarray | None = None) -> dict:
+                 counts: np.ndarray | None = None, fixed: np.ndarray | None = None, touches=None) -> dict:
     """Distance error, stress and contact error in one pass over the pairs (what
     :func:`distance_error`, :func:`stress` and :func:`contact_error` return); contacts need
     ``tau1``, ``tau2`` and ``counts``.
@@ -373,6 +375,14 @@ def pair_metrics(out_points: np.ndarray, src_points: np.ndarray, ratio: np.ndarr
     scaled alike; they differ on siblings of two body parts scaled apart (a neck and a collar with
     the spine scaled) and on another rig's rigid pairs. Without ``fixed`` every pair follows the
     source (the literal measure).
+
+    ``touches`` (:class:`~mocap_retarget.method.problem.Touches`, ``DistanceProblem.touches``: on
+    another rig) gives the target of the pairs the source holds in touch: their delta is the
+    source's distance times the statures' ratio (blended to ``ratio`` as the pair leaves the touch),
+    the target the solve and stage 10 are given, rather than ``ratio`` times it. The two differ
+    only there: the path ratio of a hand on its hip (1.99 for PyMO onto Bandai's rig) is not the
+    ratio its gap scales by (2.29, the statures'). Without ``touches`` every pair is judged against
+    its own ratio.
 
     Returns
     -------
@@ -396,6 +406,8 @@ def pair_metrics(out_points: np.ndarray, src_points: np.ndarray, ratio: np.ndarr
     held = np.full(r.shape, np.nan) if fixed is None else np.asarray(fixed, dtype=np.float64)[iu][use]
     rigid = np.isfinite(held)
     dmask, cmask = is_dist[use], is_cont[use]
+    if touches is not None:
+        t_pairs, t_scale = touches.pairs[iu][use], touches.scale[iu][use]
     t1 = np.where(cmask, tau1[iu][use], 1.0)
     t2 = np.where(cmask, tau2[iu][use], 1.0)
     out = {"distance_error": np.zeros(F), "stress": np.zeros(F), "contact_error": np.zeros(F)}
@@ -405,7 +417,8 @@ def pair_metrics(out_points: np.ndarray, src_points: np.ndarray, ratio: np.ndarr
         x = src_points[s:s + CHUNK]
         do = np.sqrt(((o[:, a] - o[:, b]) ** 2).sum(axis=-1))
         ds = np.sqrt(((x[:, a] - x[:, b]) ** 2).sum(axis=-1))
-        delta = np.where(rigid, held, r * ds) if rigid.any() else r * ds
+        rd = r * ds if touches is None else touches.target_ratio(r, ds, t_pairs, t_scale) * ds
+        delta = np.where(rigid, held, rd) if rigid.any() else rd
         res2 = (w * dmask) * (do - delta) ** 2
         num = res2.sum(axis=1)
         den = ((w * dmask) * delta ** 2).sum(axis=1)

@@ -16,6 +16,7 @@ from ..bvh import format_bvh_bytes, parse_bvh
 from ..rig.parts import foot_joints, leg_length, toe_joints
 from ..core.motion import Motion
 from ..method import contacts
+from ..method.problem import with_touches
 from ..rig.analysis import bone_lengths
 from . import key_contacts as kc
 from . import metrics as mt
@@ -28,6 +29,9 @@ PER_FRAME_KEYS += ("key_contact_error",)
 #: clip-level values (means over planted feet / toe contacts / contacts / frames, max penetration)
 CLIP_KEYS = ("foot_skating", "contact_skating", "contact_error", "jitter", "floor_penetration")
 CLIP_KEYS += ("key_contact_error",)
+#: onto another rig, beside the distance error (whose touching pairs are judged against the ratio of
+#: the statures, the target the solve is given): every pair against its own ratio, touches too
+OWN_RATIO = "distance_error_own_ratio"
 #: per-frame arrays of the solve itself (rotation copy solves nothing)
 SOLVE_KEYS = ("stress", "iterations")
 #: per-frame arrays measured on the written clip alone: what the baseline is compared on
@@ -54,21 +58,28 @@ def evaluate(source: Motion, output: Motion, result) -> dict[str, np.ndarray]:
     -------
     dict of str to ndarray, shape (F,)
         ``bone_error``, ``distance_error``, ``stress``, ``iterations``, ``converged`` and the
-        motion-quality measures of :func:`motion_quality`.
+        motion-quality measures of :func:`motion_quality`. Onto another rig, the distance error
+        judges the pairs the source holds in touch against the statures' ratio (the target the
+        solve is given: :class:`~mocap_retarget.method.problem.Touches`) and
+        ``distance_error_own_ratio`` is the same measure with every pair against its own ratio.
     """
     side = result.side
-    problem = result.problem if result.problem is not None else side.problem()
+    problem = result.problem if result.problem is not None else with_touches(side.problem(), side.source_info)
     out_pos = output.positions()
     src_pos = source.positions()
     tgt_len = bone_lengths(side.info, side.skeleton.offsets)
-    pairs = pair_metrics(problem.target_points(out_pos), problem.source_points(src_pos), problem.ratio, problem.pi,
-                         problem.tau1, problem.tau2, problem.counts, fixed=problem.fixed)
+    out_pts, src_pts = problem.target_points(out_pos), problem.source_points(src_pos)
+    pairs = pair_metrics(out_pts, src_pts, problem.ratio, problem.pi, problem.tau1, problem.tau2, problem.counts,
+                         fixed=problem.fixed, touches=problem.touches)
     metrics = {
         "bone_error": _bone_error(out_pos, output.skeleton.parents, tgt_len, side),
         "distance_error": pairs["distance_error"],
         "iterations": np.asarray(result.iterations, dtype=np.int64),
         "converged": np.asarray(result.converged, dtype=bool),
     }
+    if problem.touches is not None:  # beside it, every pair against its own ratio (no touch targets)
+        metrics[OWN_RATIO] = pair_metrics(out_pts, src_pts, problem.ratio, problem.pi,
+                                          fixed=problem.fixed)["distance_error"]
     if result.problem is None:  # rotation copy: no solve, report the stress of the output
         metrics["stress"] = pairs["stress"]
     else:
@@ -229,7 +240,8 @@ def make_report(source: Motion, output: Motion, result, *, command: list[str] | 
     m = metrics if metrics is not None else evaluate(source, output, result)
     F = source.n_frames
     solve_s = float(result.seconds.get("solve", 0.0))
-    summary = _summary(m, PER_FRAME_KEYS)
+    keys = PER_FRAME_KEYS + ((OWN_RATIO,) if OWN_RATIO in m else ())
+    summary = _summary(m, keys)
     summary["frames"] = F
     summary["unconverged_frames"] = int((~m["converged"]).sum())
     summary["solve_seconds"] = solve_s
@@ -249,7 +261,7 @@ def make_report(source: Motion, output: Motion, result, *, command: list[str] | 
         "options": options or {},
         "seconds": {k: float(v) for k, v in result.seconds.items()},
         "summary": summary,
-        "per_frame": {k: _clean(m[k]) for k in (*PER_FRAME_KEYS, "converged")},
+        "per_frame": {k: _clean(m[k]) for k in (*keys, "converged")},
         "warnings": list(warnings or []),
     }
     if baseline is not None:
@@ -289,8 +301,9 @@ def copy_baseline(source: Motion, result, precision: int = 6, n_jobs: int | None
     data = format_bvh_bytes(copy.motion, precision, n_jobs=n_jobs)
     written = parse_bvh(data, "<rotation copy>", check_with_bvhio=False)
     m = evaluate(source, written, copy)
-    return {"method": "copy", "summary": _summary(m, MEASURED_KEYS),
-            "per_frame": {k: _clean(m[k]) for k in MEASURED_KEYS}, "seconds": time.perf_counter() - t0}
+    keys = MEASURED_KEYS + ((OWN_RATIO,) if OWN_RATIO in m else ())
+    return {"method": "copy", "summary": _summary(m, keys),
+            "per_frame": {k: _clean(m[k]) for k in keys}, "seconds": time.perf_counter() - t0}
 
 
 def dumps(report: dict) -> str:

@@ -380,6 +380,10 @@ class DistanceProblem:
     rescaled : bool
         On two skeletons with other trees: the target is the source's skeleton re-expressed, body
         parts rescaled (:func:`build_mapped_problem` kept the path ratios).
+    touches : Touches or None
+        On another rig: what a touch of the source is on the target (the pairs that may touch,
+        the ratio they take while they do: :func:`mocap_retarget.method.problem.with_touches`);
+        None: every pair keeps ``ratio``.
     """
 
     points: PointModel
@@ -392,6 +396,7 @@ class DistanceProblem:
     target_joints: np.ndarray | None = None
     fixed: np.ndarray | None = None
     rescaled: bool = False
+    touches: object = None
 
     @property
     def n_points(self) -> int:

@@ -51,7 +51,7 @@ from .feet import body_shift, hold_feet, lock_strength, planted_feet
 from .fit import body_joint, fit_target
 from .options import RetargetOptions
 from .placement import place
-from .problem import pose_problem, solve, solve_input
+from .problem import pose_problem, solve, solve_input, with_touches
 from .refine import refine_target
 from ..rig.sides import RigTarget, target_side
 
@@ -182,11 +182,11 @@ def retarget(motion: Motion, target: Skeleton, mode: str | None = None,
                                         source=motion), kept, opts)
     jobs = int(opts.n_jobs) if opts.n_jobs is not None else _jit.default_jobs(F)
     # 2. the distance problem of the two skeletons
-    problem = side.problem()
+    problem = with_touches(side.problem(), side.source_info)
     strength = lock_strength(side, problem, F, foot_lock=opts.foot_lock, foot_strength=opts.foot_strength)
     # 3-5. reference postures (FK of source and copy), planted feet, the weighted problem solved
     #    (the solve's problem may hold more points: the source's fingers a rig lacks)
-    solve_problem = side.solve_problem()
+    solve_problem = with_touches(side.solve_problem(), side.source_info)
     solution, planted = _solve(motion, side, solve_problem, strength, opts, jobs, clock, t0)
     if progress:
         progress(F)

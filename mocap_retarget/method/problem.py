@@ -9,10 +9,12 @@ planted feet held, only the main body), and :func:`solve` runs the solver over e
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
 
+from ..core.filters import smoothstep
 from ..core.skeleton import Skeleton
 from . import distances, solver
 from ..rig.analysis import SourceAnalysis, bone_lengths
@@ -21,7 +23,8 @@ from .feet import planted_anchors
 from ..rig.reference import Postures
 from ..rig.sides import ProblemTrees
 
-__all__ = ["distance_problem", "pose_problem", "SolveInput", "solve_input", "Solution", "solve", "RIGID_WEIGHT"]
+__all__ = ["distance_problem", "pose_problem", "Touches", "with_touches", "SolveInput", "solve_input", "Solution",
+           "solve", "RIGID_WEIGHT", "TOUCH_RANGE", "TOUCH_PATH"]
 
 #: the pairs the target holds rigid (bones, two bones from one joint) weigh this many times a
 #: bone: no posture of the target changes them
@@ -105,6 +108,133 @@ def pose_problem(trees: ProblemTrees) -> distances.DistanceProblem:
                                           tgt_offsets=trees.target_offsets, src_poses=src_poses, tgt_poses=tgt_poses)
 
 
+#: a pair of the source is in touch while its :attr:`Touches.scale`-d distance (the larger of its
+#: distance over the source's stature and :data:`TOUCH_PATH` times its distance over its path) is
+#: below the first value, and is not from the second on (a smooth step between): the contact
+#: error's touch is a pair within 0.1 of the stature
+TOUCH_RANGE = (0.1, 0.2)
+#: the share of a pair's path its distance must stay under to be a touch: 0.1 / 0.8 = 0.125 of it
+#: (a folded chain), gone by 0.25 (the distance from which a pair is well apart and takes rotation
+#: copy's ratio, :func:`~.distances.build_mapped_problem`): two joints near each other because the
+#: path between them is short (the head and a shoulder, an elbow hanging by the spine) are no touch
+TOUCH_PATH = 0.8
+
+
+@dataclass
+class Touches:
+    """What a touch of the source is on another rig.
+
+    Two joints that touch in the source (a hand on the hip, hands together, an elbow at the waist)
+    touch on the rig: their gap is a fraction of the body's size, not of the tree path between
+    them, which on another family's rig has other proportions (a PyMO hand on its hip onto
+    Bandai's rig: a path ratio of 1.99 where the statures' is 2.29). So while the source holds a
+    pair in touch, its target distance scales by the ratio of the two statures instead of the
+    pair's own ratio (the path's, or rotation copy's where it is well apart), blended between by
+    :data:`TOUCH_RANGE`, and its contact weight is told by the same measure.
+
+    Attributes
+    ----------
+    ratio : float
+        Target stature / source stature (head -> pelvis -> ankle, each skeleton's own path).
+    scale : ndarray, shape (n, n)
+        What a source pair's distance is multiplied by to be compared with ``range``: the larger of
+        1 / the source's stature and :data:`TOUCH_PATH` / the pair's path length.
+    pairs : ndarray, shape (n, n), bool
+        The pairs that may touch: at least three bones apart on the problem's tree, not both on
+        the legs (the gap of two legs passing is the rig's stance, set by the pelvis it holds
+        rigid: pulled to the source's, the solve bends the pelvis the fit then unbends, and the
+        knees end further apart than rotation copy's).
+    range : tuple of float
+        :data:`TOUCH_RANGE`.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> t = Touches(2.0, np.full((2, 2), 1.0), np.array([[False, True], [True, False]]))
+    >>> t.target_ratio(np.array([1.5]), np.array([[0.05, 0.15, 0.3]]).T).ravel().tolist()
+    [2.0, 1.75, 1.5]
+    """
+
+    ratio: float
+    scale: np.ndarray
+    pairs: np.ndarray
+    range: tuple[float, float] = TOUCH_RANGE
+
+    def target_ratio(self, ratio: np.ndarray, ds: np.ndarray, pairs: np.ndarray | None = None,
+                     scale: np.ndarray | float = 1.0) -> np.ndarray:
+        """Each pair's ratio in each frame, shape (f, m): ``ratio`` (m,) blended to :attr:`ratio`
+        where the source distance ``ds`` (f, m) times ``scale`` (m,) (the pairs' :attr:`scale`)
+        is in touch; ``pairs`` (m,) bool, which of them may touch (default: all)."""
+        lo, hi = self.range
+        s = smoothstep(np.clip((hi - ds * scale) / (hi - lo), 0.0, 1.0))
+        if pairs is not None:
+            s = s * pairs
+        return ratio + s * (self.ratio - ratio)
+
+
+def with_touches(problem: distances.DistanceProblem, source_info: SourceAnalysis) -> distances.DistanceProblem:
+    """The problem with its :class:`Touches` (a new problem; ``problem`` itself is not changed).
+
+    Only where it is posed on the joints two trees share (another rig) and is no rescaled copy of
+    one tree (that keeps the same-tree method's ratios, contacts included), and the source's
+    pelvis, head and an ankle are among those joints (else ``problem`` itself). The statures are
+    the problem's own path lengths: head -> pelvis plus the mean pelvis -> ankle of ``tau1`` and
+    ``tau2`` (each skeleton's bones along its own tree).
+
+    Parameters
+    ----------
+    problem : DistanceProblem
+    source_info : SourceAnalysis
+        The source's (its body says which joints are the pelvis, the head, the ankles and the legs).
+
+    Returns
+    -------
+    DistanceProblem
+
+    Examples
+    --------
+    >>> from mocap_retarget import make_target, read_bvh
+    >>> from mocap_retarget.method.problem import pose_problem
+    >>> from mocap_retarget.rig.analysis import analyse
+    >>> from mocap_retarget.rig.sides import target_side
+    >>> walk, rig = read_bvh("data/table1_walk.bvh"), read_bvh("tests/data/bvhio_biovision_example.bvh")
+    >>> info = analyse(walk)
+    >>> side = target_side(walk, info, make_target(walk, target=rig), pose_problem)
+    >>> problem = side.problem()
+    >>> touched = with_touches(problem, info)
+    >>> touched is not problem, problem.touches is None, bool(touched.touches.pairs.any())
+    (True, True, True)
+    >>> same = target_side(walk, info, make_target(walk, {"legs": 1.2}), pose_problem).problem()
+    >>> with_touches(same, info) is same  # the source's own skeleton: as it was
+    True
+    """
+    if problem.source_joints is None or problem.rescaled or problem.touches is not None:
+        return problem
+    body = source_info.body
+    if body is None or body.pelvis is None or body.head is None:
+        return problem
+    point = {int(j): int(problem.points.joint_point[k]) for k, j in enumerate(problem.source_joints)}
+    ankles = [point[int(leg.end)] for leg in body.legs.values() if int(leg.end) in point]
+    if not ankles or int(body.pelvis) not in point or int(body.head) not in point:
+        return problem
+    pelvis, head = point[int(body.pelvis)], point[int(body.head)]
+
+    def stature(tau: np.ndarray) -> float:
+        legs = [float(tau[pelvis, a]) for a in ankles]
+        return float(tau[head, pelvis]) + float(np.mean(legs)) if tau[head, pelvis] > 0 and min(legs) > 0 else 0.0
+
+    h_src, h_tgt = stature(problem.tau1), stature(problem.tau2)
+    if h_src <= 0 or h_tgt <= 0:
+        return problem
+    legs = {int(j) for chain in source_info.parts.leg_chains for j in chain}
+    leg = np.zeros(problem.n_points, dtype=bool)
+    leg[[p for j, p in point.items() if j in legs]] = True
+    pairs = (problem.counts >= 4) & (problem.pi > 0) & ~(leg[:, None] & leg[None, :])
+    inv_tau = np.divide(1.0, problem.tau1, out=np.zeros_like(problem.tau1), where=problem.tau1 > 0)
+    scale = np.maximum(1.0 / h_src, TOUCH_PATH * inv_tau)
+    return dataclasses.replace(problem, touches=Touches(h_tgt / h_src, scale, pairs))
+
+
 @dataclass
 class SolveInput:
     """The weighted problem of every frame, on the m points of the main body.
@@ -131,6 +261,8 @@ class SolveInput:
         The points of the main body among all n (the others follow rotation copy).
     reference : ndarray, shape (F, n, 3)
         Rotation copy's postures (points): where placement puts the solution.
+    touches : Touches or None
+        The problem's (their pairs on the m points).
     """
 
     source: np.ndarray
@@ -144,6 +276,7 @@ class SolveInput:
     body: np.ndarray
     reference: np.ndarray
     fixed: np.ndarray | None = None
+    touches: Touches | None = None
 
 
 def solve_input(problem: distances.DistanceProblem, postures: Postures, planted: FootContacts | None, *,
@@ -199,9 +332,12 @@ def solve_input(problem: distances.DistanceProblem, postures: Postures, planted:
     else:
         mode = "warm" if start == "warm" else "start"
     cw = inv_tau = None
+    touches = problem.touches
     if contact_weight > 0:
         cw = np.where(problem.counts >= 4, contact_weight, 0.0)
         inv_tau = np.divide(1.0, problem.tau1, out=np.zeros_like(problem.tau1), where=problem.tau1 > 0)
+        if touches is not None:  # a touch is told as the touch ratio is (Touches.scale)
+            inv_tau = np.where(touches.pairs, touches.scale, inv_tau)
     comp = _components(pm.point_parents)
     body = comp == (np.bincount(comp).argmax() if comp.size else 0)
     ratio, fixed = problem.ratio, problem.fixed
@@ -213,13 +349,15 @@ def solve_input(problem: distances.DistanceProblem, postures: Postures, planted:
             fixed = fixed[pair]
         if cw is not None:
             cw, inv_tau = cw[pair], inv_tau[pair]
+        if touches is not None:
+            touches = dataclasses.replace(touches, pairs=touches.pairs[pair], scale=touches.scale[pair])
         if anchors is not None:
             anchors = np.ascontiguousarray(anchors[:, keep])
         if isinstance(mu, np.ndarray):
             mu = np.ascontiguousarray(mu[:, keep])
     if fixed is not None:
         ratio, fixed = _fold_fixed(src_pts, ratio, fixed)
-    return SolveInput(src_pts, ratio, W, mode, anchors, mu, cw, inv_tau, body, copy_pts, fixed)
+    return SolveInput(src_pts, ratio, W, mode, anchors, mu, cw, inv_tau, body, copy_pts, fixed, touches)
 
 
 def _fold_fixed(src_pts: np.ndarray, ratio: np.ndarray, fixed: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
@@ -300,10 +438,18 @@ def solve(setup: SolveInput, *, method: str = "spectral", tol: float = 1e-5, max
     sol = solver.solve_sequence(src, setup.ratio, setup.weights, tol=tol, max_iter=max_iter, method=method,
                                 n_jobs=n_jobs, start=start, anchor_weight=setup.anchor_weight,
                                 mode=setup.mode, contact_weight=setup.contact_weight, inv_tau=setup.inv_tau,
-                                fixed=setup.fixed)
+                                fixed=setup.fixed, **_touch_args(setup.touches))
     X = sol.X
     X += centre  # in place: X is the solver's own
     return Solution(X, setup.body, setup.reference, sol.iterations, sol.stress, sol.converged)
+
+
+def _touch_args(touches: Touches | None) -> dict:
+    """The solver's keywords of the touches (none without)."""
+    if touches is None:
+        return {}
+    return {"touch_ratio": np.where(touches.pairs, touches.ratio, 0.0), "touch_scale": touches.scale,
+            "touch_range": touches.range}
 
 
 def _components(parents: np.ndarray) -> np.ndarray:

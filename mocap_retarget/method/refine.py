@@ -213,7 +213,11 @@ def refine_on_bones(out: Motion, source: Motion, problem: DistanceProblem, legs:
     a, b = iu[0][use], iu[1][use]
     src = problem.source_points(Motion(source.skeleton, source.values[keys], source.frame_time).positions())
     ds = np.linalg.norm(src[:, a] - src[:, b], axis=-1)  # (K, m)
-    delta = problem.ratio[iu][use] * ds
+    touches = problem.touches  # the solve's targets: a touch of the source scales by the statures
+    if touches is None:
+        delta = problem.ratio[iu][use] * ds
+    else:
+        delta = touches.target_ratio(problem.ratio[iu][use], ds, touches.pairs[iu][use], touches.scale[iu][use]) * ds
     w = np.broadcast_to(problem.pi[iu][use], ds.shape).copy()
     if contact_weight > 0:
         far = problem.counts[iu][use] >= 4
@@ -228,6 +232,7 @@ def refine_on_bones(out: Motion, source: Motion, problem: DistanceProblem, legs:
     if not seen.any():
         return out
     a, b, Du, Dv, sw, delta = a[seen], b[seen], Du[:, seen], Dv[:, seen], sw[:, seen], delta[:, seen]
+    lone = _lone_points(under, movers, points)
     keyed = Motion(sk, out.values[keys], out.frame_time)
     L, T = keyed.local_rotations(), keyed.local_translations()
     C = np.broadcast_to(np.eye(3), (keys.size, movers.size, 3, 3))  # corrections, parent frame
@@ -242,6 +247,7 @@ def refine_on_bones(out: Motion, source: Motion, problem: DistanceProblem, legs:
             steps = _median3(steps)
         if sigma > 0.3:
             steps = gaussian_smooth(steps, sigma)
+        steps = _untwisted(steps, X, movers, lone)
         C = turn(L, W, parents, movers, steps) @ C
     c = _matrix_rotvecs(C)  # (K, q, 3)
     values = out.values.copy()
@@ -251,6 +257,32 @@ def refine_on_bones(out: Motion, source: Motion, problem: DistanceProblem, legs:
         local = np.stack([out.local_rotation(int(j), s, e) for j in movers], axis=1)
         put_angles(values, sk, out, movers, _rotvec_matrices(cf) @ local, s, e)
     return Motion(sk, values, out.frame_time)
+
+
+def _lone_points(under: np.ndarray, movers: np.ndarray, points: np.ndarray) -> np.ndarray:
+    """For each mover (q,), the rig joint of its one shared point below (a forearm's hand, a
+    neck's head), -1 where it has none or several: ``under`` (J, J) says which joint is below which."""
+    lone = np.full(movers.size, -1, dtype=np.int64)
+    for i, j in enumerate(movers):
+        ks = {int(p) for p in points if p != j and under[j, p]}
+        if len(ks) == 1:
+            lone[i] = ks.pop()
+    return lone
+
+
+def _untwisted(steps: np.ndarray, X: np.ndarray, movers: np.ndarray, lone: np.ndarray) -> np.ndarray:
+    """Steps (f, q, 3) without their turn about the line from a mover to its lone shared point
+    below (:func:`_lone_points`): no distance sees that turn, so it is no step of the problem's,
+    only what the smoothing of the steps and their coupling left (6.6 degrees of a CMU 12
+    forearm's twist on its jumping first frame onto PyMO's rig, with the source's touches)."""
+    k = np.flatnonzero(lone >= 0)
+    if k.size == 0:
+        return steps
+    axis = X[:, lone[k]] - X[:, movers[k]]  # (f, k, 3), world frame as the steps are
+    axis /= np.maximum(np.linalg.norm(axis, axis=-1, keepdims=True), 1e-300)
+    steps = steps.copy()
+    steps[:, k] -= (steps[:, k] * axis).sum(axis=-1, keepdims=True) * axis
+    return steps
 
 
 def normal_equations(X: np.ndarray, points: np.ndarray, movers: np.ndarray, a: np.ndarray, b: np.ndarray,

@@ -412,7 +412,7 @@ def _lbfgs(x, Wm, Dm, anc, mu, tol, max_iter, wmax, alpha0, m, c1,
 
 @njit(cache=True, nogil=True)
 def _solve_range(src, pu, pv, w, rp, dlf, use_dlf, start, has_start, mode, blend,
-                 wc, itau, c_lo, c_hi, mu,
+                 wc, itau, c_lo, c_hi, mu, rt, ith, t_lo, t_hi,
                  f0, f1, method, fallback, tol, max_iter, fb_max_iter, M, gamma, m_lbfgs,
                  X, iters, fval, conv, fell, grel):
     """Solve frames f0..f1-1; outputs are indexed f - f0.
@@ -423,7 +423,9 @@ def _solve_range(src, pu, pv, w, rp, dlf, use_dlf, start, has_start, mode, blend
     (D >= c_hi): contacts of the source get extra weight. Points with mu > 0 are pulled
     towards start[f] (requires has_start). With ``use_dlf``, pair p's target distance is
     ``dlf[0, p]`` (the same on every frame) where that is >= 0, else the source's distance times
-    ``rp[p]``.
+    ``rp[p]``; a pair with ``rt[p] > 0`` takes, in frame f, the ratio ``rp[p] + s (rt[p] - rp[p])``
+    instead, s falling smoothly from 1 (T <= t_lo) to 0 (T >= t_hi) with T = ||src_u - src_v|| *
+    ith[p]: a touch of the source scales by ``rt`` (computed on the fly, no per-frame array).
     """
     n = src.shape[1]
     P = pu.size
@@ -444,6 +446,10 @@ def _solve_range(src, pu, pv, w, rp, dlf, use_dlf, start, has_start, mode, blend
     for p in range(P):
         if wc[p] > 0.0:
             any_contact = True
+    any_touch = False
+    for p in range(rt.size):
+        if rt[p] > 0.0:
+            any_touch = True
     has_anchor = False
     for r in range(mu.shape[0]):
         for i in range(mu.shape[1]):
@@ -486,6 +492,17 @@ def _solve_range(src, pu, pv, w, rp, dlf, use_dlf, start, has_start, mode, blend
             a = src[f, i, 0] - src[f, j, 0]
             b = src[f, i, 1] - src[f, j, 1]
             c = src[f, i, 2] - src[f, j, 2]
+            if any_touch and rt[p] > 0.0:
+                ds = np.sqrt(a * a + b * b + c * c)
+                tn = ds * ith[p]
+                r = rp[p]
+                if tn <= t_lo:
+                    r = rt[p]
+                elif tn < t_hi:
+                    u = (t_hi - tn) / (t_hi - t_lo)
+                    r += (rt[p] - r) * (u * u * (3.0 - 2.0 * u))
+                dl[p] = r * ds
+                continue
             dl[p] = rp[p] * np.sqrt(a * a + b * b + c * c)
         if any_contact:
             wmax = 0.0
@@ -679,7 +696,7 @@ def _run(src, pu, pv, w, rp, dlf, use_dlf, start, has_start, mode, blend, method
     grel = np.zeros(F)
     if extras is None:
         P = pu.size
-        extras = (np.zeros(P), np.zeros(P), 0.0, 1.0, np.zeros((1, n)))
+        extras = (np.zeros(P), np.zeros(P), 0.0, 1.0, np.zeros((1, n)), np.zeros(P), np.zeros(P), 0.0, 1.0)
     args = (pu, pv, w, rp, dlf, use_dlf, start, has_start, mode, blend, *extras)
     tail = (method, fallback, tol, max_iter, fb_max_iter, memory, 1e-4, lbfgs_m)
 
@@ -716,6 +733,25 @@ def _run(src, pu, pv, w, rp, dlf, use_dlf, start, has_start, mode, blend, method
     return X, iters, fval, conv, fell, grel
 
 
+def _touch_pairs(touch_ratio, touch_scale, touch_range, pu: np.ndarray, pv: np.ndarray, n: int):
+    """The touch ratios and scales of :func:`solve_sequence` on its pair list (zeros without):
+    ``(rt, ith, t_lo, t_hi)``, checked."""
+    P = pu.size
+    t_lo, t_hi = float(touch_range[0]), float(touch_range[1])
+    if touch_ratio is None:
+        return np.zeros(P), np.zeros(P), t_lo, t_hi
+    if touch_scale is None:
+        raise ValueError("touch_ratio needs touch_scale")
+    rt = np.ascontiguousarray(np.asarray(touch_ratio, dtype=np.float64)[pu, pv])
+    ts = np.asarray(touch_scale, dtype=np.float64)
+    ith = np.ascontiguousarray(np.broadcast_to(ts, (n, n))[pu, pv] if ts.ndim else np.full(P, float(ts)))
+    if not (np.all(np.isfinite(rt)) and np.all(rt >= 0) and np.all(np.isfinite(ith)) and np.all(ith >= 0)):
+        raise ValueError("touch_ratio and touch_scale must be finite and >= 0")
+    if not t_hi > t_lo:
+        raise ValueError("touch_range must be increasing")
+    return rt, ith, t_lo, t_hi
+
+
 def solve_sequence(
     src: np.ndarray,
     ratio: np.ndarray,
@@ -739,6 +775,9 @@ def solve_sequence(
     contact_range: tuple[float, float] = CONTACT_RANGE,
     anchor_weight: np.ndarray | float | None = None,
     fixed: np.ndarray | None = None,
+    touch_ratio: np.ndarray | None = None,
+    touch_scale: np.ndarray | float | None = None,
+    touch_range: tuple[float, float] = (0.1, 0.2),
 ) -> SolveResult:
     """Solve the retargeting distance problem for every frame.
 
@@ -803,6 +842,17 @@ def solve_sequence(
         Target distances that do not follow the source, NaN where they do: pairs the
         target skeleton holds rigid (a bone, or two bones from one joint, of another
         character's rig), whose distance no posture changes.
+    touch_ratio : (n, n) float array, optional
+        The ratio of each pair while the source holds it in touch (0 where a pair has none: it
+        keeps ``ratio``): pair (u, v) of frame f has the target ``(ratio + s (touch_ratio -
+        ratio)) * ||src_u - src_v||``, s a smooth step from 1 (T <= touch_range[0]) to 0 (T >=
+        touch_range[1]) of T = ||src_u - src_v|| * touch_scale. Computed in each frame from the
+        source's distance: nothing per frame is stored.
+    touch_scale : float or (n, n) float array, optional
+        What a source distance is multiplied by to be compared with ``touch_range`` (1 / the
+        source's stature, say); needed with ``touch_ratio``.
+    touch_range : (float, float)
+        Where the touch ratio is whole and where it is gone.
     align : bool
         Rotate every solved posture about its centroid onto ``start[f]`` (or
         ``src[f]``) with :func:`align_rotation` afterwards (stress unchanged).
@@ -862,10 +912,11 @@ def solve_sequence(
             if np.any(fx[rigid] < 0):
                 raise ValueError("fixed distances must be >= 0 (NaN where the pair follows the source)")
             dlf, use_dlf = np.ascontiguousarray(np.where(rigid, fx, -1.0)[None]), True
+    rt, ith, t_lo, t_hi = _touch_pairs(touch_ratio, touch_scale, touch_range, pu, pv, n)
     out = _run(src, pu, pv, w, rp, dlf, use_dlf, start, has_start, MODES[mode],
                float(blend), METHODS[method], bool(fallback), float(tol), int(max_iter), fb_max,
                int(max(memory, 1)), int(max(lbfgs_m, 1)), n_jobs, int(max(overlap, 0)),
-               (wc, itau, c_lo, c_hi, mu))
+               (wc, itau, c_lo, c_hi, mu, rt, ith, t_lo, t_hi))
     X, iters, fval, conv, fell, grel = out
     if align:
         X = align_rotation(X, start if has_start else src)
