@@ -222,6 +222,9 @@ def test_the_contact_error_is_scale_free_and_counts_what_the_definition_says():
 def test_the_report_has_the_contact_error_for_the_method_and_the_baseline():
     from mocap_retarget.measures.report import copy_baseline, dumps, make_report
 
+    why = cc.absent("bandai_bow_old_001.bvh")
+    if why:
+        pytest.skip(why)
     m = cc.source("bandai_bow_old_001.bvh", FRAMES)
     res = retarget(m, make_target(m, target=cc.rig("bvhtoolbox_walk01_exp3.bvh")))
     written = parse_bvh(format_bvh(res.motion), check_with_bvhio=False)
