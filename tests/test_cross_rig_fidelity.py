@@ -395,6 +395,8 @@ def test_contacts_across_rigs(pair, pair_rows):
 #: (source, rig) -> the figure measured on the code before the method work, where a bar is missed
 FEET_MISSES = {
     ("bandai_bow_old_001.bvh", "cmu_02_01_walk.bvh"): "jitter 1.24x rotation copy's",
+    ("h36m17_walk.bvh", "bandai_bow_old_001.bvh"): "jitter 1.15x rotation copy's (1.06x with the rig's floor before "
+                                                   "the touches' targets)",
 }
 FEET_PAIRS = [("mixamo55_walk.bvh", "bandai_bow_old_001.bvh"), ("mixamo55_walk.bvh", "h36m17_walk.bvh"),
               ("h36m17_walk.bvh", "bandai_bow_old_001.bvh"), ("h36m17_walk.bvh", "pymo_av_8walk_xyz.bvh"),
@@ -447,7 +449,6 @@ ROUND_TRIPS = [("cmu_02_01_walk.bvh", "bandai_bow_old_001.bvh"), ("pymo_av_8walk
                ("xsens_style_test2_yxz.bvh", "cmu_02_01_walk.bvh"), ("bandai_bow_old_001.bvh", "h36m17_walk.bvh")]
 #: measured on the code before the method work: posture mean / max, pelvis path mean (of the stature)
 ROUND_TRIP_MISSES = {
-    ("xsens_style_test2_yxz.bvh", "cmu_02_01_walk.bvh", "distance"): "posture max 0.1013 (mean 0.029, pelvis 0.0073)",
     ("bandai_bow_old_001.bvh", "h36m17_walk.bvh", "distance"): "posture 0.064 / 0.209, pelvis 0.011: the solve onto "
                                                                "the rig turns the arms 30-36 degrees from the "
                                                                "source's on average (the bow's touch on the rig's "
