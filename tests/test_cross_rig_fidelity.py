@@ -449,7 +449,7 @@ ROUND_TRIPS = [("cmu_02_01_walk.bvh", "bandai_bow_old_001.bvh"), ("pymo_av_8walk
                ("xsens_style_test2_yxz.bvh", "cmu_02_01_walk.bvh"), ("bandai_bow_old_001.bvh", "h36m17_walk.bvh")]
 #: measured on the code before the method work: posture mean / max, pelvis path mean (of the stature)
 ROUND_TRIP_MISSES = {
-    ("bandai_bow_old_001.bvh", "h36m17_walk.bvh", "distance"): "posture 0.064 / 0.209, pelvis 0.011: the solve onto "
+    ("bandai_bow_old_001.bvh", "h36m17_walk.bvh", "distance"): "posture 0.075 / 0.226, pelvis 0.013: the solve onto "
                                                                "the rig turns the arms 30-36 degrees from the "
                                                                "source's on average (the bow's touch on the rig's "
                                                                "proportions), which the way back keeps",
