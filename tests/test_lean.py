@@ -47,7 +47,13 @@ def test_quiet_run_imports_no_measure_no_plot(tmp_path, method):
     out = _probe("retarget", shared("cmu_02_01_walk.bvh"), "-o", tmp_path / "o.bvh", "--scale", "legs=1.3",
                  "--quiet", "--method", method)
     assert out["code"] == 0
-    loaded = [m for m in out["modules"] if any(m == n or m.startswith(n + ".") for n in NOT_IMPORTED)]
+    # on the JIT path (no AOT extension, or MOCAP_RETARGET_JIT=1 as in CI's second run) the kernels
+    # are numba's own: there numba is imported by design, and numba imports scipy (its LAPACK bindings)
+    from mocap_retarget import _jit
+
+    jit_only = ("numba", "scipy")
+    banned = NOT_IMPORTED if _jit.aot_module() is not None else tuple(n for n in NOT_IMPORTED if n not in jit_only)
+    loaded = [m for m in out["modules"] if any(m == n or m.startswith(n + ".") for n in banned)]
     assert loaded == []
     assert read_bvh(tmp_path / "o.bvh").n_frames == read_bvh(shared("cmu_02_01_walk.bvh")).n_frames
 
