@@ -210,15 +210,20 @@ def write_cross_rig(rows: list[dict], out: Path) -> int:
     """Print the cross-rig table, write ``cross_rig.md`` and ``cross_rig.csv`` into ``out``; the
     number of contact bars missed."""
     text, n_miss = cross_rig_text(rows)
+    write_table(out, "cross_rig", text, rows)
+    return n_miss
+
+
+def write_table(out: Path, stem: str, text: str, rows: list[dict]) -> None:
+    """Print ``text``, write it to ``out/stem.md`` and ``rows`` to ``out/stem.csv``."""
     print(text)
     out.mkdir(parents=True, exist_ok=True)
-    (out / "cross_rig.md").write_text(text)
-    with open(out / "cross_rig.csv", "w", newline="") as fh:
+    (out / f"{stem}.md").write_text(text)
+    with open(out / f"{stem}.csv", "w", newline="") as fh:
         writer = csv.DictWriter(fh, fieldnames=list(dict.fromkeys(k for r in rows for k in r)))
         writer.writeheader()
         writer.writerows(rows)
-    print(f"wrote {out / 'cross_rig.md'} and {out / 'cross_rig.csv'}")
-    return n_miss
+    print(f"wrote {out / f'{stem}.md'} and {out / f'{stem}.csv'}")
 
 
 def ratio(a: float, b: float) -> str:
@@ -329,15 +334,8 @@ def main(argv=None) -> int:
         "leg lengths below the clip's floor; contact error in normalized distance.",
     ]
     text = "\n".join(md) + "\n\n" + "\n".join(s for s in summary if s) + "\n"
-    print(text)
     out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    (out / "quality.md").write_text(text)
-    with open(out / "quality.csv", "w", newline="") as fh:
-        writer = csv.DictWriter(fh, fieldnames=list(dict.fromkeys(k for r in csv_rows for k in r)))
-        writer.writeheader()
-        writer.writerows(csv_rows)
-    print(f"wrote {out / 'quality.md'} and {out / 'quality.csv'}")
+    write_table(out, "quality", text, csv_rows)
     n_miss += write_cross_rig(cross_rig_rows(args.jobs), out)
     return 1 if n_miss else 0
 

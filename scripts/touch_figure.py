@@ -57,19 +57,13 @@ def measure(rig_name: str, max_frames: int) -> dict:
     out = {"frame_time": src.frame_time, "frames": src.n_frames}
     for method in ("distance", "copy"):
         res = retarget(src, target, options=RetargetOptions(method=method), analysis=info)
-        o = bo.parse(format_bvh(res.motion))
-        pairs_ = res.side.joint_map.pairs
-        o_keys = {r: o.names.index(pairs_[src.skeleton.names[j]]) for r, j in keys.items()
-                  if src.skeleton.names[j] in pairs_}
-        P = o.positions()
-        h_out = kc.stature(P, o.parents, o_keys)
-        _, err, n = kc.key_contact_error(S, keys, h_src, P, o_keys, h_out)
+        P, o_keys, h_out, err, n = cc.output_contacts(format_bvh(res.motion), res, src, S, keys, h_src)
         pairs = kc.key_pairs(set(keys) & set(o_keys))
         out["pairs"] = pairs
         out["source"] = kc.key_distances(S, keys, pairs) / h_src
         out[method] = kc.key_distances(P, o_keys, pairs) / h_out
         out[f"{method}_error"], out["contacts"] = err, n
-        out["rig_joints"] = o.positions().shape[1]
+        out["rig_joints"] = P.shape[1]
     return out
 
 

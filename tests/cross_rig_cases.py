@@ -132,13 +132,7 @@ def measure_pair(src_name: str, rig_name: str, max_frames: int = MAX_FRAMES) -> 
     for method in ("distance", "copy"):
         res = retarget(src, target, options=RetargetOptions(method=method), analysis=info)
         text = format_bvh(res.motion)
-        out = bo.parse(text)
-        pairs_ = res.side.joint_map.pairs
-        out_keys = {r: out.names.index(pairs_[src.skeleton.names[j]]) for r, j in src_keys.items()
-                    if src.skeleton.names[j] in pairs_}
-        P = out.positions()
-        h_out = kc.stature(P, out.parents, out_keys)
-        _, err, n = kc.key_contact_error(S, src_keys, h_src, P, out_keys, h_out)
+        _, _, _, err, n = output_contacts(text, res, src, S, src_keys, h_src)
         m = evaluate(src, parse_bvh(text, check_with_bvhio=False), res)
         row[f"{method}_contact"] = err
         row["contacts"] = n
@@ -150,6 +144,25 @@ def measure_pair(src_name: str, rig_name: str, max_frames: int = MAX_FRAMES) -> 
             row["rig_up"] = _axis(res.side.info.parts.up)
             row["output_up"] = _axis(analyse(parse_bvh(text, check_with_bvhio=False)).parts.up)
     return row
+
+
+def output_contacts(text: str, res, src, S: np.ndarray, keys: dict, h_src: float):
+    """An output as written (``text``, of ``res`` from ``src``), read and posed by
+    :mod:`bvh_oracle`: its positions (F, J_out, 3), its key joints (the source's ``keys`` through
+    the joint map), its stature, and the contact error against the source's positions ``S`` with
+    ``keys`` and stature ``h_src`` (error, pair-frames)."""
+    import bvh_oracle as bo
+
+    from mocap_retarget.measures import key_contacts as kc
+
+    out = bo.parse(text)
+    pairs = res.side.joint_map.pairs
+    out_keys = {r: out.names.index(pairs[src.skeleton.names[j]]) for r, j in keys.items()
+                if src.skeleton.names[j] in pairs}
+    P = out.positions()
+    h_out = kc.stature(P, out.parents, out_keys)
+    _, err, n = kc.key_contact_error(S, keys, h_src, P, out_keys, h_out)
+    return P, out_keys, h_out, err, n
 
 
 def _axis(v) -> str:
