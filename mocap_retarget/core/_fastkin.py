@@ -102,46 +102,50 @@ def forward_kinematics(parents: np.ndarray, R: np.ndarray, T: np.ndarray) -> tup
 
 
 @njit(cache=True, nogil=True)
+def _axis_product(c, s, axes, out):
+    """out (3, 3) = Rot(axes[0], c[0], s[0]) @ Rot(axes[1], c[1], s[1]) @ ...: c, s (K,)."""
+    r00 = 1.0
+    r01 = 0.0
+    r02 = 0.0
+    r10 = 0.0
+    r11 = 1.0
+    r12 = 0.0
+    r20 = 0.0
+    r21 = 0.0
+    r22 = 1.0
+    for k in range(axes.size):
+        ck = c[k]
+        sk = s[k]
+        ax = axes[k]
+        # right-multiply by the rotation about axis ax: columns j, l of (j, l) = (ax+1, ax+2) % 3 turn
+        if ax == 0:  # columns 1, 2
+            r01, r02 = r01 * ck + r02 * sk, r01 * -sk + r02 * ck
+            r11, r12 = r11 * ck + r12 * sk, r11 * -sk + r12 * ck
+            r21, r22 = r21 * ck + r22 * sk, r21 * -sk + r22 * ck
+        elif ax == 1:  # columns 2, 0
+            r02, r00 = r02 * ck + r00 * sk, r02 * -sk + r00 * ck
+            r12, r10 = r12 * ck + r10 * sk, r12 * -sk + r10 * ck
+            r22, r20 = r22 * ck + r20 * sk, r22 * -sk + r20 * ck
+        else:  # columns 0, 1
+            r00, r01 = r00 * ck + r01 * sk, r00 * -sk + r01 * ck
+            r10, r11 = r10 * ck + r11 * sk, r10 * -sk + r11 * ck
+            r20, r21 = r20 * ck + r21 * sk, r20 * -sk + r21 * ck
+    out[0, 0] = r00
+    out[0, 1] = r01
+    out[0, 2] = r02
+    out[1, 0] = r10
+    out[1, 1] = r11
+    out[1, 2] = r12
+    out[2, 0] = r20
+    out[2, 1] = r21
+    out[2, 2] = r22
+
+
+@njit(cache=True, nogil=True)
 def _compose(c, s, axes, out):
     """out[m] = Rot(axes[0], c[m, 0], s[m, 0]) @ Rot(axes[1], ...) @ ... (rows m of flattened batch)."""
-    M = c.shape[0]
-    K = axes.size
-    for m in range(M):
-        r00 = 1.0
-        r01 = 0.0
-        r02 = 0.0
-        r10 = 0.0
-        r11 = 1.0
-        r12 = 0.0
-        r20 = 0.0
-        r21 = 0.0
-        r22 = 1.0
-        for k in range(K):
-            ck = c[m, k]
-            sk = s[m, k]
-            ax = axes[k]
-            # right-multiply by the rotation about axis ax: columns j, l of (j, l) = (ax+1, ax+2) % 3 turn
-            if ax == 0:  # columns 1, 2
-                r01, r02 = r01 * ck + r02 * sk, r01 * -sk + r02 * ck
-                r11, r12 = r11 * ck + r12 * sk, r11 * -sk + r12 * ck
-                r21, r22 = r21 * ck + r22 * sk, r21 * -sk + r22 * ck
-            elif ax == 1:  # columns 2, 0
-                r02, r00 = r02 * ck + r00 * sk, r02 * -sk + r00 * ck
-                r12, r10 = r12 * ck + r10 * sk, r12 * -sk + r10 * ck
-                r22, r20 = r22 * ck + r20 * sk, r22 * -sk + r20 * ck
-            else:  # columns 0, 1
-                r00, r01 = r00 * ck + r01 * sk, r00 * -sk + r01 * ck
-                r10, r11 = r10 * ck + r11 * sk, r10 * -sk + r11 * ck
-                r20, r21 = r20 * ck + r21 * sk, r20 * -sk + r21 * ck
-        out[m, 0, 0] = r00
-        out[m, 0, 1] = r01
-        out[m, 0, 2] = r02
-        out[m, 1, 0] = r10
-        out[m, 1, 1] = r11
-        out[m, 1, 2] = r12
-        out[m, 2, 0] = r20
-        out[m, 2, 1] = r21
-        out[m, 2, 2] = r22
+    for m in range(c.shape[0]):
+        _axis_product(c[m], s[m], axes, out[m])
 
 
 def compose_axes(cos: np.ndarray, sin: np.ndarray, axes: np.ndarray) -> np.ndarray:
@@ -160,47 +164,17 @@ def _rot_channels(values, cols, axes, out):
     """out[f, j] = _compose of the angles values[f, cols[j]] (degrees, to radians as np.deg2rad
     does) about ``axes``: the rotation channels of F frames straight to (F, J, 3, 3), with no
     (F, J, K) arrays of angles, cosines and sines between."""
-    F = values.shape[0]
-    J = cols.shape[0]
     K = axes.size
     deg = np.pi / 180.0
-    for f in range(F):
-        for j in range(J):
-            r00 = 1.0
-            r01 = 0.0
-            r02 = 0.0
-            r10 = 0.0
-            r11 = 1.0
-            r12 = 0.0
-            r20 = 0.0
-            r21 = 0.0
-            r22 = 1.0
+    c = np.empty(K)
+    s = np.empty(K)
+    for f in range(values.shape[0]):
+        for j in range(cols.shape[0]):
             for k in range(K):
                 a = values[f, cols[j, k]] * deg
-                ck = np.cos(a)
-                sk = np.sin(a)
-                ax = axes[k]
-                if ax == 0:  # columns 1, 2
-                    r01, r02 = r01 * ck + r02 * sk, r01 * -sk + r02 * ck
-                    r11, r12 = r11 * ck + r12 * sk, r11 * -sk + r12 * ck
-                    r21, r22 = r21 * ck + r22 * sk, r21 * -sk + r22 * ck
-                elif ax == 1:  # columns 2, 0
-                    r02, r00 = r02 * ck + r00 * sk, r02 * -sk + r00 * ck
-                    r12, r10 = r12 * ck + r10 * sk, r12 * -sk + r10 * ck
-                    r22, r20 = r22 * ck + r20 * sk, r22 * -sk + r20 * ck
-                else:  # columns 0, 1
-                    r00, r01 = r00 * ck + r01 * sk, r00 * -sk + r01 * ck
-                    r10, r11 = r10 * ck + r11 * sk, r10 * -sk + r11 * ck
-                    r20, r21 = r20 * ck + r21 * sk, r20 * -sk + r21 * ck
-            out[f, j, 0, 0] = r00
-            out[f, j, 0, 1] = r01
-            out[f, j, 0, 2] = r02
-            out[f, j, 1, 0] = r10
-            out[f, j, 1, 1] = r11
-            out[f, j, 1, 2] = r12
-            out[f, j, 2, 0] = r20
-            out[f, j, 2, 1] = r21
-            out[f, j, 2, 2] = r22
+                c[k] = np.cos(a)
+                s[k] = np.sin(a)
+            _axis_product(c, s, axes, out[f, j])
 
 
 def rotations_from_channels(values: np.ndarray, cols: np.ndarray, axes: np.ndarray) -> np.ndarray:
