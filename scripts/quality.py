@@ -42,10 +42,14 @@ contact skating and jitter, with the issue's bars on the contact error (distance
 0.002 on sustained touches, <= 0.8 x + 0.002 on walks); written to ``cross_rig.md`` and
 ``cross_rig.csv`` (``--cross-rig`` alone: that table only).
 
-Usage: ``python scripts/quality.py [--out out] [--jobs 2] [--quick] [--extra DIR ...] [--cross-rig]``. Prints
+Usage: ``python scripts/quality.py [--out out] [--jobs 2] [--quick] [--extra DIR ...] [--cross-rig] [--only TEXT ...]``. Prints
 the table, marks every missed bar with ``MISS``, writes ``quality.md`` and ``quality.csv`` into
 ``--out``, and exits with 1 if any bar is missed. ``--extra DIR`` adds every ``*.bvh`` under DIR
-as a walk (held-out clips that are not part of the repository).
+as a walk (held-out clips that are not part of the repository). ``--only TEXT`` runs only the
+rows whose ``clip kind value`` (``cmu_12_01_walk.bvh rig bandai_bow_old_001.bvh``, ``pymo_av_8walk_xyz.bvh
+legs 30``) and the cross-rig pairs whose ``source>rig`` (``h36m17_walk.bvh>bvhio_biovision_example.bvh``)
+contain one of the given texts (repeatable; a table none of whose rows is chosen is not run nor
+written): a few rows while iterating, the bars and the files as the whole run gives them.
 """
 
 from __future__ import annotations
@@ -159,11 +163,26 @@ def bars(row: dict, bow: bool) -> dict[str, bool]:
     return ok
 
 
-def cross_rig_rows(jobs: int) -> list[dict]:
-    """The cross-rig pairs' measures (tests/cross_rig_cases.py), pairs whose files are absent left out."""
+def chosen(text: str, only: list[str]) -> bool:
+    """Whether a row (its text) is run under ``--only`` (every row without it).
+
+    >>> chosen("cmu_12_01_walk.bvh rig bandai_bow_old_001.bvh", ["12_01_walk.bvh rig bandai"]), chosen("a>b", [])
+    (True, True)
+    >>> chosen("h36m17_walk.bvh>bandai_bow_old_001.bvh", ["h36m17_walk.bvh>bvhio"])
+    False
+    """
+    return not only or any(t in text for t in only)
+
+
+def cross_rig_rows(jobs: int, only: list[str] | None = None) -> list[dict]:
+    """The cross-rig pairs' measures (tests/cross_rig_cases.py), pairs whose files are absent left
+    out (and those :func:`chosen` leaves out under ``only``)."""
     import cross_rig_cases as cc
 
-    todo = [(s, r) for s, r in cc.pairs() if cc.absent(s) is None and cc.absent(r) is None]
+    todo = [(s, r) for s, r in cc.pairs() if cc.absent(s) is None and cc.absent(r) is None
+            and chosen(f"{s}>{r}", only or [])]
+    if not todo:
+        return []
     with ProcessPoolExecutor(max_workers=max(1, jobs)) as ex:
         return list(ex.map(cc.measure_pair, *zip(*todo)))
 
@@ -238,9 +257,12 @@ def main(argv=None) -> int:
     ap.add_argument("--extra", action="append", default=[], metavar="DIR",
                     help="a folder of more walks (every *.bvh under it), measured like the shared ones")
     ap.add_argument("--cross-rig", action="store_true", help="the cross-rig contact table only")
+    ap.add_argument("--only", action="append", default=[], metavar="TEXT",
+                    help="only the rows whose 'clip kind value' or cross-rig pairs whose 'source>rig' contain TEXT")
     args = ap.parse_args(argv)
     if args.cross_rig:
-        return 1 if write_cross_rig(cross_rig_rows(args.jobs), Path(args.out)) else 0
+        crossed = cross_rig_rows(args.jobs, args.only)
+        return 1 if crossed and write_cross_rig(crossed, Path(args.out)) else 0
     missing = [c for c in WALKS + [BOW] if real_path(c) is None]
     if missing:
         print("quality: " + "; ".join(absent_reason(c) for c in missing), file=sys.stderr)
@@ -256,6 +278,10 @@ def main(argv=None) -> int:
     jobs = [(c, k, v) for c in WALKS + extra for k, v in table2] + [TARGET_ROW]
     jobs += [(BOW, k, v) for k, v in table2 if k in ("arms", "spine")]
     jobs += [(c, "rig", r) for c, r in rig_pairs(WALKS + extra)]
+    jobs = [j for j in jobs if chosen(f"{Path(j[0]).name} {j[1]} {j[2]}", args.only)]
+    if not jobs:
+        crossed = cross_rig_rows(args.jobs, args.only)
+        return 1 if crossed and write_cross_rig(crossed, Path(args.out)) else 0
     t0 = time.perf_counter()
     with ProcessPoolExecutor(max_workers=max(1, args.jobs)) as ex:
         rows = [r for r in ex.map(measure, *zip(*jobs)) if r is not None]
@@ -336,7 +362,9 @@ def main(argv=None) -> int:
     text = "\n".join(md) + "\n\n" + "\n".join(s for s in summary if s) + "\n"
     out = Path(args.out)
     write_table(out, "quality", text, csv_rows)
-    n_miss += write_cross_rig(cross_rig_rows(args.jobs), out)
+    crossed = cross_rig_rows(args.jobs, args.only)
+    if crossed:
+        n_miss += write_cross_rig(crossed, out)
     return 1 if n_miss else 0
 
 
