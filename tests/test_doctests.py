@@ -11,6 +11,7 @@ from conftest import ROOT
 #: every module with examples; the public API's are required to have some
 MODULES = ["mocap_retarget", "mocap_retarget._moved", "mocap_retarget.bvh", "mocap_retarget.bvh.reader", "mocap_retarget.bvh.writer",
            "mocap_retarget.core.motion", "mocap_retarget.core.skeleton", "mocap_retarget.core.filters",
+           "mocap_retarget.core.arrays",
            "mocap_retarget.rig.target", "mocap_retarget.method.options", "mocap_retarget.method.pipeline",
            "mocap_retarget.method.feet", "mocap_retarget.method.distances", "mocap_retarget.method.problem",
            "mocap_retarget.core.kinematics", "mocap_retarget.ops", "mocap_retarget.ops.frames", "mocap_retarget.ops.rate",

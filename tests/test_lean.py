@@ -1,8 +1,9 @@
 """What a run computes and holds (issue 24), by structure, never by time.
 
 * ``retarget --quiet`` without ``--report`` or ``--plot`` measures nothing: it imports neither
-  matplotlib nor scipy (nor bvhio, numba or the report; on the source's own skeleton, nor the
-  rig's joint map, alignment or refinement), and writes the same file as a run that measures;
+  matplotlib nor scipy (nor bvhio, numba, numpy.ma or the report; on the source's own skeleton,
+  nor the rig's joint map, alignment or refinement), and writes the same file as a run that
+  measures;
 * the stages that run block by block of frames (forward kinematics, the fit, the feet's IK, the
   Gaussian filter, the writer) give the same bytes with tiny blocks as with the default ones;
 * memory per frame does not hold an (F, n, n) array of the points' pairs: the traced peak of
@@ -25,7 +26,11 @@ from mocap_retarget.bvh import format_bvh, read_bvh
 #: what a --quiet conversion (nothing measured) must not import
 NOT_IMPORTED = ("matplotlib", "scipy", "bvhio", "numba", "mocap_retarget.measures.report",
                 "mocap_retarget.measures.metrics", "mocap_retarget.rig.joint_map", "mocap_retarget.rig.alignment",
-                "mocap_retarget.method.refine")
+                "mocap_retarget.method.refine", "numpy.ma")
+#: what a --quiet conversion onto another family's rig must not import (it needs the joint map,
+#: the alignment and the refinement)
+NOT_IMPORTED_CROSS = ("matplotlib", "scipy", "bvhio", "numba", "mocap_retarget.measures.report",
+                      "mocap_retarget.measures.metrics", "numpy.ma")
 
 _PROBE = """
 import json, sys
@@ -48,14 +53,32 @@ def test_quiet_run_imports_no_measure_no_plot(tmp_path, method):
                  "--quiet", "--method", method)
     assert out["code"] == 0
     # on the JIT path (no AOT extension, or MOCAP_RETARGET_JIT=1 as in CI's second run) the kernels
-    # are numba's own: there numba is imported by design, and numba imports scipy (its LAPACK bindings)
+    # are numba's own: there numba is imported by design, and numba imports scipy (its LAPACK
+    # bindings), and they numpy.ma
     from mocap_retarget import _jit
 
-    jit_only = ("numba", "scipy")
+    jit_only = ("numba", "scipy", "numpy.ma")
     banned = NOT_IMPORTED if _jit.aot_module() is not None else tuple(n for n in NOT_IMPORTED if n not in jit_only)
     loaded = [m for m in out["modules"] if any(m == n or m.startswith(n + ".") for n in banned)]
     assert loaded == []
     assert read_bvh(tmp_path / "o.bvh").n_frames == read_bvh(shared("cmu_02_01_walk.bvh")).n_frames
+
+
+@pytest.mark.parametrize("args", [["--method", "distance"], ["--method", "copy"], ["--mode", "positions"]])
+def test_quiet_run_onto_another_rig_imports_no_measure(tmp_path, args):
+    """numpy.ma (the first np.unique, np.percentile or np.median imports it) stays out as well:
+    mocap_retarget.core.arrays gives those values."""
+    out = _probe("retarget", shared("cmu_02_01_walk.bvh"), "-o", tmp_path / "o.bvh", "--target",
+                 shared("pymo_av_8walk_xyz.bvh"), "--quiet", *args)
+    assert out["code"] == 0
+    from mocap_retarget import _jit
+
+    jit_only = ("numba", "scipy", "numpy.ma")  # (the JIT path: as above)
+    banned = (NOT_IMPORTED_CROSS if _jit.aot_module() is not None
+              else tuple(n for n in NOT_IMPORTED_CROSS if n not in jit_only))
+    loaded = [m for m in out["modules"] if any(m == n or m.startswith(n + ".") for n in banned)]
+    assert loaded == []
+    assert "mocap_retarget.rig.joint_map" in out["modules"]  # the path onto another rig was taken
 
 
 def test_a_report_still_measures(tmp_path):

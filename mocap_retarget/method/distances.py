@@ -24,6 +24,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..core.arrays import nanmedian_columns, unique_ints
+
 __all__ = [
     "PointModel",
     "DistanceProblem",
@@ -525,7 +527,7 @@ def build_mapped_problem(src_parents, src_bone_lengths, tgt_parents, tgt_bone_le
     sp, tp = _check_parents(src_parents), _check_parents(tgt_parents)
     si = np.asarray(src_index, dtype=np.int64).reshape(-1)
     ti = np.asarray(tgt_index, dtype=np.int64).reshape(-1)
-    if si.shape != ti.shape or np.unique(ti).size != ti.size or np.unique(si).size != si.size:
+    if si.shape != ti.shape or unique_ints(ti).size != ti.size or unique_ints(si).size != si.size:
         raise ValueError("src_index and tgt_index must pair distinct joints one to one")
     order = np.argsort(ti, kind="stable")  # target file order: parents come first
     si, ti = si[order], ti[order]
@@ -562,7 +564,7 @@ def build_mapped_problem(src_parents, src_bone_lengths, tgt_parents, tgt_bone_le
         r = np.where(apart, dt / np.where(apart, ds, 1.0), np.nan)
         enough = apart.mean(axis=0) >= 0.2
         ratio = ratio.copy()
-        ratio[enough] = np.nanmedian(r[:, enough], axis=0)
+        ratio[enough] = nanmedian_columns(r[:, enough])
     pi = np.where(ok, priorities(counts), 0.0)
     fixed = rigid_distances(tp, tgt_bone_lengths, ti[pm.point_joint], tgt_offsets)
     fixed[~ok] = np.nan

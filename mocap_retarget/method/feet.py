@@ -30,6 +30,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..rig.parts import foot_joints, leg_length, toe_joints
+from ..core.arrays import unique_ints
 from ..core.filters import gaussian_smooth, smoothstep
 from ..core.kinematics import (
     _matmul,
@@ -192,7 +193,7 @@ def planted_anchors(copy_positions: np.ndarray, plant: FootContacts, problem, *,
     point_of = problem.target_point_of(copy_positions.shape[1])
     for k, joints in enumerate(plant.feet):
         anchors[:, np.flatnonzero(np.isin(rep, joints))] += strength * corr[:, k, None, :]
-        pts = np.unique(point_of[joints])
+        pts = unique_ints(point_of[joints])
         pts = pts[pts >= 0]  # a foot joint the source lacks has no point
         mu[:, pts] = np.maximum(mu[:, pts], strength * foot_weight * weight[:, k, None])
     return anchors, mu

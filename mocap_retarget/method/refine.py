@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..core.arrays import median0, unique_ints
 from ..core.filters import gaussian_smooth, smoothstep
 from ..core.kinematics import forward_kinematics
 from ..core.motion import Motion, frame_blocks
@@ -123,7 +124,7 @@ def _matrix_rotvecs(R: np.ndarray) -> np.ndarray:
 def _median3(x: np.ndarray) -> np.ndarray:
     """Median of each keyframe and its two neighbours along axis 0 (K >= 3); at an end, of the
     three keyframes there (a first keyframe unlike the next two, or a second one, is no guide)."""
-    out = np.median(np.stack([x[:-2], x[1:-1], x[2:]]), axis=0)
+    out = median0(np.stack([x[:-2], x[1:-1], x[2:]]))
     return np.concatenate([out[:1], out, out[-1:]], axis=0)
 
 
@@ -205,7 +206,7 @@ def refine_on_bones(out: Motion, source: Motion, problem: DistanceProblem, legs:
         return out
     # keyframes evenly spaced from the first frame to the last, about RATE per second
     n_keys = min(F, int(np.ceil((F - 1) * out.frame_time * RATE)) + 1)
-    keys = np.unique(np.round(np.linspace(0, F - 1, n_keys)).astype(np.int64))
+    keys = unique_ints(np.round(np.linspace(0, F - 1, n_keys)).astype(np.int64))
     step = (F - 1) / max(keys.size - 1, 1)
     n = problem.n_points
     iu = np.triu_indices(n, 1)

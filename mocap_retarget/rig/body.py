@@ -22,6 +22,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..core.arrays import unique_ints
 from ..core.motion import Motion
 from ..core.skeleton import Skeleton
 
@@ -159,7 +160,7 @@ class _View:
         rest = sk.rest_positions(offsets)
         rest_sites = {j: rest[j] + e for j, e in sk.end_sites.items()}
         if motion is not None and motion.n_frames:
-            idx = np.unique(np.linspace(0, motion.n_frames - 1, min(N_POSES, motion.n_frames)).astype(int))
+            idx = unique_ints(np.linspace(0, motion.n_frames - 1, min(N_POSES, motion.n_frames)).astype(int))
             rot, poses = Motion(sk, motion.values[idx], motion.frame_time).world()
             pose_sites = {j: poses[:, j] + rot[:, j] @ e for j, e in sk.end_sites.items()}
         else:

@@ -12,6 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..core.arrays import percentile
 from ..core.skeleton import Skeleton
 from .body import AXES, Body, axis_vector, find_body
 
@@ -266,4 +267,4 @@ def floor_level(positions: np.ndarray, feet: list[list[int]], up: np.ndarray) ->
         return 0.0
     h = positions @ up
     lowest = np.min(np.stack([h[:, f].min(axis=1) for f in feet], axis=1), axis=1)
-    return float(np.percentile(lowest, 2))
+    return float(percentile(lowest, 2))

@@ -32,6 +32,7 @@ from typing import TYPE_CHECKING, Callable
 
 import numpy as np
 
+from ..core.arrays import unique_ints
 from ..core.motion import Motion
 from ..core.skeleton import Skeleton
 from .analysis import SourceAnalysis, analyse, bone_lengths, leg_ratio
@@ -623,7 +624,7 @@ class _SourceLeaves:
 
 def _sample(n_frames: int, count: int = 200) -> np.ndarray:
     """Up to ``count`` frame indices spread evenly over a clip, shape (P,)."""
-    return np.unique(np.linspace(0, max(n_frames - 1, 0), min(count, n_frames)).astype(np.int64))
+    return unique_ints(np.linspace(0, max(n_frames - 1, 0), min(count, n_frames)).astype(np.int64))
 
 
 def _axis_name(v: np.ndarray) -> str:
