@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import contextlib
 import os
-import tempfile
 from pathlib import Path
 
 __all__ = ["atomic_path", "atomic_write_bytes", "atomic_write_text", "umask_mode"]
@@ -37,8 +36,7 @@ def atomic_path(path: str | os.PathLike, suffix: str = ".part"):
     format by it).
     """
     path = Path(path)
-    fd, tmp = tempfile.mkstemp(dir=path.parent if str(path.parent) else ".", prefix=f".{path.name}.",
-                               suffix=suffix)
+    fd, tmp = _new_file(path.parent if str(path.parent) else Path("."), f".{path.name}.", suffix)
     try:
         os.fchmod(fd, umask_mode())
         os.close(fd)
@@ -48,6 +46,20 @@ def atomic_path(path: str | os.PathLike, suffix: str = ".part"):
         with contextlib.suppress(OSError):
             os.unlink(tmp)
         raise
+
+
+def _new_file(folder: Path, prefix: str, suffix: str) -> tuple[int, str]:
+    """A new file ``folder/<prefix>XXXXXXXXXXXX<suffix>`` (12 random hex digits), created (``O_EXCL``,
+    mode 0o600) and open for writing, as ``tempfile.mkstemp`` makes one (without importing
+    :mod:`tempfile` and :mod:`random` in every run): its descriptor and name."""
+    flags = os.O_RDWR | os.O_CREAT | os.O_EXCL | getattr(os, "O_NOFOLLOW", 0) | getattr(os, "O_BINARY", 0)
+    for _ in range(100):
+        name = os.path.abspath(folder / f"{prefix}{os.urandom(6).hex()}{suffix}")
+        try:
+            return os.open(name, flags, 0o600), name
+        except FileExistsError:
+            continue
+    raise FileExistsError(f"no free temporary name beside {folder / prefix}")
 
 
 def atomic_write_bytes(path: str | os.PathLike, chunks) -> None:

@@ -1,9 +1,9 @@
 """What a run computes and holds (issue 24), by structure, never by time.
 
 * ``retarget --quiet`` without ``--report`` or ``--plot`` measures nothing: it imports neither
-  matplotlib nor scipy (nor bvhio, numba, numpy.ma or the report; on the source's own skeleton,
-  nor the rig's joint map, alignment or refinement), and writes the same file as a run that
-  measures;
+  matplotlib nor scipy (nor bvhio, numba, numpy.ma, json, tempfile or the report; on the
+  source's own skeleton, nor the rig's joint map, alignment or refinement), and writes the same
+  file as a run that measures;
 * the stages that run block by block of frames (forward kinematics, the fit, the feet's IK, the
   Gaussian filter, the writer) give the same bytes with tiny blocks as with the default ones;
 * memory per frame does not hold an (F, n, n) array of the points' pairs: the traced peak of
@@ -26,17 +26,19 @@ from mocap_retarget.bvh import format_bvh, read_bvh
 #: what a --quiet conversion (nothing measured) must not import
 NOT_IMPORTED = ("matplotlib", "scipy", "bvhio", "numba", "mocap_retarget.measures.report",
                 "mocap_retarget.measures.metrics", "mocap_retarget.rig.joint_map", "mocap_retarget.rig.alignment",
-                "mocap_retarget.method.refine", "numpy.ma")
+                "mocap_retarget.method.refine", "numpy.ma", "json", "tempfile")
 #: what a --quiet conversion onto another family's rig must not import (it needs the joint map,
 #: the alignment and the refinement)
 NOT_IMPORTED_CROSS = ("matplotlib", "scipy", "bvhio", "numba", "mocap_retarget.measures.report",
-                      "mocap_retarget.measures.metrics", "numpy.ma")
+                      "mocap_retarget.measures.metrics", "numpy.ma", "json", "tempfile")
 
 _PROBE = """
-import json, sys
+import sys
 from mocap_retarget.cli.commands import main
 code = main(sys.argv[1:])
-print(json.dumps({"code": code, "modules": sorted(sys.modules)}))
+modules = sorted(sys.modules)
+import json
+print(json.dumps({"code": code, "modules": modules}))
 """
 
 
@@ -54,10 +56,10 @@ def test_quiet_run_imports_no_measure_no_plot(tmp_path, method):
     assert out["code"] == 0
     # on the JIT path (no AOT extension, or MOCAP_RETARGET_JIT=1 as in CI's second run) the kernels
     # are numba's own: there numba is imported by design, and numba imports scipy (its LAPACK
-    # bindings), and they numpy.ma
+    # bindings), and they numpy.ma, json and tempfile
     from mocap_retarget import _jit
 
-    jit_only = ("numba", "scipy", "numpy.ma")
+    jit_only = ("numba", "scipy", "numpy.ma", "json", "tempfile")
     banned = NOT_IMPORTED if _jit.aot_module() is not None else tuple(n for n in NOT_IMPORTED if n not in jit_only)
     loaded = [m for m in out["modules"] if any(m == n or m.startswith(n + ".") for n in banned)]
     assert loaded == []
@@ -73,7 +75,7 @@ def test_quiet_run_onto_another_rig_imports_no_measure(tmp_path, args):
     assert out["code"] == 0
     from mocap_retarget import _jit
 
-    jit_only = ("numba", "scipy", "numpy.ma")  # (the JIT path: as above)
+    jit_only = ("numba", "scipy", "numpy.ma", "json", "tempfile")  # (the JIT path: as above)
     banned = (NOT_IMPORTED_CROSS if _jit.aot_module() is not None
               else tuple(n for n in NOT_IMPORTED_CROSS if n not in jit_only))
     loaded = [m for m in out["modules"] if any(m == n or m.startswith(n + ".") for n in banned)]

@@ -36,7 +36,6 @@ from __future__ import annotations
 
 import math
 import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -268,6 +267,8 @@ def _check_with_bvhio(lines: list[str], stop: int, path: str, skeleton: Skeleton
     bvhio only sees the hierarchy lines followed by an empty MOTION header, so it cannot loop
     on a truncated file; line numbers are those of the original file.
     """
+    import tempfile
+
     import bvhio
 
     fd, tmp = tempfile.mkstemp(suffix=".bvh", prefix="mocap_retarget_hier_")

@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import argparse
 import contextlib
-import json
 import math
 import os
 import sys
@@ -398,6 +397,8 @@ def cmd_info(args: argparse.Namespace) -> int:
 
     info = describe(args.file, up=args.up)
     if args.json:
+        import json
+
         sys.stdout.write(json.dumps(info, indent=1, allow_nan=False) + "\n")
         return EXIT_OK
     out = [f"{args.file}: {info['joints']} joints, {info['channels']} channels, {info['frames']} frames, "
@@ -416,6 +417,8 @@ def cmd_info(args: argparse.Namespace) -> int:
 
 
 def cmd_map(args: argparse.Namespace) -> int:
+    import json
+
     from ..bvh import read_bvh
     from ..files import atomic_write_text
     from ..rig.joint_map import find_map
@@ -432,6 +435,8 @@ def cmd_map(args: argparse.Namespace) -> int:
 
 
 def cmd_plot(args: argparse.Namespace) -> int:
+    import json
+
     from ..errors import MocapError
     from ..measures.plot import plot_report
 

@@ -19,7 +19,6 @@ and extends the automatic pairs.
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -417,6 +416,8 @@ def load_map(path: str | Path) -> dict:
     ...     load_map(path)
     {'pairs': {'LeftHip': 'LeftUpLeg'}, 'unmatched_source': [], 'unmatched_target': []}
     """
+    import json
+
     label = str(path)
     try:
         text = Path(path).read_text(encoding="utf-8")
