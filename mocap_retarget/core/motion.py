@@ -218,7 +218,10 @@ class Motion:
             # the spread of each position column first; lengths only for the joints that vary
             cols = {j: {_POS_AXIS[n]: c for n, c in sk.channel_columns(j).items() if n in _POS_AXIS}
                     for j in with_pos}
-            col_spread = self.values.max(axis=0) - self.values.min(axis=0)  # (C,): one pass each
+            # (one pass each over the position columns alone: a clip's rotations are most of it)
+            pos_cols = sorted({c for by_axis in cols.values() for c in by_axis.values()})
+            sub = self.values[:, pos_cols]
+            col_spread = dict(zip(pos_cols, sub.max(axis=0) - sub.min(axis=0)))
             limit = rtol * max(scale, 1.0)
             for j in with_pos:
                 varying[j] = max(col_spread[c] for c in cols[j].values()) > limit
