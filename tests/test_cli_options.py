@@ -44,6 +44,7 @@ BAD = [  # (argv after the command's required arguments, the message's start)
     (["--bone-weight", "0"], "--bone-weight 0: must be a positive number"),
     (["--contact-weight", "x"], "--contact-weight x: must be a number >= 0"),
     (["--smooth", "-1"], "--smooth -1: must be a number >= 0"),
+    (["--temporal", "-0.5"], "--temporal -0.5: must be a number >= 0"),
     (["--foot-strength", "1.5"], "--foot-strength 1.5: must be a number from 0 to 1"),
     (["--up", "w"], "--up w: must be an axis"),
     (["--target-up", "q"], "--target-up q: must be an axis"),

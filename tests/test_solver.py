@@ -293,3 +293,34 @@ def test_touch_ratios_blend_by_the_sources_distance(problem, method):
         solver.solve_sequence(src, prob.ratio, prob.pi, touch_ratio=np.where(pairs, 1.7, 0.0))
     with pytest.raises(ValueError, match="finite"):
         solver.solve_sequence(src, prob.ratio, prob.pi, touch_ratio=np.where(pairs, -1.0, 0.0), touch_scale=scale)
+
+
+def test_temporal_pull_slows_the_correction_where_only_the_anchor_holds(problem):
+    """``temporal_weight`` pulls each frame towards its warm start (the previous frame's
+    correction of the anchors carried over): the correction (X - anchors) changes less from frame
+    to frame, the distances are still met about as well, 0 is the solve without it, and the
+    chunks' warm-up frames join the serial track."""
+    bl, prob = problem
+    rng = np.random.default_rng(11)
+    src = prob.points.to_points(_motion(120, PARENTS, bl, seed=7))
+    anchors = src + 0.05 * rng.normal(size=src.shape)  # anchors that disagree a little, frame by frame
+    kw = dict(tol=1e-9, start=anchors, mode="warm_start", anchor_weight=0.2)
+    plain = solver.solve_sequence(src, prob.ratio, prob.pi, **kw)
+    zero = solver.solve_sequence(src, prob.ratio, prob.pi, temporal_weight=0.0, **kw)
+    np.testing.assert_array_equal(zero.X, plain.X)
+    pulled = solver.solve_sequence(src, prob.ratio, prob.pi, temporal_weight=2.0, **kw)
+    assert pulled.all_converged and plain.all_converged
+
+    def change(res):
+        c = res.X - anchors
+        return np.linalg.norm(np.diff(c, axis=0), axis=-1).mean()
+
+    assert change(pulled) < 0.7 * change(plain), (change(pulled), change(plain))
+    # the distances (bones above all) are still met: the pull only takes what they leave free
+    d_src, d_plain, d_pulled = _pdist(src) * prob.ratio, _pdist(plain.X), _pdist(pulled.X)
+    bones = prob.counts == 2
+    assert np.abs(d_pulled - d_src)[:, bones].max() < 2.0 * np.abs(d_plain - d_src)[:, bones].max() + 1e-3
+    par = solver.solve_sequence(src, prob.ratio, prob.pi, temporal_weight=2.0, n_jobs=2, overlap=60, **kw)
+    assert np.max(np.abs(par.X - pulled.X)) < 1e-3 * _pdist(pulled.X).max()
+    with pytest.raises(ValueError):
+        solver.solve_sequence(src, prob.ratio, prob.pi, temporal_weight=-1.0, **kw)

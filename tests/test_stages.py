@@ -233,7 +233,8 @@ def test_pipeline_is_the_list_of_stages(walk):
         smooth_frames=opts.root_smooth / m.frame_time)[:, None, :]
     setup = solve_input(problem, post, plant, anchor=opts.anchor, bone_weight=opts.bone_weight,
                         contact_weight=opts.contact_weight, start=opts.start, foot_weight=opts.foot_weight,
-                        foot_strength=strength, foot_blend_frames=opts.foot_blend / m.frame_time)
+                        foot_strength=strength, foot_blend_frames=opts.foot_blend / m.frame_time,
+                        temporal_weight=opts.anchor * opts.temporal / m.frame_time)
     sol = solve(setup, tol=opts.tol, max_iter=opts.max_iter)
     solved = problem.points.to_joints(place(sol, anchored=True, smooth_frames=opts.smooth / m.frame_time))
     fitted = fit_target(copy, info, solved, mode="rotations", keep_legs=True)

@@ -54,6 +54,13 @@ class RetargetOptions:
     smooth : float
         Seconds: Gaussian low-pass of the method's correction of rotation copy (solved minus
         copy positions), which removes jumps between nearby minima. 0: off.
+    temporal : float
+        Seconds: in each frame's solve, every point is also pulled towards its warm start (the
+        previous frame's correction of rotation copy carried over) with weight ``anchor *
+        temporal / frame time``, so where only the anchors hold a posture (a straight spine's
+        middle joint, a limb's twist) its correction changes over about ``temporal`` seconds at
+        any frame rate, and where distances hold it (bones, contacts) at once. 0 (or ``anchor``
+        0, or ``start='source'``): off.
     foot_lock : bool
         Hold planted feet (planted in the source) still and feet above the floor: a rigid shift
         of the body, then two-bone IK on each leg; also anchors planted feet in the solve.
@@ -102,6 +109,7 @@ class RetargetOptions:
     contact_weight: float = 5.0
     bone_weight: float = 8.0
     smooth: float = 0.1
+    temporal: float = 0.2
     foot_lock: bool = True
     foot_blend: float = 0.1
     foot_weight: float = 2.0
@@ -125,7 +133,7 @@ class RetargetOptions:
             raise TargetError(f"max_iter {self.max_iter!r} must be at least 1")
         if self.start not in ("warm", "source"):
             raise TargetError(f"start {self.start!r}: use 'warm' or 'source'")
-        for name in ("anchor", "contact_weight", "smooth", "foot_blend", "foot_weight", "root_smooth"):
+        for name in ("anchor", "contact_weight", "smooth", "temporal", "foot_blend", "foot_weight", "root_smooth"):
             v = getattr(self, name)
             if not (math.isfinite(v) and v >= 0):
                 raise TargetError(f"{name.replace('_', '-')} {v!r} must be a number >= 0")

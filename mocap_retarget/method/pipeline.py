@@ -255,11 +255,18 @@ def _solve(motion, side, problem, strength, opts, jobs, clock, t0):
         setup = solve_input(problem, postures, planted, anchor=opts.anchor, bone_weight=opts.bone_weight,
                             contact_weight=opts.contact_weight, start=opts.start, foot_weight=opts.foot_weight,
                             foot_strength=strength, foot_blend_frames=opts.foot_blend / motion.frame_time,
-                            release=True)
+                            release=True, temporal_weight=_temporal_weight(opts, motion.frame_time))
         del postures
         solution = solve(setup, method=opts.solver, tol=opts.tol, max_iter=opts.max_iter, n_jobs=jobs,
                          overwrite=True)
     return solution, planted
+
+
+def _temporal_weight(opts: RetargetOptions, frame_time: float) -> float:
+    """The solve's pull towards the previous frame's correction (:attr:`RetargetOptions.temporal`),
+    per frame: ``anchor * temporal / frame_time``, a time constant in seconds, so the same motion
+    is smoothed alike at any frame rate."""
+    return opts.anchor * opts.temporal / frame_time if frame_time > 0 else 0.0
 
 
 @contextmanager

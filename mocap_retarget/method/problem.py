@@ -263,6 +263,9 @@ class SolveInput:
         Rotation copy's postures (points): where placement puts the solution.
     touches : Touches or None
         The problem's (their pairs on the m points).
+    temporal_weight : float
+        Per frame: weight of each point's pull towards its warm start (the previous frame's
+        correction of the anchors carried over; :func:`~.solver.solve_sequence`). 0: off.
     """
 
     source: np.ndarray
@@ -277,12 +280,13 @@ class SolveInput:
     reference: np.ndarray
     fixed: np.ndarray | None = None
     touches: Touches | None = None
+    temporal_weight: float = 0.0
 
 
 def solve_input(problem: distances.DistanceProblem, postures: Postures, planted: FootContacts | None, *,
                 anchor: float, bone_weight: float, contact_weight: float, start: str,
                 foot_weight: float, foot_strength: float, foot_blend_frames: float,
-                release: bool = False) -> SolveInput:
+                release: bool = False, temporal_weight: float = 0.0) -> SolveInput:
     """The weighted problem of every frame.
 
     Parameters
@@ -310,6 +314,9 @@ def solve_input(problem: distances.DistanceProblem, postures: Postures, planted:
         Drop ``postures.source`` and ``postures.copy`` (set them to None) once they are read, for
         a caller that needs them no more (the pipeline): the (F, J, 3) postures are not all held
         at once with the points made of them.
+    temporal_weight : float
+        Per frame: weight of each point's pull towards its warm start (0: off; the pipeline gives
+        ``anchor * temporal / frame time``: :attr:`SolveInput.temporal_weight`).
 
     Returns
     -------
@@ -366,7 +373,8 @@ def solve_input(problem: distances.DistanceProblem, postures: Postures, planted:
             mu = np.ascontiguousarray(mu[:, keep])
     if fixed is not None:
         ratio, fixed = _fold_fixed(src_pts, ratio, fixed)
-    return SolveInput(src_pts, ratio, W, mode, anchors, mu, cw, inv_tau, body, copy_pts, fixed, touches)
+    return SolveInput(src_pts, ratio, W, mode, anchors, mu, cw, inv_tau, body, copy_pts, fixed, touches,
+                      float(temporal_weight))
 
 
 def _fold_fixed(src_pts: np.ndarray, ratio: np.ndarray, fixed: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
@@ -416,6 +424,17 @@ class Solution:
     converged: np.ndarray
 
 
+def _warm_up(setup: SolveInput) -> int:
+    """Frames each thread's chunk solves (and drops) before its own (the solver's ``overlap``):
+    10, or three time constants of the temporal pull on the points only the anchors hold, so a
+    chunk's start joins the serial solution."""
+    mu = np.asarray(setup.anchor_weight if setup.anchor_weight is not None else 0.0)
+    least = float(mu[mu > 0].min()) if np.any(mu > 0) else 0.0
+    if setup.temporal_weight <= 0 or least <= 0:
+        return 10
+    return max(10, int(np.ceil(3.0 * setup.temporal_weight / least)))
+
+
 def solve(setup: SolveInput, *, method: str = "spectral", tol: float = 1e-5, max_iter: int = 2000,
           n_jobs: int = 1, overwrite: bool = False) -> Solution:
     """Solve every frame (see :func:`~mocap_retarget.method.solver.solve_sequence`).
@@ -458,7 +477,8 @@ def solve(setup: SolveInput, *, method: str = "spectral", tol: float = 1e-5, max
     sol = solver.solve_sequence(src, setup.ratio, setup.weights, tol=tol, max_iter=max_iter, method=method,
                                 n_jobs=n_jobs, start=start, anchor_weight=setup.anchor_weight,
                                 mode=setup.mode, contact_weight=setup.contact_weight, inv_tau=setup.inv_tau,
-                                fixed=setup.fixed, **_touch_args(setup.touches))
+                                fixed=setup.fixed, temporal_weight=setup.temporal_weight,
+                                overlap=_warm_up(setup), **_touch_args(setup.touches))
     del src, start
     X = sol.X
     X += centre  # in place: X is the solver's own

@@ -411,7 +411,7 @@ def _lbfgs(x, Wm, Dm, anc, mu, tol, max_iter, wmax, alpha0, m, c1,
 
 @njit(cache=True, nogil=True)
 def _solve_range(src, pu, pv, w, rp, dlf, use_dlf, start, has_start, mode, blend,
-                 wc, itau, c_lo, c_hi, mu, rt, ith, t_lo, t_hi,
+                 wc, itau, c_lo, c_hi, mu, rt, ith, t_lo, t_hi, mt,
                  f0, f1, method, fallback, tol, max_iter, fb_max_iter, M, gamma, m_lbfgs,
                  X, iters, fval, conv, fell, grel):
     """Solve frames f0..f1-1; outputs are indexed f - f0.
@@ -425,6 +425,10 @@ def _solve_range(src, pu, pv, w, rp, dlf, use_dlf, start, has_start, mode, blend
     ``rp[p]``; a pair with ``rt[p] > 0`` takes, in frame f, the ratio ``rp[p] + s (rt[p] - rp[p])``
     instead, s falling smoothly from 1 (T <= t_lo) to 0 (T >= t_hi) with T = ||src_u - src_v|| *
     ith[p]: a touch of the source scales by ``rt`` (computed on the fly, no per-frame array).
+    With ``mt > 0`` in ``warm_start`` mode (2) and ``has_start``, every frame after f0 also pulls
+    each point, with weight ``mt``, towards its warm start X[f-1] + start[f] - start[f-1] (the
+    previous solution's correction of ``start`` carried over): the two pulls are one anchor at
+    their weighted mean, of weight mu + mt.
     """
     n = src.shape[1]
     P = pu.size
@@ -455,6 +459,7 @@ def _solve_range(src, pu, pv, w, rp, dlf, use_dlf, start, has_start, mode, blend
             if mu[r, i] > 0.0:
                 has_anchor = True
     per_frame_mu = mu.shape[0] > 1
+    temporal = mt > 0.0 and mode == 2 and has_start
     mu_f = np.zeros(n)
     if has_anchor:
         for i in range(n):
@@ -529,12 +534,18 @@ def _solve_range(src, pu, pv, w, rp, dlf, use_dlf, start, has_start, mode, blend
             for p in range(P):
                 Wm[pu[p], pv[p]] = wf[p]
                 Wm[pv[p], pu[p]] = wf[p]
-        if has_anchor:
+        if has_anchor or temporal:
             for i in range(n):
-                if per_frame_mu:
-                    mu_f[i] = mu[f, i]
+                if per_frame_mu or temporal:
+                    mu_f[i] = mu[f if per_frame_mu else 0, i]
                 for c in range(3):
                     anc[i, c] = start[f, i, c]
+            if temporal and f > f0:  # the previous frame's correction of start, held with weight mt
+                for i in range(n):
+                    for c in range(3):
+                        sv = X[o - 1, i, c] + start[f, i, c] - start[f - 1, i, c]
+                        anc[i, c] = (mu_f[i] * anc[i, c] + mt * sv) / (mu_f[i] + mt)
+                    mu_f[i] += mt
         if f == f0 or mode == 1:
             for i in range(n):
                 for c in range(3):
@@ -694,7 +705,7 @@ def _run(src, pu, pv, w, rp, dlf, use_dlf, start, has_start, mode, blend, method
     grel = np.zeros(F)
     if extras is None:
         P = pu.size
-        extras = (np.zeros(P), np.zeros(P), 0.0, 1.0, np.zeros((1, n)), np.zeros(P), np.zeros(P), 0.0, 1.0)
+        extras = (np.zeros(P), np.zeros(P), 0.0, 1.0, np.zeros((1, n)), np.zeros(P), np.zeros(P), 0.0, 1.0, 0.0)
     args = (pu, pv, w, rp, dlf, use_dlf, start, has_start, mode, blend, *extras)
     tail = (method, fallback, tol, max_iter, fb_max_iter, memory, 1e-4, lbfgs_m)
     if F == 0:
@@ -793,6 +804,7 @@ def solve_sequence(
     touch_ratio: np.ndarray | None = None,
     touch_scale: np.ndarray | float | None = None,
     touch_range: tuple[float, float] = (0.1, 0.2),
+    temporal_weight: float = 0.0,
 ) -> SolveResult:
     """Solve the retargeting distance problem for every frame.
 
@@ -868,6 +880,12 @@ def solve_sequence(
         source's stature, say); needed with ``touch_ratio``.
     touch_range : (float, float)
         Where the touch ratio is whole and where it is gone.
+    temporal_weight : float
+        In ``"warm_start"`` mode: adds 1/2 mt sum_i ||x_i - s_i||^2 in every frame but a chunk's
+        first, s = X[f-1] + start[f] - start[f-1] the warm start, so each point's correction of
+        ``start`` changes from frame to frame only as far as the distances ask: directions the
+        distances hardly hold (a straight chain's middle joint, a limb's twist) follow slowly,
+        those they hold (bones, contacts) at once. 0: off.
     align : bool
         Rotate every solved posture about its centroid onto ``start[f]`` (or
         ``src[f]``) with :func:`align_rotation` afterwards (stress unchanged).
@@ -910,6 +928,9 @@ def solve_sequence(
     c_lo, c_hi = float(contact_range[0]), float(contact_range[1])
     if not c_hi > c_lo:
         raise ValueError("contact_range must be increasing")
+    mt = float(temporal_weight)
+    if not (np.isfinite(mt) and mt >= 0):
+        raise ValueError("temporal_weight must be finite and >= 0")
     mu = np.zeros((1, n))
     if anchor_weight is not None:
         aw = np.asarray(anchor_weight, dtype=np.float64)
@@ -931,7 +952,7 @@ def solve_sequence(
     out = _run(src, pu, pv, w, rp, dlf, use_dlf, start, has_start, MODES[mode],
                float(blend), METHODS[method], bool(fallback), float(tol), int(max_iter), fb_max,
                int(max(memory, 1)), int(max(lbfgs_m, 1)), n_jobs, int(max(overlap, 0)),
-               (wc, itau, c_lo, c_hi, mu, rt, ith, t_lo, t_hi))
+               (wc, itau, c_lo, c_hi, mu, rt, ith, t_lo, t_hi, mt))
     X, iters, fval, conv, fell, grel = out
     if align:
         X = align_rotation(X, start if has_start else src)
