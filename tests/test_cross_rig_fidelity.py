@@ -340,16 +340,9 @@ CONTACT_MISSES = {
     # meets 5.97 where 5.56 is asked, the fit and stage 10 take it to 6.46, rotation copy 6.34)
     ("pymo_av_8walk_xyz.bvh", "pybvh_test3_60j_mixed_orders.bvh"): "0.0157 / 0.0147 = 1.07x (was 1.17x)",
     ("mixamo55_walk.bvh", "pybvh_test3_60j_mixed_orders.bvh"): "0.0249 / 0.0165 = 1.51x (was 1.68x)",
-    # just over the bar (1.09x before the touches); with stage 10's contact weight told as the
-    # solve's is (the touch's measure), 0.62x, but the stage then raised the distance error (CMU 12
-    # onto PyMO +1.3%, the 60-joint file onto bvh-toolbox's rig 0.92x rotation copy's)
-    ("clasp:cmu_02_01_walk.bvh", "bvhio_biovision_example.bvh"): "0.0091 / 0.0138 = 0.66x (bar 0.0089)",
-    # the knees passing end further apart than rotation copy's (0.0046 of the stature on average,
-    # copy's 0.0008) with the touch's contact weight on the hands near the thighs: the solved knees
-    # are where they were without it, the fit and the feet stage spread them (told by the tree
-    # path's measure: 0.0025, but 10 bars of the cross-rig table missed instead of 3); 0.0022
-    # before the touches
-    ("cmu_02_01_walk.bvh", "bandai_bow_old_001.bvh"): "0.0067 / 0.0026 = 2.58x (bar 0.0041)",
+    # (CMU 02_01 with the hands clasped onto Biovision's rig, 0.0091 against the 0.0089 bar, and
+    # CMU 02_01 onto Bandai's, 0.0067 against 0.0041, met from the solve's temporal pull: 0.0083
+    # and 0.0036)
 }
 CONTACT_PAIRS = [
     # sustained touches: the Bandai bow, CMU 02_01 with the hands clasped, PyMO with a hand on the hip
@@ -395,8 +388,7 @@ def test_contacts_across_rigs(pair, pair_rows):
 #: (source, rig) -> the figure measured on the code before the method work, where a bar is missed
 FEET_MISSES = {
     ("bandai_bow_old_001.bvh", "cmu_02_01_walk.bvh"): "jitter 1.24x rotation copy's",
-    ("h36m17_walk.bvh", "bandai_bow_old_001.bvh"): "jitter 1.15x rotation copy's (1.06x with the rig's floor before "
-                                                   "the touches' targets)",
+    # (H36M onto Bandai's rig, jitter 1.15x, met from the solve's temporal pull: 1.09x)
 }
 FEET_PAIRS = [("mixamo55_walk.bvh", "bandai_bow_old_001.bvh"), ("mixamo55_walk.bvh", "h36m17_walk.bvh"),
               ("h36m17_walk.bvh", "bandai_bow_old_001.bvh"), ("h36m17_walk.bvh", "pymo_av_8walk_xyz.bvh"),

@@ -426,9 +426,10 @@ def _solve_range(src, pu, pv, w, rp, dlf, use_dlf, start, has_start, mode, blend
     instead, s falling smoothly from 1 (T <= t_lo) to 0 (T >= t_hi) with T = ||src_u - src_v|| *
     ith[p]: a touch of the source scales by ``rt`` (computed on the fly, no per-frame array).
     With ``mt > 0`` in ``warm_start`` mode (2) and ``has_start``, every frame after f0 also pulls
-    each point, with weight ``mt``, towards its warm start X[f-1] + start[f] - start[f-1] (the
-    previous solution's correction of ``start`` carried over): the two pulls are one anchor at
-    their weighted mean, of weight mu + mt.
+    each point towards its warm start X[f-1] + start[f] - start[f-1] (the previous solution's
+    correction of ``start`` carried over), with weight ``mt`` where the point's anchor weight is
+    the frame's least and ``mt * least / mu`` where it is held harder (planted feet follow their
+    anchors): the two pulls are one anchor at their weighted mean, of their summed weight.
     """
     n = src.shape[1]
     P = pu.size
@@ -541,11 +542,16 @@ def _solve_range(src, pu, pv, w, rp, dlf, use_dlf, start, has_start, mode, blend
                 for c in range(3):
                     anc[i, c] = start[f, i, c]
             if temporal and f > f0:  # the previous frame's correction of start, held with weight mt
+                base = 0.0  # the frame's least anchor weight: points held harder (planted feet) are
+                for i in range(n):  # pulled less, mt * base / mu (they follow their anchors)
+                    if mu_f[i] > 0.0 and (base == 0.0 or mu_f[i] < base):
+                        base = mu_f[i]
                 for i in range(n):
+                    mti = mt if (base == 0.0 or mu_f[i] <= base) else mt * base / mu_f[i]
                     for c in range(3):
                         sv = X[o - 1, i, c] + start[f, i, c] - start[f - 1, i, c]
-                        anc[i, c] = (mu_f[i] * anc[i, c] + mt * sv) / (mu_f[i] + mt)
-                    mu_f[i] += mt
+                        anc[i, c] = (mu_f[i] * anc[i, c] + mti * sv) / (mu_f[i] + mti)
+                    mu_f[i] += mti
         if f == f0 or mode == 1:
             for i in range(n):
                 for c in range(3):
@@ -778,6 +784,14 @@ def _touch_pairs(touch_ratio, touch_scale, touch_range, pu: np.ndarray, pv: np.n
     return rt, ith, t_lo, t_hi
 
 
+def _temporal_weight(value) -> float:
+    """:func:`solve_sequence`'s ``temporal_weight``, checked."""
+    mt = float(value)
+    if not (np.isfinite(mt) and mt >= 0):
+        raise ValueError("temporal_weight must be finite and >= 0")
+    return mt
+
+
 def solve_sequence(
     src: np.ndarray,
     ratio: np.ndarray,
@@ -881,8 +895,10 @@ def solve_sequence(
     touch_range : (float, float)
         Where the touch ratio is whole and where it is gone.
     temporal_weight : float
-        In ``"warm_start"`` mode: adds 1/2 mt sum_i ||x_i - s_i||^2 in every frame but a chunk's
-        first, s = X[f-1] + start[f] - start[f-1] the warm start, so each point's correction of
+        In ``"warm_start"`` mode: adds 1/2 sum_i mt_i ||x_i - s_i||^2 in every frame but a chunk's
+        first, s = X[f-1] + start[f] - start[f-1] the warm start and mt_i = mt, or mt times the
+        frame's least anchor weight over the point's where it is held harder (planted feet
+        follow their anchors), so each point's correction of
         ``start`` changes from frame to frame only as far as the distances ask: directions the
         distances hardly hold (a straight chain's middle joint, a limb's twist) follow slowly,
         those they hold (bones, contacts) at once. 0: off.
@@ -928,9 +944,7 @@ def solve_sequence(
     c_lo, c_hi = float(contact_range[0]), float(contact_range[1])
     if not c_hi > c_lo:
         raise ValueError("contact_range must be increasing")
-    mt = float(temporal_weight)
-    if not (np.isfinite(mt) and mt >= 0):
-        raise ValueError("temporal_weight must be finite and >= 0")
+    mt = _temporal_weight(temporal_weight)
     mu = np.zeros((1, n))
     if anchor_weight is not None:
         aw = np.asarray(anchor_weight, dtype=np.float64)
