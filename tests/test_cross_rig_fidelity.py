@@ -439,12 +439,14 @@ def test_the_lock_stands_on_the_rigs_floor():
 # ------------------------------------------------------------------------------ 4. round trip
 ROUND_TRIPS = [("cmu_02_01_walk.bvh", "bandai_bow_old_001.bvh"), ("pymo_av_8walk_xyz.bvh", "mixamo55_rig.bvh"),
                ("xsens_style_test2_yxz.bvh", "cmu_02_01_walk.bvh"), ("bandai_bow_old_001.bvh", "h36m17_walk.bvh")]
-#: measured on the code before the method work: posture mean / max, pelvis path mean (of the stature)
+#: the measured miss: posture mean / max, pelvis path mean (of the stature)
 ROUND_TRIP_MISSES = {
-    ("bandai_bow_old_001.bvh", "h36m17_walk.bvh", "distance"): "posture 0.075 / 0.226, pelvis 0.013: the solve onto "
-                                                               "the rig turns the arms 30-36 degrees from the "
-                                                               "source's on average (the bow's touch on the rig's "
-                                                               "proportions), which the way back keeps",
+    ("bandai_bow_old_001.bvh", "h36m17_walk.bvh", "distance"): "posture 0.059 / 0.193, pelvis 0.016 (0.075 / 0.226 "
+                                                               "without the solve's temporal pull): the solve onto "
+                                                               "the rig turns the arms from the source's (30-36 "
+                                                               "degrees on average, measured without the pull; the "
+                                                               "bow's touch on the rig's proportions), which the "
+                                                               "way back keeps",
 }
 
 
