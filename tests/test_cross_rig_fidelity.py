@@ -338,8 +338,10 @@ def pair_rows():
 CONTACT_MISSES = {
     # onto the 60-joint file: its hands hang further from the hips than the touch asks (the solve
     # meets 5.97 where 5.56 is asked, the fit and stage 10 take it to 6.46, rotation copy 6.34)
-    ("pymo_av_8walk_xyz.bvh", "pybvh_test3_60j_mixed_orders.bvh"): "0.0157 / 0.0147 = 1.07x (was 1.17x)",
-    ("mixamo55_walk.bvh", "pybvh_test3_60j_mixed_orders.bvh"): "0.0249 / 0.0165 = 1.51x (was 1.68x)",
+    ("pymo_av_8walk_xyz.bvh", "pybvh_test3_60j_mixed_orders.bvh"): ("0.0149 / 0.0147 = 1.02x (1.07x without the"
+                                                                   " temporal pull, 1.17x before the touches)"),
+    ("mixamo55_walk.bvh", "pybvh_test3_60j_mixed_orders.bvh"): ("0.0247 / 0.0165 = 1.50x (1.51x without the"
+                                                                  " temporal pull, 1.68x before the touches)"),
     # (CMU 02_01 with the hands clasped onto Biovision's rig, 0.0091 against the 0.0089 bar, and
     # CMU 02_01 onto Bandai's, 0.0067 against 0.0041, met from the solve's temporal pull: 0.0083
     # and 0.0036)
@@ -387,7 +389,8 @@ def test_contacts_across_rigs(pair, pair_rows):
 
 #: (source, rig) -> the figure measured on the code before the method work, where a bar is missed
 FEET_MISSES = {
-    ("bandai_bow_old_001.bvh", "cmu_02_01_walk.bvh"): "jitter 1.24x rotation copy's",
+    ("bandai_bow_old_001.bvh", "cmu_02_01_walk.bvh"): ("jitter 1.20x rotation copy's (1.24x without the"
+                                                         " temporal pull)"),
     # (H36M onto Bandai's rig, jitter 1.15x, met from the solve's temporal pull: 1.09x)
 }
 FEET_PAIRS = [("mixamo55_walk.bvh", "bandai_bow_old_001.bvh"), ("mixamo55_walk.bvh", "h36m17_walk.bvh"),
