@@ -389,15 +389,15 @@ def test_contacts_across_rigs(pair, pair_rows):
 
 #: (source, rig) -> the figure measured on the code before the method work, where a bar is missed
 FEET_MISSES = {
-    ("bandai_bow_old_001.bvh", "cmu_02_01_walk.bvh"): ("jitter 1.20x rotation copy's (1.24x without the"
-                                                         " temporal pull)"),
-    # (H36M onto Bandai's rig, jitter 1.15x, met from the solve's temporal pull: 1.09x)
+    # (H36M onto Bandai's rig, jitter 1.15x, met from the solve's temporal pull: 1.09x; the Bandai
+    # bow onto CMU's and H36M's rigs, 1.20x and 1.34x, met from the solve both ways: 0.88x, 0.92x)
 }
 FEET_PAIRS = [("mixamo55_walk.bvh", "bandai_bow_old_001.bvh"), ("mixamo55_walk.bvh", "h36m17_walk.bvh"),
               ("h36m17_walk.bvh", "bandai_bow_old_001.bvh"), ("h36m17_walk.bvh", "pymo_av_8walk_xyz.bvh"),
               ("cmu_02_01_walk.bvh", "mixamo55_rig.bvh"), ("cmu_02_01_walk.bvh", "h36m17_walk.bvh"),
               ("pymo_av_8walk_xyz.bvh", "unreal_like:0"), ("bvhtoolbox_walk01_exp3.bvh", "h36m17_walk.bvh"),
-              ("bandai_bow_old_001.bvh", "cmu_02_01_walk.bvh"), ("pymo_av_8walk_xyz.bvh", "h36m17_walk.bvh")]
+              ("bandai_bow_old_001.bvh", "cmu_02_01_walk.bvh"), ("pymo_av_8walk_xyz.bvh", "h36m17_walk.bvh"),
+              ("bandai_bow_old_001.bvh", "h36m17_walk.bvh")]
 RIG_UP = {"h36m17_walk.bvh": "z", "pybvh_test3_60j_mixed_orders.bvh": "z", "unreal_like:0": "z"}
 
 
@@ -414,6 +414,36 @@ def test_feet_jitter_bones_and_up_axis_across_rigs(pair, pair_rows):
     assert row["distance_jitter"] <= 1.1 * row["copy_jitter"], (row["distance_jitter"], row["copy_jitter"])
     if row["copy_skating"] > 0:  # a clip whose feet never slide in either (the bow) has nothing to compare
         assert row["distance_skating"] <= 0.5 * row["copy_skating"], (row["distance_skating"], row["copy_skating"])
+
+
+def test_the_solve_both_ways_keeps_the_deeper_minimum(monkeypatch):
+    """The Bandai bow onto H36M's rig, solved only forwards, follows one local minimum of the
+    stress until it falls into a deeper one (by more than 15% in two frames; the wrists dip
+    towards the pelvis and back); solved both ways onto a rig, no frame's stress falls like that,
+    none is above the forward solve's by more than the cut's share, and the output's jitter (the
+    oracle's positions of the written file) is below the forward solve's."""
+    from mocap_retarget.method import pipeline, problem
+
+    for n in ("bandai_bow_old_001.bvh", "h36m17_walk.bvh"):
+        why = cc.absent(n)
+        if why:
+            pytest.skip(why)
+    src = cc.source("bandai_bow_old_001.bvh", FRAMES * 2)
+    target = make_target(src, target=cc.rig("h36m17_walk.bvh"))
+
+    def run():
+        res = retarget(src, target)
+        P = bo.parse(format_bvh(res.motion)).positions()
+        return res.stress, float(np.linalg.norm(P[2:] - 2 * P[1:-1] + P[:-2], axis=-1).mean())
+
+    both, jitter_both = run()
+    monkeypatch.setattr(pipeline, "solve", lambda setup, **kw: problem.solve(setup, **{**kw, "both_ways": False}))
+    forward, jitter_forward = run()
+    falls = lambda s: (s[2:] / s[:-2]).min()  # noqa: E731
+    assert falls(forward) < 0.85
+    assert falls(both) > 0.95
+    assert np.all(both <= forward * 1.02)
+    assert jitter_both < 0.8 * jitter_forward, (jitter_both, jitter_forward)
 
 
 def test_the_lock_stands_on_the_rigs_floor():

@@ -436,7 +436,7 @@ def _warm_up(setup: SolveInput) -> int:
 
 
 def solve(setup: SolveInput, *, method: str = "spectral", tol: float = 1e-5, max_iter: int = 2000,
-          n_jobs: int = 1, overwrite: bool = False) -> Solution:
+          n_jobs: int = 1, overwrite: bool = False, both_ways: bool = False) -> Solution:
     """Solve every frame (see :func:`~mocap_retarget.method.solver.solve_sequence`).
 
     Parameters
@@ -453,6 +453,14 @@ def solve(setup: SolveInput, *, method: str = "spectral", tol: float = 1e-5, max
         Centre ``setup.source`` and ``setup.anchors`` in place (each frame about its first point)
         instead of centred copies, and drop them from ``setup`` when solved: for a caller that
         needs them no more (the pipeline), two (F, m, 3) arrays fewer. Same solution.
+    both_ways : bool
+        Also solve the clip from its last frame back to its first (each frame warm-started from
+        the next) and, on each stretch between frames where the two solutions meet, keep the one
+        of clearly lower stress (:func:`_two_ways`): a warm start that follows one local minimum
+        until it jumps to a deeper one (the Bandai bow onto H36M's rig: the stress climbs from
+        0.065 to 0.076 and falls to 0.059 in two frames, the wrists dipping 0.03 of the stature
+        towards the pelvis and back) is replaced by the solution that was in the deeper one all
+        along. Twice the solve's time.
 
     Returns
     -------
@@ -464,6 +472,8 @@ def solve(setup: SolveInput, *, method: str = "spectral", tol: float = 1e-5, max
     for the posture) and moved back, so where the clip is in the world (300 units from its
     origin, or at it) changes no rounding of the solve.
     """
+    F = setup.source.shape[0]
+    back = _backwards(setup, method=method, tol=tol, max_iter=max_iter, n_jobs=n_jobs) if both_ways and F > 2 else None
     if overwrite:
         (src, centre), start = _centre(setup.source), None
         if setup.anchors is not None:  # (rotation copy's points themselves without a foot lock: not in place)
@@ -482,7 +492,70 @@ def solve(setup: SolveInput, *, method: str = "spectral", tol: float = 1e-5, max
     del src, start
     X = sol.X
     X += centre  # in place: X is the solver's own
-    return Solution(X, setup.body, setup.reference, sol.iterations, sol.stress, sol.converged)
+    out = Solution(X, setup.body, setup.reference, sol.iterations, sol.stress, sol.converged)
+    if back is not None:
+        take = _two_ways(X, sol.stress, back.points, back.stress)
+        X[take] = back.points[take]
+        out.stress = np.where(take, back.stress, out.stress)
+        out.converged = np.where(take, back.converged, out.converged)
+        out.iterations = np.where(take, back.iterations, out.iterations)
+    return out
+
+
+#: :func:`_two_ways`: the two solutions meet on a frame where no point of one is further than
+#: this (times the posture's RMS radius) from the other's
+MEET = 1e-3
+#: :func:`_two_ways`: the backward solution is kept on a stretch where its mean stress is below
+#: this times the forward one's
+DEEPER = 0.95
+
+
+def _backwards(setup: SolveInput, **kw) -> Solution:
+    """:func:`solve` of the clip's frames in reverse order, returned in the clip's order."""
+    F = setup.source.shape[0]
+
+    def rev(a):
+        return np.ascontiguousarray(a[::-1]) if isinstance(a, np.ndarray) and a.ndim >= 2 and a.shape[0] == F else a
+
+    back = dataclasses.replace(setup, source=rev(setup.source), anchors=rev(setup.anchors),
+                               anchor_weight=rev(setup.anchor_weight), reference=None)
+    sol = solve(back, overwrite=True, **kw)
+    return Solution(np.ascontiguousarray(sol.points[::-1]), sol.body, None, sol.iterations[::-1], sol.stress[::-1],
+                    sol.converged[::-1])
+
+
+def _two_ways(X: np.ndarray, stress: np.ndarray, Xb: np.ndarray, stress_b: np.ndarray) -> np.ndarray:
+    """Frames (F,) bool on which the backward solution ``Xb`` (F, m, 3) replaces the forward one
+    ``X``: the clip is cut on the frames where the two meet (:data:`MEET`; of each run of such
+    frames, the closest), so a change of solution moves no point further than that, and each
+    piece between cuts takes the backward solution where its mean stress is below
+    :data:`DEEPER` times the forward one's (a warm start kept in a shallower local minimum).
+
+    >>> X = np.zeros((6, 2, 3)); X[:, 1, 0] = 1.0
+    >>> Xb = X.copy(); Xb[:3, 1, 1] = 0.5
+    >>> _two_ways(X, np.array([2.0, 2, 2, 1, 1, 1]), Xb, np.array([1.0, 1, 1, 1, 1, 1])).tolist()
+    [True, True, True, False, False, False]
+    """
+    F = stress.size
+    radius = np.sqrt(((X - X.mean(axis=1, keepdims=True)) ** 2).sum(axis=-1).mean())
+    gap = np.linalg.norm(Xb - X, axis=-1).max(axis=1)
+    meet = gap <= MEET * radius
+    cuts, f = [0], 0
+    while f < F:
+        if meet[f]:
+            e = f
+            while e < F and meet[e]:
+                e += 1
+            cuts.append(f + int(np.argmin(gap[f:e])))
+            f = e
+        else:
+            f += 1
+    cuts.append(F)
+    take = np.zeros(F, dtype=bool)
+    for s, e in zip(cuts[:-1], cuts[1:]):
+        if e > s and stress_b[s:e].mean() < DEEPER * stress[s:e].mean():
+            take[s:e] = True
+    return take
 
 
 def _centre(points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
