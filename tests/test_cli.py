@@ -53,6 +53,31 @@ def test_target_file_and_copy_method(tmp_path):
     np.testing.assert_allclose(got.offsets[1:], tgt.offsets[1:])
 
 
+def test_one_way_reaches_the_solve(tmp_path):
+    """``--one-way`` onto a rig writes what ``RetargetOptions(both_ways=False)`` gives, the default
+    what ``both_ways=True`` gives, and the two differ (CMU 12_01's first 300 frames onto PyMO's rig,
+    where the backward solve is kept on a stretch)."""
+    from mocap_retarget import RetargetOptions, make_target, retarget
+    from mocap_retarget.bvh import format_bvh, parse_bvh
+
+    src_motion = read_bvh(shared("cmu_12_01_walk.bvh"))
+    src = tmp_path / "walk.bvh"
+    src.write_text(format_bvh(type(src_motion)(src_motion.skeleton, src_motion.values[:300].copy(),
+                                               src_motion.frame_time)))
+    rig = shared("pymo_av_8walk_xyz.bvh")
+    motion = parse_bvh(src.read_text())
+    target = make_target(motion, target=read_bvh(rig))
+    written = []
+    for flag, both in (([], True), (["--one-way"], False)):
+        out = tmp_path / f"o{both}.bvh"
+        r = run("retarget", src, "-o", out, "--target", rig, "--quiet", *flag)
+        assert r.returncode == 0, r.stderr
+        lib = retarget(motion, target, options=RetargetOptions(both_ways=both, n_jobs=1))
+        written.append(out.read_text())
+        assert written[-1] == format_bvh(lib.motion), flag
+    assert written[0] != written[1]
+
+
 def test_info_json(shared_file):
     r = run("info", shared_file, "--json")
     assert r.returncode == 0, r.stderr

@@ -416,14 +416,12 @@ def test_feet_jitter_bones_and_up_axis_across_rigs(pair, pair_rows):
         assert row["distance_skating"] <= 0.5 * row["copy_skating"], (row["distance_skating"], row["copy_skating"])
 
 
-def test_the_solve_both_ways_keeps_the_deeper_minimum(monkeypatch):
+def test_the_solve_both_ways_keeps_the_deeper_minimum():
     """The Bandai bow onto H36M's rig, solved only forwards, follows one local minimum of the
     stress until it falls into a deeper one (by more than 15% in two frames; the wrists dip
     towards the pelvis and back); solved both ways onto a rig, no frame's stress falls like that,
     none is above the forward solve's by more than the cut's share, and the output's jitter (the
     oracle's positions of the written file) is below the forward solve's."""
-    from mocap_retarget.method import pipeline, problem
-
     for n in ("bandai_bow_old_001.bvh", "h36m17_walk.bvh"):
         why = cc.absent(n)
         if why:
@@ -431,14 +429,13 @@ def test_the_solve_both_ways_keeps_the_deeper_minimum(monkeypatch):
     src = cc.source("bandai_bow_old_001.bvh", FRAMES * 2)
     target = make_target(src, target=cc.rig("h36m17_walk.bvh"))
 
-    def run():
-        res = retarget(src, target)
+    def run(both_ways):
+        res = retarget(src, target, options=RetargetOptions(both_ways=both_ways))
         P = bo.parse(format_bvh(res.motion)).positions()
         return res.stress, float(np.linalg.norm(P[2:] - 2 * P[1:-1] + P[:-2], axis=-1).mean())
 
-    both, jitter_both = run()
-    monkeypatch.setattr(pipeline, "solve", lambda setup, **kw: problem.solve(setup, **{**kw, "both_ways": False}))
-    forward, jitter_forward = run()
+    both, jitter_both = run(True)  # the default
+    forward, jitter_forward = run(False)  # --one-way
     falls = lambda s: (s[2:] / s[:-2]).min()  # noqa: E731
     assert falls(forward) < 0.85
     assert falls(both) > 0.95
@@ -474,8 +471,9 @@ ROUND_TRIPS = [("cmu_02_01_walk.bvh", "bandai_bow_old_001.bvh"), ("pymo_av_8walk
                ("xsens_style_test2_yxz.bvh", "cmu_02_01_walk.bvh"), ("bandai_bow_old_001.bvh", "h36m17_walk.bvh")]
 #: the measured miss: posture mean / max, pelvis path mean (of the stature)
 ROUND_TRIP_MISSES = {
-    ("bandai_bow_old_001.bvh", "h36m17_walk.bvh", "distance"): "posture 0.059 / 0.193, pelvis 0.016 (0.075 / 0.226 "
-                                                               "without the solve's temporal pull): the solve onto "
+    ("bandai_bow_old_001.bvh", "h36m17_walk.bvh", "distance"): "posture 0.059 / 0.220, pelvis 0.008 (0.059 / 0.193 "
+                                                               "solved forward only, 0.075 / 0.226 without the "
+                                                               "solve's temporal pull): the solve onto "
                                                                "the rig turns the arms from the source's (30-36 "
                                                                "degrees on average, measured without the pull; the "
                                                                "bow's touch on the rig's proportions), which the "

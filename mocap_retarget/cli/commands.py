@@ -257,6 +257,9 @@ def _solve_options(r: argparse.ArgumentParser) -> None:
     q.add_argument("--temporal", **_checked(c["non_negative"]), default=0.2, metavar="SECONDS",
                    help="time over which a correction that only the anchor holds may change in the solve: "
                         "each frame is pulled towards the previous one's correction (0: off; default 0.2)")
+    q.add_argument("--one-way", dest="both_ways", action="store_false",
+                   help="onto another rig: solve the clip forward only, not also from its last frame back "
+                        "(half the solve's time; may stay in a shallower local minimum)")
     q.add_argument("--no-foot-lock", dest="foot_lock", action="store_false",
                    help="do not hold planted feet still nor keep feet above the floor")
     q.add_argument("--foot-strength", **_checked(c["fraction"]), default=1.0, metavar="F",
@@ -305,7 +308,8 @@ def _clip_values(args: argparse.Namespace) -> dict:
 
 def _quality_options(args: argparse.Namespace) -> dict:
     return {"anchor": args.anchor, "bone_weight": args.bone_weight, "contact_weight": args.contact_weight,
-            "smooth": args.smooth, "temporal": args.temporal, "foot_lock": args.foot_lock, "foot_strength": args.foot_strength,
+            "smooth": args.smooth, "temporal": args.temporal, "both_ways": args.both_ways,
+            "foot_lock": args.foot_lock, "foot_strength": args.foot_strength,
             "refine": args.refine}
 
 

@@ -61,6 +61,12 @@ class RetargetOptions:
         middle joint, a limb's twist) its correction changes over about ``temporal`` seconds at
         any frame rate, and where distances hold it (bones, contacts) at once. 0 (or ``anchor``
         0, or ``start='source'``): off.
+    both_ways : bool
+        Onto another rig: also solve the clip from its last frame back to its first and keep,
+        on each stretch between frames where the two solutions meet, the one of clearly lower
+        stress (a warm start that stays in a shallow local minimum until it falls into a deeper
+        one). It doubles the solve's time onto a rig; False solves forward only. The source's own
+        skeleton is always solved forward only.
     foot_lock : bool
         Hold planted feet (planted in the source) still and feet above the floor: a rigid shift
         of the body, then two-bone IK on each leg; also anchors planted feet in the solve.
@@ -110,6 +116,7 @@ class RetargetOptions:
     bone_weight: float = 8.0
     smooth: float = 0.1
     temporal: float = 0.2
+    both_ways: bool = True
     foot_lock: bool = True
     foot_blend: float = 0.1
     foot_weight: float = 2.0

@@ -258,7 +258,7 @@ def _solve(motion, side, problem, strength, opts, jobs, clock, t0):
                             release=True, temporal_weight=_temporal_weight(opts, motion.frame_time))
         del postures
         solution = solve(setup, method=opts.solver, tol=opts.tol, max_iter=opts.max_iter, n_jobs=jobs,
-                         overwrite=True, both_ways=problem.target_joints is not None)
+                         overwrite=True, both_ways=opts.both_ways and problem.target_joints is not None)
     return solution, planted
 
 
