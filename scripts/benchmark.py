@@ -143,13 +143,15 @@ def peak_rss_mb() -> float:
 
 
 # ------------------------------------------------------------------------------------ children
-def child_retarget(path: str, solver: str, reps: int, out: str, heap: bool = True, rig: str | None = None) -> dict:
+def child_retarget(path: str, solver: str, reps: int, out: str, heap: bool = True, rig: str | None = None,
+                   one_way: bool = False) -> dict:
     """Retarget ``path`` (legs=1.3, default options) ``reps`` times; times, iterations, quality, RSS.
 
     ``heap``: each run (read, retarget, write) inside ``heap_kept()``, as the command line and the
     batch workers convert; else the plain library call, which leaves malloc as it is. ``rig``: onto
     that file's rig (another family's joints, map found automatically) instead of ``legs=1.3``; the
-    rig is read inside each timed run, as ``--target RIG`` does."""
+    rig is read inside each timed run, as ``--target RIG`` does. ``one_way``: ``--one-way`` (the
+    solve onto the rig forward only)."""
     import contextlib
 
     import numpy as np
@@ -167,7 +169,7 @@ def child_retarget(path: str, solver: str, reps: int, out: str, heap: bool = Tru
     warm = parse_bvh(head + f"Frames: {min(300, len(frames))}\n{ftime}\n" + "\n".join(frames[:300]) + "\n",
                      "warm-up", check_with_bvhio=False)
     del frames
-    opts = RetargetOptions(solver=solver)
+    opts = RetargetOptions(solver=solver, **({"both_ways": False} if one_way else {}))
     wi = analyse(warm)
 
     def target_of(m, info):
@@ -301,7 +303,7 @@ def run_child_mode(argv: list[str]) -> int:
     kind = argv[0]
     if kind == "retarget":
         r = child_retarget(argv[1], argv[2], int(argv[3]), argv[4], heap=len(argv) < 6 or argv[5] != "lib",
-                           rig=argv[6] if len(argv) > 6 else None)
+                           rig=argv[6] if len(argv) > 6 else None, one_way=len(argv) > 7 and argv[7] == "oneway")
     elif kind == "pybvh":
         r = child_pybvh(argv[1], int(argv[2]), argv[3])
     elif kind == "read_numpy":
@@ -457,9 +459,11 @@ def measure_fresh(work: Path, quick: bool, reps: int) -> dict:
         "pybvh": ["pybvh", str(long), "2", str(work / "fresh_p.bvh")]}, rounds)
     if real_path(RIG) is not None:
         log(f"in-process onto {RIG}'s rig against the same tree")
-        R["cross"] = interleaved_children({
-            "ours": ["retarget", str(long), "spectral", "2", str(work / "fresh_x.bvh"), "heap", str(real_path(RIG))],
-            "same": ["retarget", str(long), "spectral", "2", str(work / "fresh_o.bvh")]}, rounds)
+        cross = {"ours": ["retarget", str(long), "spectral", "2", str(work / "fresh_x.bvh"), "heap", str(real_path(RIG))],
+                 "same": ["retarget", str(long), "spectral", "2", str(work / "fresh_o.bvh")]}
+        if CODE == ROOT:  # --one-way (not an option of older checkouts measured with --code)
+            cross["one_way"] = cross["ours"] + ["oneway"]
+        R["cross"] = interleaved_children(cross, rounds)
     log(f"whole processes, {n_long} and 2752 frames, --method copy, a 10-frame file")
     R["process"] = interleaved({"ours": ours_cmd(long, work / "fresh_o.bvh", *legs),
                                 "copy": ours_cmd(long, work / "fresh_c.bvh", *legs, "--method", "copy"),
@@ -538,6 +542,10 @@ def fresh_rows(F: dict) -> list[list[str]]:
         add(f"the same onto {RIG}'s rig, {n} frames", fmt_s(x["ours"]["total"]), "same tree " + fmt_s(x["same"]["total"]),
             f"{med(x['ours']['total']) / med(x['same']['total']):.2f}x", "<= 1.2x",
             med(x["ours"]["total"]) <= FRESH_TARGETS["cross"] * med(x["same"]["total"]))
+        if "one_way" in x:
+            add(f"the same with --one-way (the solve onto the rig forward only), {n} frames", fmt_s(x["one_way"]["total"]),
+                "same tree " + fmt_s(x["same"]["total"]), f"{med(x['one_way']['total']) / med(x['same']['total']):.2f}x",
+                "(info)", None)
     pr = F["process"]
     ratio_row("process", f"whole process `retarget --scale legs=1.3 --quiet`, {n} frames", pr["ours"], pr["pybvh"],
               "pybvh script")
