@@ -29,8 +29,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..rig.parts import foot_joints, leg_length, toe_joints
-from ..core.arrays import unique_ints
+from ..rig.parts import foot_joints, leg_length, lowest_foot_height, toe_joints
+from ..core.arrays import median0, unique_ints
 from ..core.filters import gaussian_smooth, smoothstep
 from ..core.kinematics import (
     _matmul,
@@ -75,16 +75,8 @@ def cleanup_strength(src_lengths: np.ndarray, tgt_lengths: np.ndarray) -> float:
     if not ok.any():
         return 0.0
     ratios = tgt_lengths[ok] / src_lengths[ok]
-    change = float(np.max(np.abs(ratios / _median(ratios) - 1.0)))
+    change = float(np.max(np.abs(ratios / float(median0(ratios)) - 1.0)))
     return smoothstep(min(change / CLEANUP_CHANGE, 1.0))
-
-
-def _median(x: np.ndarray) -> float:
-    """``np.median`` of a 1-D float array without NaN, the same value (the middle one, or the two
-    middle ones' sum halved), without importing numpy.ma as np.median does."""
-    s = np.sort(x)
-    n = s.size
-    return float(s[n // 2]) if n % 2 else float((s[n // 2 - 1] + s[n // 2]) / 2.0)
 
 
 def lock_strength(side: TargetSide, problem, n_frames: int, *, foot_lock: bool, foot_strength: float) -> float:
@@ -487,7 +479,7 @@ def floor_lift(positions: np.ndarray, feet: list[list[int]], up: np.ndarray, flo
     F = positions.shape[0]
     if F == 0 or not feet:
         return np.zeros(F)
-    low = np.min([(positions[:, f] @ up).min(axis=1) for f in feet], axis=0)
+    low = lowest_foot_height(positions, feet, up)
     need = np.maximum(0.0, floor - low)
     if smooth_frames <= 0 or not need.any():
         return need

@@ -16,7 +16,8 @@ from ..core.arrays import percentile
 from ..core.skeleton import Skeleton
 from .body import AXES, Body, axis_vector, find_body
 
-__all__ = ["GROUP_NAMES", "BodyParts", "body_parts", "leg_length", "toe_joints", "foot_joints", "floor_level"]
+__all__ = ["GROUP_NAMES", "BodyParts", "body_parts", "leg_length", "toe_joints", "foot_joints", "floor_level",
+           "lowest_foot_height"]
 
 GROUP_NAMES = ("spine", "legs", "arms", "head", "hips", "shoulders", "all")
 
@@ -265,6 +266,25 @@ def floor_level(positions: np.ndarray, feet: list[list[int]], up: np.ndarray) ->
     """
     if not feet or positions.shape[0] == 0:
         return 0.0
-    h = positions @ up
-    lowest = np.min(np.stack([h[:, f].min(axis=1) for f in feet], axis=1), axis=1)
-    return float(percentile(lowest, 2))
+    return float(percentile(lowest_foot_height(positions, feet, up), 2))
+
+
+def lowest_foot_height(positions: np.ndarray, feet: list[list[int]], up: np.ndarray) -> np.ndarray:
+    """Height along ``up`` of the lowest joint of any foot in each frame, shape (F,).
+
+    Parameters
+    ----------
+    positions : ndarray, shape (F, J, 3)
+    feet : list of list of int
+        Each foot's joints (at least one foot).
+    up : ndarray, shape (3,)
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from mocap_retarget.rig.parts import lowest_foot_height
+    >>> pos = np.array([[[0.0, 2.0, 0.0], [0.0, 0.5, 0.0], [0.0, 0.7, 0.0]]])
+    >>> lowest_foot_height(pos, [[1], [2]], np.array([0.0, 1.0, 0.0]))
+    array([0.5])
+    """
+    return np.min([(positions[:, f] @ up).min(axis=1) for f in feet], axis=0)
