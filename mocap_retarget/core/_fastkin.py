@@ -430,15 +430,29 @@ def fit_rotations(parents, trans, positions, reference, fit_mask, kids, kid_weig
 
 @njit(cache=True, nogil=True)
 def _convolve(padded, k, f0, f1, out):
-    C = padded.shape[1]
+    # padded (C, F + K - 1) and out (C, F): a channel's frames contiguous. Each sum is taken over
+    # t in order from 0.0, as the numpy loop of ``filters.gaussian_smooth`` does, for a block of
+    # frames at a time in a buffer of the kernel's own: the innermost loop runs over frames, whose
+    # sums are independent, so the compiler puts several in one vector register (the same
+    # additions in the same order per sum, so the same bits)
+    C = padded.shape[0]
     K = k.shape[0]
-    for f in range(f0, f1):
-        for c in range(C):
-            out[f, c] = 0.0
-        for t in range(K):
-            w = k[t]
-            for c in range(C):
-                out[f, c] += w * padded[f + t, c]
+    B = 2048
+    acc = np.empty(B)
+    for c in range(C):
+        src = padded[c]
+        dst = out[c]
+        for a in range(f0, f1, B):
+            n = min(B, f1 - a)
+            for m in range(n):
+                acc[m] = 0.0
+            for t in range(K):
+                w = k[t]
+                s = src[a + t:a + t + n]
+                for m in range(n):
+                    acc[m] += w * s[m]
+            for m in range(n):
+                dst[a + m] = acc[m]
 
 
 def convolve_frames(padded: np.ndarray, k: np.ndarray, n_frames: int, n_jobs: int = 2) -> np.ndarray:
@@ -447,16 +461,16 @@ def convolve_frames(padded: np.ndarray, k: np.ndarray, n_frames: int, n_jobs: in
     The same sums, in the same order, as the numpy loop of ``retarget.gaussian_smooth``."""
     from concurrent.futures import ThreadPoolExecutor
 
-    padded = np.ascontiguousarray(padded)
-    out = np.empty((n_frames, padded.shape[1]))
+    columns = np.ascontiguousarray(padded.T)
+    out = np.empty((padded.shape[1], n_frames))
     n_jobs = max(1, min(n_jobs, n_frames // 2048 or 1))
     bounds = np.linspace(0, n_frames, n_jobs + 1).astype(np.int64)
     if n_jobs == 1:
-        _convolve(padded, k, 0, n_frames, out)
+        _convolve(columns, k, 0, n_frames, out)
     else:
         with ThreadPoolExecutor(n_jobs) as ex:
-            list(ex.map(lambda i: _convolve(padded, k, bounds[i], bounds[i + 1], out), range(n_jobs)))
-    return out
+            list(ex.map(lambda i: _convolve(columns, k, bounds[i], bounds[i + 1], out), range(n_jobs)))
+    return out.T
 
 
 @njit(cache=True, nogil=True)
