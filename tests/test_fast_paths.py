@@ -212,7 +212,7 @@ def test_lean_reader_takes_frames_straight_from_the_bytes(variant, monkeypatch):
     assert lean.values.shape == (343, 96) and lean.frame_time == slow.frame_time
 
 
-@pytest.mark.parametrize("frames, sigma", [(300, 3.0), (9000, 12.0), (5000, 0.7)])
+@pytest.mark.parametrize("frames, sigma", [(300, 3.0), (9000, 12.0), (5000, 0.7), (10_001, 240.0)])
 def test_smoothing_kernel_equals_numpy_loop(frames, sigma, monkeypatch):
     from mocap_retarget import _jit
     from mocap_retarget.core.filters import gaussian_smooth
