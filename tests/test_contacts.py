@@ -243,3 +243,73 @@ def test_toe_catch_up_measures_a_pop():
     _, skate = contact_skating(out, measured, [1], UP, LEG, 1 / fps)
     _, skate_src = contact_skating(src, measured, [1], UP, LEG, 1 / fps)
     assert skate_src == 0.0 and skate > 0.0
+
+
+def _leg(bend: float, F: int):
+    """A hip at the origin, a knee and an ankle of a leg with bones 0.5 and 0.45 (F, 3 each),
+    the knee ``bend`` (its distance from the hip-ankle line) in front of that line."""
+    l1, l2 = 0.5, 0.45
+    a = np.sqrt(l1 ** 2 - bend ** 2)
+    d = a + np.sqrt(l2 ** 2 - bend ** 2)
+    hip = np.zeros((F, 3))
+    knee = np.broadcast_to([bend, -a, 0.0], (F, 3)).copy()
+    ankle = np.broadcast_to([0.0, -d, 0.0], (F, 3)).copy()
+    return hip, knee, ankle, l1, l2
+
+
+def test_the_soft_knee_keeps_a_straight_leg_from_swinging_its_knee():
+    """A leg straight to 1.4e-4 of its reach whose ankle the lock moves by 3e-5 of the leg from
+    frame to frame (a held toe's noise): exact IK moves the knee 16x as far as the target (the
+    bend grows as the square root of the shortening), the lock's soft knee 2.8x. Where the leg is bent it gives what exact IK gives; a target at the ankle gives
+    the knee back; the bones keep their lengths."""
+    F = 200
+    rng = np.random.default_rng(5)
+    L = 0.95
+    h = np.sqrt(2 * 0.5 * 0.45 * 1.4e-4 * L / L)  # bend of a leg 1.4e-4 L short of straight
+    hip, knee, ankle, l1, l2 = _leg(h, F)
+    noise = 3e-5 * L * rng.standard_normal((F, 3))
+    knee_x, _ = ft.two_bone_ik(hip, knee, ankle, ankle + noise)
+    knee_s, ankle_s = ft.two_bone_ik(hip, knee, ankle, ankle + noise, soft=ft.KNEE_SOFT)
+    moved = np.linalg.norm(noise, axis=-1).mean()
+    swing_x, swing_s = (np.linalg.norm(k - knee, axis=-1).mean() for k in (knee_x, knee_s))
+    assert swing_x > 10 * moved  # exact: the knee swings
+    assert swing_s < 4 * moved and swing_s < 0.25 * swing_x  # soft: a few times the target's move
+    assert np.allclose(np.linalg.norm(knee_s - hip, axis=-1), l1, atol=1e-12)
+    assert np.allclose(np.linalg.norm(ankle_s - knee_s, axis=-1), l2, atol=1e-12)
+    same, _ = ft.two_bone_ik(hip, knee, ankle, ankle, soft=ft.KNEE_SOFT)
+    assert np.abs(same - knee).max() < 1e-12
+    # a bent leg (knee 0.2 in front of the line), steps of 2% of the leg: the ankle's reach
+    # changes as exact IK's to (e / h)^2 / 2 of the change (0.028 of it at most here)
+    hip, knee, ankle, _, _ = _leg(0.2, F)
+    step = 0.02 * L * rng.standard_normal((F, 3))
+    _, soft = ft.two_bone_ik(hip, knee, ankle, ankle + step, soft=ft.KNEE_SOFT)
+    e = ft.KNEE_SOFT * 0.45
+    reach, wanted = np.linalg.norm(soft, axis=-1), np.linalg.norm(ankle + step, axis=-1)
+    change = np.abs(wanted - np.linalg.norm(ankle, axis=-1))
+    assert (np.abs(reach - wanted) <= (e / 0.2) ** 2 * change + 1e-12).all()
+
+
+def test_the_lock_holds_the_floor_exactly_with_a_soft_knee():
+    """A straight leg whose foot is below the floor and whose toe the lock moves about: the soft
+    knee alone would leave the foot short of the floor; the lock lifts it exactly onto it."""
+    from mocap_retarget.core.kinematics import forward_kinematics
+
+    F = 50
+    rng = np.random.default_rng(3)
+    parents = np.array([-1, 0, 1, 2, 3])  # pelvis, hip, knee, ankle, toe
+    offsets = np.array([[0, 1.0, 0], [0.1, 0, 0], [0, -0.5, 0], [0, -0.45, 0], [0, -0.05, 0.1]])
+    trans = np.broadcast_to(offsets, (F, 5, 3)).copy()
+    local = np.broadcast_to(np.eye(3), (F, 5, 3, 3)).copy()
+    bend = 0.004 * rng.standard_normal(F)  # a leg nearly straight: the hip and knee turn a little
+    c, s = np.cos(bend), np.sin(bend)
+    local[:, 1, 1, 1], local[:, 1, 1, 2], local[:, 1, 2, 1], local[:, 1, 2, 2] = c, -s, s, c
+    local[:, 2, 1, 1], local[:, 2, 1, 2], local[:, 2, 2, 1], local[:, 2, 2, 2] = c, s, -s, c
+    _, X = forward_kinematics(parents, local, trans)
+    floor = X[:, 3:, 1].min() + 0.003  # every frame's foot a few mm below it
+    corrections = np.zeros((F, 1, 3))
+    corrections[:, 0, [0, 2]] = 2e-4 * rng.standard_normal((F, 2))
+    lengths = np.linalg.norm(offsets, axis=1)
+    out = ft.lock_feet(parents, local.copy(), trans, [[1, 2, 3, 4]], lengths, corrections, floor, UP, [[3, 4]])
+    _, Y = forward_kinematics(parents, out, trans)
+    assert Y[:, 3:, 1].min() >= floor - 1e-9
+    assert np.allclose(np.linalg.norm(Y[:, 3] - Y[:, 2], axis=-1), 0.45, atol=1e-9)

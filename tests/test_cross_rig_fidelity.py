@@ -390,14 +390,19 @@ def test_contacts_across_rigs(pair, pair_rows):
 #: (source, rig) -> the figure measured on the code before the method work, where a bar is missed
 FEET_MISSES = {
     # (H36M onto Bandai's rig, jitter 1.15x, met from the solve's temporal pull: 1.09x; the Bandai
-    # bow onto CMU's and H36M's rigs, 1.20x and 1.34x, met from the solve both ways: 0.88x, 0.92x)
+    # bow onto CMU's and H36M's rigs, 1.20x and 1.34x, met from the solve both ways: 0.88x, 0.92x;
+    # the 60-joint file onto Xsens's rig and H36M onto it, 1.15x and 1.10x, met from the lock's
+    # soft knee: 1.02x, 1.09x)
 }
 FEET_PAIRS = [("mixamo55_walk.bvh", "bandai_bow_old_001.bvh"), ("mixamo55_walk.bvh", "h36m17_walk.bvh"),
               ("h36m17_walk.bvh", "bandai_bow_old_001.bvh"), ("h36m17_walk.bvh", "pymo_av_8walk_xyz.bvh"),
               ("cmu_02_01_walk.bvh", "mixamo55_rig.bvh"), ("cmu_02_01_walk.bvh", "h36m17_walk.bvh"),
               ("pymo_av_8walk_xyz.bvh", "unreal_like:0"), ("bvhtoolbox_walk01_exp3.bvh", "h36m17_walk.bvh"),
               ("bandai_bow_old_001.bvh", "cmu_02_01_walk.bvh"), ("pymo_av_8walk_xyz.bvh", "h36m17_walk.bvh"),
-              ("bandai_bow_old_001.bvh", "h36m17_walk.bvh")]
+              ("bandai_bow_old_001.bvh", "h36m17_walk.bvh"),
+              # legs the lock holds nearly straight (the knee's wobble on them, feet.two_bone_ik's soft)
+              ("pybvh_test3_60j_mixed_orders.bvh", "xsens_style_test2_yxz.bvh"),
+              ("h36m17_walk.bvh", "xsens_style_test2_yxz.bvh")]
 RIG_UP = {"h36m17_walk.bvh": "z", "pybvh_test3_60j_mixed_orders.bvh": "z", "unreal_like:0": "z"}
 
 

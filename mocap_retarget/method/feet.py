@@ -48,10 +48,13 @@ from .fit import Fitted, body_joint
 
 __all__ = ["CLEANUP_CHANGE", "lock_strength", "cleanup_strength", "planted_feet", "body_shift", "planted_anchors",
            "hold_feet", "held_steps", "hold_corrections", "root_shift", "floor_lift", "two_bone_ik", "lock_feet",
-           "release_weights", "flat_feet"]
+           "release_weights", "flat_feet", "KNEE_SOFT"]
 
 #: proportion change (max relative bone-length change) from which the feet are fully cleaned up
 CLEANUP_CHANGE = 0.01
+#: the lock's soft knee near a straight leg, as a fraction of the shorter leg bone
+#: (:func:`two_bone_ik`'s ``soft``; the floor is held exactly all the same, :func:`lock_feet`)
+KNEE_SOFT = 0.1
 
 
 def cleanup_strength(src_lengths: np.ndarray, tgt_lengths: np.ndarray) -> float:
@@ -490,11 +493,11 @@ def floor_lift(positions: np.ndarray, feet: list[list[int]], up: np.ndarray, flo
 
 
 def two_bone_ik(hip: np.ndarray, knee: np.ndarray, ankle: np.ndarray, target: np.ndarray,
-                hint: np.ndarray | None = None):
+                hint: np.ndarray | None = None, soft: float = 0.0):
     """New knee positions putting the ankle at ``target``, the knee kept in its bend plane.
 
     All arrays have shape (F, 3). Unreachable targets are clamped to the leg's reach; a target
-    at the current ankle gives the current knee.
+    at the current ankle gives the current knee (with ``soft`` too).
 
     Parameters
     ----------
@@ -503,6 +506,16 @@ def two_bone_ik(hip: np.ndarray, knee: np.ndarray, ankle: np.ndarray, target: np
         A direction the knee bends towards (the foot's forward direction). A nearly straight leg
         has no bend plane to keep (its knee's small offset from the hip-ankle line turns from
         frame to frame): bending it further goes towards ``hint``.
+    soft : float
+        A soft knee near a straight leg (0: exact): the bend (the knee's distance h from the
+        hip-ankle line) changes by sqrt(h_new^2 + e^2) - sqrt(h_now^2 + e^2), e = ``soft`` x the
+        shorter bone, instead of h_new - h_now. Exact IK bends a nearly straight leg by the square
+        root of the shortening (dh/dd without bound: on a leg straight to 1.4e-4 of its reach, a
+        target that moves 3e-5 of the leg each frame moves the knee 16x as far, a held toe's
+        noise made a knee wobble); the soft one bends it at most l1 l2 / (L e) per unit of reach
+        (2.8x there, with ``soft`` 0.1), and where the leg is bent (h >> e) the reach changes
+        as exact IK's to e^2 / 2h^2 of the change. The ankle then stops short of the target along the hip-target
+        line by what the bend did not give (bones exact).
 
     Returns
     -------
@@ -519,6 +532,8 @@ def two_bone_ik(hip: np.ndarray, knee: np.ndarray, ankle: np.ndarray, target: np
     u /= np.linalg.norm(u, axis=-1, keepdims=True)
     a = (l1 ** 2 - l2 ** 2 + dist_c ** 2) / (2.0 * dist_c)
     h = np.sqrt(np.maximum(l1 ** 2 - a ** 2, 0.0))
+    if soft > 0:
+        h, a, dist_c = _soft_bend(l1, l2, np.linalg.norm(ankle - hip, axis=-1), h, a, dist_c, soft)
     pole = (knee - hip) - np.sum((knee - hip) * u, axis=-1, keepdims=True) * u
     if hint is not None:  # the bend added beyond the current one goes towards the hint
         side = hint - np.sum(hint * u, axis=-1, keepdims=True) * u
@@ -532,6 +547,22 @@ def two_bone_ik(hip: np.ndarray, knee: np.ndarray, ankle: np.ndarray, target: np
     knee_new = hip + a[:, None] * u + h[:, None] * pole
     ankle_new = hip + dist_c[:, None] * u
     return knee_new, ankle_new
+
+
+def _soft_bend(l1, l2, d_now, h, a, dist, soft):
+    """The knee's bend (its distance from the hip-ankle line) ``h`` changed from the current
+    leg's by sqrt(h^2 + e^2) - sqrt(h_now^2 + e^2), e = ``soft`` x the shorter bone: the same
+    change where the leg is bent (to e^2 / 2h^2 of it), a bounded one near straight, where the
+    exact bend changes as the square root of the reach (dh/dd without bound); the ankle's reach
+    along the hip-target line follows from the bend (bones exact). Returns h, a, dist."""
+    e = soft * np.minimum(l1, l2)
+    a_now = (l1 ** 2 - l2 ** 2 + d_now ** 2) / (2.0 * np.maximum(d_now, 1e-300))
+    h_now = np.sqrt(np.maximum(l1 ** 2 - a_now ** 2, 0.0))
+    h2 = np.minimum(h_now + np.sqrt(h ** 2 + e ** 2) - np.sqrt(h_now ** 2 + e ** 2), np.minimum(l1, l2))
+    h2 = np.maximum(h2, 0.0)
+    a2 = np.where(a < 0, -1.0, 1.0) * np.sqrt(np.maximum(l1 ** 2 - h2 ** 2, 0.0))
+    b2 = np.where(dist - a < 0, -1.0, 1.0) * np.sqrt(np.maximum(l2 ** 2 - h2 ** 2, 0.0))
+    return h2, a2, a2 + b2
 
 
 def lock_feet(parents: np.ndarray, local_r: np.ndarray, trans: np.ndarray, legs: list[list[int]],
@@ -583,20 +614,22 @@ def lock_feet(parents: np.ndarray, local_r: np.ndarray, trans: np.ndarray, legs:
         h = (pos[:, feet[k]] @ up).min(axis=1)
         c += lift * np.maximum(0.0, floor - h)[:, None] * up
         moving = np.linalg.norm(c, axis=-1) > 0
-        if moving.any():
-            plan.append((k, ends[0], ends[1], c, moving))
+        if moving.any():  # (with the height the lowest foot joint must keep: the floor's, or the lift's)
+            plan.append((k, ends[0], ends[1], c, moving, h, np.minimum(h + c @ up, floor)))
     # block by block of frames (each frame is turned on its own: the same rotations as all frames
     # at once, without (F, 3, 3) arrays of every step)
     if plan:
-        run_blocks(lambda a, b: _lock_block(parents, out, pos, feet, plan, a, b),
+        run_blocks(lambda a, b: _lock_block(parents, out, pos, feet, plan, up, a, b),
                    frame_blocks(out.shape[0], out.shape[1], n_jobs=n_jobs), n_jobs)
     return out
 
 
 def _lock_block(parents: np.ndarray, local_r: np.ndarray, pos: np.ndarray, feet: list[list[int]], plan: list,
-                a: int, b: int) -> None:
+                up: np.ndarray, a: int, b: int) -> None:
     """:func:`lock_feet` on frames a:b: each leg of ``plan`` (k, knee, ankle, correction (F, 3),
-    moving (F,)) turned by two-bone IK, in place in ``local_r``."""
+    moving (F,), the lowest foot joint's height (F,) and the least it may end at (F,)) turned by
+    two-bone IK, in place in ``local_r``: with a soft knee near a straight leg (:data:`KNEE_SOFT`),
+    then, where that leaves a foot lower than the floor (or the lift) allows, exactly up to it."""
     out = local_r[a:b]
     eye = np.eye(3)
     cache: dict[int, np.ndarray] = {}
@@ -617,12 +650,19 @@ def _lock_block(parents: np.ndarray, local_r: np.ndarray, pos: np.ndarray, feet:
             cache[k] = out[:, k].copy() if p < 0 else _matmul(cache[p], out[:, k])
         return cache[j]
 
-    for k, knee_j, ankle_j, c, moving in plan:
+    for k, knee_j, ankle_j, c, moving, low, least in plan:
         r1, r2 = int(parents[knee_j]), int(parents[ankle_j])
         c, moving = c[a:b], moving[a:b]
         hip_p, knee_p, ankle_p = pos[a:b, r1], pos[a:b, knee_j], pos[a:b, ankle_j]
         hint = pos[a:b, feet[k][-1]] - ankle_p if feet[k][-1] != ankle_j else None  # the toes point forward
-        knee_n, ankle_n = two_bone_ik(hip_p, knee_p, ankle_p, ankle_p + c, hint)
+        knee_n, ankle_n = two_bone_ik(hip_p, knee_p, ankle_p, ankle_p + c, hint, soft=KNEE_SOFT)
+        # the foot moves with the ankle (it keeps its world orientation): below the floor, lifted exactly
+        short = np.maximum(least[a:b] - low[a:b] - (ankle_n - ankle_p) @ up, 0.0)
+        lifted = np.flatnonzero(short > 0)  # (those frames only: a frame's turn is its own, whatever its block)
+        if lifted.size:
+            knee_n[lifted], ankle_n[lifted] = two_bone_ik(
+                hip_p[lifted], knee_n[lifted], ankle_n[lifted], ankle_n[lifted] + short[lifted, None] * up,
+                None if hint is None else hint[lifted])
         q1 = minimal_rotation(knee_p - hip_p, knee_n - hip_p)
         thigh_child = _matvec(q1, ankle_p - knee_p)
         q2 = minimal_rotation(thigh_child, ankle_n - knee_n)
