@@ -389,6 +389,13 @@ def test_contacts_across_rigs(pair, pair_rows):
 
 #: (source, rig) -> the figure measured on the code before the method work, where a bar is missed
 FEET_MISSES = {
+    # stage 10 (method/refine.py) turns the 60-joint rig's spine, neck and arms where their distances
+    # barely hold them (at the bow's start and end the neck's correction swings 1 -> 23 -> 1 degrees
+    # within a second, on a gradient a tenth of the calm frames'), and the fingers, which no distance
+    # sees, swing with the hands; H36M onto it adds the body's shift holding the video toes' noise
+    ("bandai_bow_old_001.bvh", "pybvh_test3_60j_mixed_orders.bvh"): "jitter 1.23x rotation copy's (0.96x without stage 10)",
+    ("h36m17_walk.bvh", "pybvh_test3_60j_mixed_orders.bvh"): ("jitter 1.12x rotation copy's (1.08x without stage 10,"
+                                                              " 1.03x with root_smooth 0.15 s as well)"),
     # (H36M onto Bandai's rig, jitter 1.15x, met from the solve's temporal pull: 1.09x; the Bandai
     # bow onto CMU's and H36M's rigs, 1.20x and 1.34x, met from the solve both ways: 0.88x, 0.92x;
     # the 60-joint file onto Xsens's rig and H36M onto it, 1.15x and 1.10x, met from the lock's
@@ -402,7 +409,9 @@ FEET_PAIRS = [("mixamo55_walk.bvh", "bandai_bow_old_001.bvh"), ("mixamo55_walk.b
               ("bandai_bow_old_001.bvh", "h36m17_walk.bvh"),
               # legs the lock holds nearly straight (the knee's wobble on them, feet.two_bone_ik's soft)
               ("pybvh_test3_60j_mixed_orders.bvh", "xsens_style_test2_yxz.bvh"),
-              ("h36m17_walk.bvh", "xsens_style_test2_yxz.bvh")]
+              ("h36m17_walk.bvh", "xsens_style_test2_yxz.bvh"),
+              ("bandai_bow_old_001.bvh", "pybvh_test3_60j_mixed_orders.bvh"),
+              ("h36m17_walk.bvh", "pybvh_test3_60j_mixed_orders.bvh")]
 RIG_UP = {"h36m17_walk.bvh": "z", "pybvh_test3_60j_mixed_orders.bvh": "z", "unreal_like:0": "z"}
 
 
