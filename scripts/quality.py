@@ -192,7 +192,8 @@ def cross_rig_text(rows: list[dict]) -> tuple[str, int]:
     import cross_rig_cases as cc
 
     header = ["source (family, kind)", "rig (family)", "touching pair-frames", "contact error (distance / copy = ratio)",
-              "bar", "contact skating (distance / copy)", "jitter (distance / copy)", "rig bones", "up axis"]
+              "bar", "wrong side (distance / copy)", "contact skating (distance / copy)", "jitter (distance / copy)",
+              "rig bones", "up axis"]
     md = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
     n_miss, judged = 0, {"touch": [], "walk": [], "other": []}
     for row in rows:
@@ -208,6 +209,7 @@ def cross_rig_text(rows: list[dict]) -> tuple[str, int]:
             f"({row['rig_family']})", str(row["contacts"]),
             f"{a:.4f} / {b:.4f} = {ratio(a, b)}" if row["contacts"] else "no touch",
             (f"{bar:.4f} " + ("ok" if ok else "MISS")) if has_bar else "-",
+            f"{row['distance_side']:.2f} / {row['copy_side']:.2f}" if row.get("side_frames") else "-",
             f"{row['distance_skating']:.4f} / {row['copy_skating']:.4f}",
             f"{row['distance_jitter']:.2f} / {row['copy_jitter']:.2f} = {ratio(row['distance_jitter'], row['copy_jitter'])}",
             f"{row['distance_bone']:.0e}", f"{row['output_up']} (rig {row['rig_up']})"]) + " |")
@@ -220,8 +222,10 @@ def cross_rig_text(rows: list[dict]) -> tuple[str, int]:
                          f"copy's + 0.002; distance / copy median {np.median(r):.2f}, range {r[0]:.2f} to {r[-1]:.2f}.")
     lines.append("Contact error: over pairs of key joints at least three edges apart on the key-joint tree, on the "
                  "frames where the source has them within 0.1 of its stature, the mean of |d_out / H_rig - d_src / "
-                 "H_src| (H: head -> pelvis -> ankle path). Skating in rig leg lengths per second, jitter in leg "
-                 "lengths per second squared.")
+                 "H_src| (H: head -> pelvis -> ankle path). Wrong side: on those frames, the share of the elbows "
+                 "and wrists the source has at least 0.03 H in front of or behind the body's frontal plane (the "
+                 "pelvis, the line of the hips, the clip's vertical) that the output has more than 0.01 H on the "
+                 "other side. Skating in rig leg lengths per second, jitter in leg lengths per second squared.")
     return "\n".join(md) + "\n\n" + "\n".join(lines) + "\n", n_miss
 
 

@@ -132,10 +132,11 @@ def measure_pair(src_name: str, rig_name: str, max_frames: int = MAX_FRAMES) -> 
     for method in ("distance", "copy"):
         res = retarget(src, target, options=RetargetOptions(method=method), analysis=info)
         text = format_bvh(res.motion)
-        _, _, _, err, n = output_contacts(text, res, src, S, src_keys, h_src)
+        P, out_keys, h_out, err, n = output_contacts(text, res, src, S, src_keys, h_src)
         m = evaluate(src, parse_bvh(text, check_with_bvhio=False), res)
         row[f"{method}_contact"] = err
         row["contacts"] = n
+        row[f"{method}_side"], row["side_frames"] = kc.key_side_error(S, src_keys, h_src, P, out_keys, h_out)
         row[f"{method}_skating"] = m["clip_contact_skating"]
         row[f"{method}_jitter"] = m["clip_jitter"]
         row[f"{method}_bone"] = float(m["bone_error"].max()) if src.n_frames else 0.0

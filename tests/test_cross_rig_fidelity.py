@@ -390,14 +390,16 @@ def test_contacts_across_rigs(pair, pair_rows):
 #: (source, rig) -> the figure measured on the code before the method work, where a bar is missed
 FEET_MISSES = {
     # (H36M onto Bandai's rig, jitter 1.15x, met from the solve's temporal pull: 1.09x; the Bandai
-    # bow onto CMU's and H36M's rigs, 1.20x and 1.34x, met from the solve both ways: 0.88x, 0.92x)
+    # bow onto CMU's and H36M's rigs, 1.20x and 1.34x, met from the solve both ways: 0.88x, 0.92x;
+    # the bow onto the 60-joint file, 1.23x, its hands passing behind the pelvis and back twice,
+    # met from stage 10 keeping the sides: 0.97x)
 }
 FEET_PAIRS = [("mixamo55_walk.bvh", "bandai_bow_old_001.bvh"), ("mixamo55_walk.bvh", "h36m17_walk.bvh"),
               ("h36m17_walk.bvh", "bandai_bow_old_001.bvh"), ("h36m17_walk.bvh", "pymo_av_8walk_xyz.bvh"),
               ("cmu_02_01_walk.bvh", "mixamo55_rig.bvh"), ("cmu_02_01_walk.bvh", "h36m17_walk.bvh"),
               ("pymo_av_8walk_xyz.bvh", "unreal_like:0"), ("bvhtoolbox_walk01_exp3.bvh", "h36m17_walk.bvh"),
               ("bandai_bow_old_001.bvh", "cmu_02_01_walk.bvh"), ("pymo_av_8walk_xyz.bvh", "h36m17_walk.bvh"),
-              ("bandai_bow_old_001.bvh", "h36m17_walk.bvh")]
+              ("bandai_bow_old_001.bvh", "h36m17_walk.bvh"), ("bandai_bow_old_001.bvh", "pybvh_test3_60j_mixed_orders.bvh")]
 RIG_UP = {"h36m17_walk.bvh": "z", "pybvh_test3_60j_mixed_orders.bvh": "z", "unreal_like:0": "z"}
 
 
@@ -414,6 +416,22 @@ def test_feet_jitter_bones_and_up_axis_across_rigs(pair, pair_rows):
     assert row["distance_jitter"] <= 1.1 * row["copy_jitter"], (row["distance_jitter"], row["copy_jitter"])
     if row["copy_skating"] > 0:  # a clip whose feet never slide in either (the bow) has nothing to compare
         assert row["distance_skating"] <= 0.5 * row["copy_skating"], (row["distance_skating"], row["copy_skating"])
+
+
+SIDE_PAIRS = [("bandai_bow_old_001.bvh", "h36m17_walk.bvh"), ("bandai_bow_old_001.bvh", "cmu_02_01_walk.bvh"),
+              ("bandai_bow_old_001.bvh", "pybvh_test3_60j_mixed_orders.bvh")]
+
+
+@pytest.mark.parametrize("pair", [pytest.param(p, id=_pair_id(p)) for p in SIDE_PAIRS])
+def test_touching_hands_keep_the_sources_side_of_the_body(pair, pair_rows):
+    """The bow's hands, held at the pelvis in front of the body, stay in front on the rig: the side
+    error (the share of the touching elbows and wrists the output has on the other side of the
+    frontal plane, measured on the oracle's positions of the written file) at most 0.05. Without
+    stage 10's sides (``refine_on_bones`` without ``up``) it was 1.00 onto H36M's and CMU's rigs
+    (the hands behind the back on every frame) and 0.20 onto the 60-joint file."""
+    row = pair_rows[pair]
+    assert row["side_frames"] > 100
+    assert row["distance_side"] <= 0.05, (row["distance_side"], row["copy_side"])
 
 
 def test_the_solve_both_ways_keeps_the_deeper_minimum():
@@ -471,13 +489,14 @@ ROUND_TRIPS = [("cmu_02_01_walk.bvh", "bandai_bow_old_001.bvh"), ("pymo_av_8walk
                ("xsens_style_test2_yxz.bvh", "cmu_02_01_walk.bvh"), ("bandai_bow_old_001.bvh", "h36m17_walk.bvh")]
 #: the measured miss: posture mean / max, pelvis path mean (of the stature)
 ROUND_TRIP_MISSES = {
-    ("bandai_bow_old_001.bvh", "h36m17_walk.bvh", "distance"): "posture 0.059 / 0.220, pelvis 0.008 (0.059 / 0.193 "
-                                                               "solved forward only, 0.075 / 0.226 without the "
-                                                               "solve's temporal pull): the solve onto "
-                                                               "the rig turns the arms from the source's (30-36 "
-                                                               "degrees on average, measured without the pull; the "
-                                                               "bow's touch on the rig's proportions), which the "
-                                                               "way back keeps",
+    ("bandai_bow_old_001.bvh", "h36m17_walk.bvh", "distance"): "posture 0.070 / 0.126, pelvis 0.010 (0.059 / 0.220 "
+                                                               "before stage 10 kept the sides, with the bow's "
+                                                               "hands behind the back on the rig): on H36M's "
+                                                               "proportions (a forearm 0.72x the source's) the "
+                                                               "hands reach the pelvis in front only with the "
+                                                               "elbows forward (0.02 of the stature behind the "
+                                                               "plane where the source has 0.04), and the way "
+                                                               "back keeps the arms so turned",
 }
 
 

@@ -176,6 +176,55 @@ def test_normal_equations_are_those_of_the_residuals_finite_differences_give():
     assert np.allclose(Jtr[..., 0], (np.swapaxes(Jac, 1, 2) @ r[..., None])[..., 0], atol=1e-7 * np.abs(Jtr).max())
 
 
+def test_side_equations_are_those_of_the_residuals_finite_differences_give():
+    """The rows :func:`side_equations` adds, against the Jacobian of its residuals (a point on the
+    wrong side of the frontal plane, or nearer it than the margin: ``w (side * s - margin)``; 0
+    on the source's side) taken by central differences of :func:`turn`; the plane's normal held
+    as it is (it is the rig's pelvis and hips, which the stage does not turn)."""
+    from mocap_retarget.core.kinematics import forward_kinematics
+    from mocap_retarget.method.refine import SIDE_MARGIN, below, side_equations, turn
+    from scipy.spatial.transform import Rotation
+
+    rng = np.random.default_rng(5)
+    parents = np.array([-1, 0, 1, 2, 3, 1, 5, 6, 7, 6, 9, 10])
+    points = np.array([1, 2, 3, 4, 5, 6, 8, 10])
+    movers = movable_joints(parents, points, legs=[2, 3, 4])
+    f, J = 3, parents.size
+    L = Rotation.random(f * J, random_state=6).as_matrix().reshape(f, J, 3, 3)
+    T = rng.normal(size=(f, J, 3))
+    normal = Rotation.random(f, random_state=7).apply([0.0, 0.0, 1.0])
+    X = forward_kinematics(parents, L, T)[1]
+    P = X[:, points]
+    dist = np.einsum("fnk,fk->fn", P - P[:, :1], normal)
+    # the source's sides: half the points on the other side (active), half well on the same one
+    want = np.where(rng.random(dist.shape) < 0.5, -1.0, 1.0) * np.sign(dist) * rng.uniform(0.2, 0.6, dist.shape)
+    want[:, 0] = 0.0
+    sw = rng.uniform(0.5, 1.5, size=dist.shape)
+    under = below(parents)[np.ix_(movers, points)]
+    held = (want, sw, normal, under, 0)
+
+    def residuals(steps):
+        Lt = L.copy()
+        W = forward_kinematics(parents, L, T)[0]
+        turn(Lt, W, parents, movers, steps)
+        Q = forward_kinematics(parents, Lt, T)[1][:, points]
+        d = np.einsum("fnk,fk->fn", Q - Q[:, :1], normal)
+        return sw * np.minimum(0.0, np.sign(want) * d - SIDE_MARGIN * np.abs(want))
+
+    h = 1e-6
+    q = movers.size
+    Jac = np.empty((f, points.size, 3 * q))
+    for c in range(3 * q):
+        e = np.zeros((f, q, 3))
+        e[:, c // 3, c % 3] = h
+        Jac[:, :, c] = (residuals(e) - residuals(-e)) / (2 * h)
+    r = residuals(np.zeros((f, q, 3)))
+    JtJ, Jtr = side_equations(X, points, movers, held, np.zeros((f, 3 * q, 3 * q)), np.zeros((f, 3 * q, 1)))
+    assert (r < 0).sum() >= 3 and np.abs(Jac).max() > 0.1  # some points are held, and the turns move them
+    assert np.allclose(JtJ, np.swapaxes(Jac, 1, 2) @ Jac, atol=1e-7 * np.abs(JtJ).max())
+    assert np.allclose(Jtr[..., 0], (np.swapaxes(Jac, 1, 2) @ r[..., None])[..., 0], atol=1e-7 * np.abs(Jtr).max())
+
+
 @pytest.mark.parametrize("bad", [-1, 1.5, True])
 def test_a_bad_refine_is_a_one_line_error(bad):
     with pytest.raises(TargetError, match="refine"):

@@ -25,6 +25,14 @@ contact error
 Nothing in it comes from either method but the output's joint positions, so it judges rotation
 copy and the distance method alike.
 
+side error
+    distances do not tell a hand held at the pelvis in front of the body from one behind it. On
+    the same touching (pair, frame) as the contact error, each elbow or wrist of the pair that the
+    source has at least :data:`SIDE_CLEAR` H_src from the body's frontal plane (through the pelvis,
+    along the line of the hips and the clip's vertical, :func:`vertical`) should be on that side
+    in the output: the share of those (joint, frame) where the output has it more than
+    :data:`SIDE_SLACK` H_out on the other side.
+
 Examples
 --------
 >>> import numpy as np
@@ -40,8 +48,8 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["KEY_PARENT", "MIN_EDGES", "TOUCH", "key_contact_error", "key_distances", "key_joints", "key_pairs",
-           "stature"]
+__all__ = ["KEY_PARENT", "MIN_EDGES", "SIDE_CLEAR", "SIDE_SLACK", "TOUCH", "key_contact_error", "key_distances",
+           "key_joints", "key_pairs", "key_side_error", "stature", "vertical"]
 
 #: each key role's parent on the key-joint tree
 KEY_PARENT = {"pelvis": None, "head": "pelvis"}
@@ -54,6 +62,11 @@ del _s
 MIN_EDGES = 3
 #: a source pair is touching while it is within this fraction of the source's stature
 TOUCH = 0.1
+#: :func:`key_side_error`: a joint has a side while it is this far (times the stature) from the
+#: frontal plane in the source
+SIDE_CLEAR = 0.03
+#: ... and is on the other one in the output when it is more than this beyond the plane
+SIDE_SLACK = 0.01
 
 
 def key_joints(x) -> dict[str, int]:
@@ -190,3 +203,65 @@ def key_contact_error(src_positions: np.ndarray, src_keys: dict[str, int], h_src
     per_frame = np.divide(err.sum(axis=1), cnt, out=np.zeros(F), where=cnt > 0)
     n = int(cnt.sum())
     return per_frame, float(err.sum() / n) if n else 0.0, n
+
+
+def vertical(positions: np.ndarray, keys: dict[str, int]) -> np.ndarray:
+    """The clip's up axis (3,) from its positions alone: of +-x, +-y, +-z, the one along which the
+    head stands highest above the ankles on average.
+
+    >>> P = np.zeros((1, 3, 3)); P[0, 0] = [0.0, 0.0, 1.7]  # head above two ankles at the origin
+    >>> vertical(P, {"head": 0, "ankle_L": 1, "ankle_R": 2}).tolist()
+    [0.0, 0.0, 1.0]
+    """
+    ankles = [keys[r] for r in ("ankle_L", "ankle_R") if r in keys]
+    rise = (positions[:, keys["head"]] - positions[:, ankles].mean(axis=1)).mean(axis=0)
+    up = np.zeros(3)
+    k = int(np.argmax(np.abs(rise)))
+    up[k] = 1.0 if rise[k] >= 0 else -1.0
+    return up
+
+
+def _side_distances(positions: np.ndarray, keys: dict[str, int], roles: list[str], h: float) -> np.ndarray:
+    """Signed distances (F, len(roles)) of the roles' joints from the frontal plane, over ``h``."""
+    n = np.cross(positions[:, keys["hip_L"]] - positions[:, keys["hip_R"]], vertical(positions, keys))
+    size = np.linalg.norm(n, axis=-1, keepdims=True)
+    n = np.divide(n, size, out=np.zeros_like(n), where=size > 0)
+    rel = positions[:, [keys[r] for r in roles]] - positions[:, keys["pelvis"]][:, None]
+    return np.einsum("frk,fk->fr", rel, n) / h
+
+
+def key_side_error(src_positions: np.ndarray, src_keys: dict[str, int], h_src: float,
+                   out_positions: np.ndarray, out_keys: dict[str, int], h_out: float,
+                   touch: float = TOUCH) -> tuple[float, int]:
+    """The side error (the module's definition): (share, count) of the (joint, frame) judged.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> keys = {r: i for i, r in enumerate(["pelvis", "hip_L", "hip_R", "head", "ankle_L", "ankle_R",
+    ...                                        "shoulder_L", "elbow_L", "wrist_L"])}
+    >>> P = np.array([[[0, 1, 0], [0.1, 1, 0], [-0.1, 1, 0], [0, 1.7, 0], [0.1, 0, 0], [-0.1, 0, 0],
+    ...                [0.2, 1.5, 0], [0.25, 1.2, -0.05], [0.05, 1.0, 0.08]]], dtype=float)
+    >>> behind = P.copy(); behind[0, 8, 2] = -0.08  # the wrist at the pelvis, behind the body
+    >>> key_side_error(P, keys, 1.7, P, keys, 1.7), key_side_error(P, keys, 1.7, behind, keys, 1.7)
+    ((0.0, 1), (1.0, 1))
+    """
+    roles = [r for r in src_keys if r in out_keys and (r.startswith("wrist") or r.startswith("elbow"))]
+    need = {"pelvis", "hip_L", "hip_R", "head"}
+    if not roles or not need <= (set(src_keys) & set(out_keys)) or src_positions.shape[0] == 0:
+        return 0.0, 0
+    pairs = [p for p in key_pairs(set(src_keys) & set(out_keys)) if p[0] in roles or p[1] in roles]
+    if not pairs:
+        return 0.0, 0
+    touching = key_distances(src_positions, src_keys, pairs) / h_src < touch  # (F, pairs)
+    held = np.zeros((src_positions.shape[0], len(roles)), dtype=bool)
+    for k, (a, b) in enumerate(pairs):
+        for r in (a, b):
+            if r in roles:
+                held[:, roles.index(r)] |= touching[:, k]
+    s = _side_distances(src_positions, src_keys, roles, h_src)
+    o = _side_distances(out_positions, out_keys, roles, h_out)
+    judged = held & (np.abs(s) >= SIDE_CLEAR)
+    wrong = judged & (np.sign(o) != np.sign(s)) & (np.abs(o) > SIDE_SLACK)
+    n = int(judged.sum())
+    return (float(wrong.sum()) / n if n else 0.0), n

@@ -146,6 +146,14 @@ class Touches:
         knees end further apart than rotation copy's).
     range : tuple of float
         :data:`TOUCH_RANGE`.
+    body : tuple of int, optional
+        The points of the source's pelvis, left hip and right hip (None where a hip is not among
+        the points): with :attr:`up`, the body's frontal plane, whose side of it a touching hand
+        keeps on the rig (:func:`~.refine.side_equations`).
+    up : ndarray, shape (3,), optional
+        The source's up axis.
+    stature : float
+        The source's (head -> pelvis -> ankle along its tree).
 
     Examples
     --------
@@ -159,6 +167,9 @@ class Touches:
     scale: np.ndarray
     pairs: np.ndarray
     range: tuple[float, float] = TOUCH_RANGE
+    body: tuple[int, int, int] | None = None
+    up: np.ndarray | None = None
+    stature: float = 0.0
 
     def target_ratio(self, ratio: np.ndarray, ds: np.ndarray, pairs: np.ndarray | None = None,
                      scale: np.ndarray | float = 1.0) -> np.ndarray:
@@ -232,7 +243,11 @@ def with_touches(problem: distances.DistanceProblem, source_info: SourceAnalysis
     pairs = (problem.counts >= 4) & (problem.pi > 0) & ~(leg[:, None] & leg[None, :])
     inv_tau = np.divide(1.0, problem.tau1, out=np.zeros_like(problem.tau1), where=problem.tau1 > 0)
     scale = np.maximum(1.0 / h_src, TOUCH_PATH * inv_tau)
-    return dataclasses.replace(problem, touches=Touches(h_tgt / h_src, scale, pairs))
+    hips = [point.get(int(body.legs[k].root)) for k in ("L", "R") if k in body.legs]
+    frame = (pelvis, hips[0], hips[1]) if len(hips) == 2 and None not in hips else None
+    return dataclasses.replace(problem, touches=Touches(h_tgt / h_src, scale, pairs, body=frame,
+                                                        up=np.asarray(source_info.parts.up, dtype=np.float64),
+                                                        stature=h_src))
 
 
 @dataclass

@@ -32,8 +32,9 @@ from .distances import DistanceProblem, ancestor_matrix
 from .options import RetargetOptions
 from .solver import CONTACT_RANGE
 
-__all__ = ["RATE", "SMOOTH", "DAMPING", "movable_joints", "below", "normal_equations", "turn",
-           "refine_on_bones", "refine_target"]
+__all__ = ["RATE", "SMOOTH", "DAMPING", "SIDE_RANGE", "SIDE_CLEAR", "SIDE_MARGIN", "SIDE_WEIGHT", "movable_joints",
+           "below", "normal_equations", "frontal_normal", "source_sides", "side_equations", "turn", "refine_on_bones",
+           "refine_target"]
 
 #: keyframes per second the steps are taken on
 RATE = 10.0
@@ -41,6 +42,17 @@ RATE = 10.0
 SMOOTH = 0.1
 #: Marquardt damping of each step (times the diagonal of the normal equations)
 DAMPING = 0.5
+#: :func:`side_equations`: a point is held on the source's side of the body's frontal plane while
+#: it touches another (its scaled distance, as :attr:`~.problem.Touches.scale` makes it, below the
+#: first value, none from the second: a hand at the pelvis, not a walk's hand swinging by the hip)
+SIDE_RANGE = (0.06, 0.12)
+#: ... where the source has it at least this far (times its stature) from that plane, fully from
+#: twice it (a hand in the plane has no side to keep)
+SIDE_CLEAR = 0.02
+#: ... at least this share of the source's distance from the plane (times the statures' ratio)
+SIDE_MARGIN = 0.5
+#: ... with this weight, times the median weight of the problem's pairs
+SIDE_WEIGHT = 20.0
 _CHUNK = 128
 
 
@@ -169,11 +181,12 @@ def refine_target(out: Motion, source: Motion, problem: DistanceProblem, info: S
     if options.mode != "rotations" or options.refine <= 0 or problem.target_joints is None or problem.rescaled:
         return out
     legs = sorted({int(j) for chain in info.parts.leg_chains for j in chain})
-    return refine_on_bones(out, source, problem, legs, iterations=options.refine, contact_weight=options.contact_weight)
+    return refine_on_bones(out, source, problem, legs, iterations=options.refine, contact_weight=options.contact_weight,
+                           up=info.parts.up)
 
 
 def refine_on_bones(out: Motion, source: Motion, problem: DistanceProblem, legs: list[int], *, iterations: int = 2,
-           contact_weight: float = 0.0) -> Motion:
+           contact_weight: float = 0.0, up: np.ndarray | None = None) -> Motion:
     """The rig's upper body turned to the problem's target distances (rotations mode).
 
     Parameters
@@ -191,6 +204,9 @@ def refine_on_bones(out: Motion, source: Motion, problem: DistanceProblem, legs:
     contact_weight : float
         Extra weight of pairs at least three bones apart while the source holds them in contact,
         as in the solve.
+    up : ndarray, shape (3,), optional
+        The rig's up axis: with it (and the problem's touches), a point the source holds in touch
+        keeps the source's side of the body's frontal plane (:func:`side_equations`).
 
     Returns
     -------
@@ -238,12 +254,20 @@ def refine_on_bones(out: Motion, source: Motion, problem: DistanceProblem, legs:
     L, T = keyed.local_rotations(), keyed.local_translations()
     C = np.broadcast_to(np.eye(3), (keys.size, movers.size, 3, 3))  # corrections, parent frame
     sigma = SMOOTH / (step * out.frame_time)
+    sides = None
+    if up is not None and touches is not None and touches.body is not None:
+        side_src, side_w = source_sides(src, touches)
+        if side_w.any():
+            sides = (side_src, side_w, under[np.ix_(movers, points)], np.sqrt(SIDE_WEIGHT * float(np.median(w))))
     for _ in range(iterations):
         W, X = forward_kinematics(parents, L, T)
+        normal = None if sides is None else frontal_normal(X[:, points], touches.body, up)
         steps = np.empty((keys.size, movers.size, 3))
         for s in range(0, keys.size, _CHUNK):
             e = slice(s, s + _CHUNK)
-            steps[e] = _step(X[e], points, movers, a, b, Du, Dv, sw[e], delta[e])
+            held = None if sides is None else (sides[0][e] * touches.ratio, sides[1][e] * sides[3], normal[e], sides[2],
+                                               touches.body[0])
+            steps[e] = _step(X[e], points, movers, a, b, Du, Dv, sw[e], delta[e], held)
         if keys.size >= 3:  # a keyframe unlike both neighbours (a glitch in the source) is no guide
             steps = _median3(steps)
         if sigma > 0.3:
@@ -314,12 +338,89 @@ def normal_equations(X: np.ndarray, points: np.ndarray, movers: np.ndarray, a: n
     return Jt @ np.swapaxes(Jt, 1, 2), Jt @ r[..., None]
 
 
+def frontal_normal(P: np.ndarray, body: tuple[int, int, int], up: np.ndarray) -> np.ndarray:
+    """The body's forward normal (f, 3): (left hip - right hip) x up, of unit length, for points
+    P (f, n, 3) and ``body`` the points of the pelvis and the two hips; 0 on a frame whose hip line
+    is within 30 degrees of the up axis (a body lying on its side has no frontal plane here).
+
+    >>> P = np.array([[[0.0, 1, 0], [0.1, 1, 0], [-0.1, 1, 0]]])  # x: the body's left, y: up
+    >>> frontal_normal(P, (0, 1, 2), np.array([0.0, 1, 0])).round(6).tolist()
+    [[0.0, 0.0, -1.0]]
+    """
+    side = P[:, body[1]] - P[:, body[2]]
+    n = np.cross(side, np.asarray(up, dtype=np.float64))
+    size = np.linalg.norm(n, axis=-1, keepdims=True)
+    ok = size > 0.5 * np.linalg.norm(side, axis=-1, keepdims=True)
+    return np.where(ok, n / np.where(ok, size, 1.0), 0.0)
+
+
+def source_sides(src: np.ndarray, touches) -> tuple[np.ndarray, np.ndarray]:
+    """For the source's points ``src`` (f, n, 3): each point's signed distance from the body's
+    frontal plane through the pelvis (f, n), and the weight (f, n) in [0, 1] of keeping that side
+    on the rig: the point touches another (:data:`SIDE_RANGE`) and is clear of the plane
+    (:data:`SIDE_CLEAR`)."""
+    normal = frontal_normal(src, touches.body, touches.up)
+    p = touches.body[0]
+    dist = np.einsum("fnk,fk->fn", src - src[:, p:p + 1], normal)
+    lo, hi = SIDE_RANGE
+    touch = np.zeros(dist.shape)
+    for u, v in zip(*np.nonzero(np.triu(touches.pairs, 1))):
+        d = np.linalg.norm(src[:, u] - src[:, v], axis=-1) * touches.scale[u, v]
+        t = smoothstep(np.clip((hi - d) / (hi - lo), 0.0, 1.0))
+        touch[:, u] = np.maximum(touch[:, u], t)
+        touch[:, v] = np.maximum(touch[:, v], t)
+    H = touches.stature
+    clear = smoothstep(np.clip((np.abs(dist) / H - SIDE_CLEAR) / SIDE_CLEAR, 0.0, 1.0)) if H > 0 else 0.0 * dist
+    return dist, touch * clear
+
+
+def side_equations(X: np.ndarray, points: np.ndarray, movers: np.ndarray, held, JtJ: np.ndarray,
+                   Jtr: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The normal equations with the sides kept: where a point the source holds in touch lies on
+    the other side of the body's frontal plane than the source's (or nearer it than
+    :data:`SIDE_MARGIN` of the source's distance), the residual ``sqrt(w) (side * s - margin)``
+    of its signed distance ``s`` joins them.
+
+    The distance problem cannot tell the two sides apart: a hand held at the pelvis is as far from
+    the pelvis and the hips in front of the body as behind it. On a rig of other proportions the
+    solve and the fit can put it behind (the Bandai bow onto H36M's rig, the whole bow), or let it
+    pass from one side to the other and back (onto the 60-joint file, over 20-30 frames twice: the
+    jitter of the clip).
+
+    ``held``: the source's signed distances times the statures' ratio (f, n), the weights (f, n)
+    (:func:`source_sides` times ``sqrt`` of the stage's weight), the rig's frontal normal (f, 3),
+    ``under`` (q, n) which points are below each mover, and the pelvis point. ``JtJ`` (f, 3q, 3q)
+    and ``Jtr`` (f, 3q, 1) from :func:`normal_equations`; new arrays are returned."""
+    want, sw, normal, under, pelvis = held
+    P = X[:, points]
+    dist = np.einsum("fnk,fk->fn", P - P[:, pelvis:pelvis + 1], normal)
+    sign = np.sign(want)
+    r = np.minimum(0.0, sign * dist - SIDE_MARGIN * np.abs(want))  # (f, n): 0 on the source's side
+    f, q = X.shape[0], movers.size
+    for u in np.flatnonzero(((r < 0) & (sw > 0)).any(axis=0)):
+        above = np.flatnonzero(under[:, u])
+        if above.size == 0:
+            continue
+        w = sw[:, u] * (r[:, u] < 0)
+        J = np.zeros((f, 1, 3 * q))
+        for i in above:
+            # a turn w about mover j moves the point by w x (x_u - x_j): its distance from the
+            # plane changes by w . ((x_u - x_j) x n)
+            J[:, 0, 3 * i:3 * i + 3] = (sign[:, u] * w)[:, None] * np.cross(P[:, u] - X[:, movers[i]], normal)
+        Jt = np.swapaxes(J, 1, 2)
+        JtJ = JtJ + Jt @ J
+        Jtr = Jtr + Jt * (w * r[:, u])[:, None, None]
+    return JtJ, Jtr
+
+
 def _step(X: np.ndarray, points: np.ndarray, movers: np.ndarray, a: np.ndarray, b: np.ndarray, Du: np.ndarray,
-          Dv: np.ndarray, sw: np.ndarray, delta: np.ndarray) -> np.ndarray:
-    """One damped Gauss-Newton step (f, q, 3) of :func:`normal_equations`: world-frame rotation
-    vectors, each about its joint."""
+          Dv: np.ndarray, sw: np.ndarray, delta: np.ndarray, held=None) -> np.ndarray:
+    """One damped Gauss-Newton step (f, q, 3) of :func:`normal_equations` (and
+    :func:`side_equations` with ``held``): world-frame rotation vectors, each about its joint."""
     f = X.shape[0]
     JtJ, Jtr = normal_equations(X, points, movers, a, b, Du, Dv, sw, delta)
+    if held is not None:
+        JtJ, Jtr = side_equations(X, points, movers, held, JtJ, Jtr)
     diag = np.einsum("fii->fi", JtJ)
     # each joint damped alike about every axis (the mean of its 3x3 block's diagonal): damping by
     # axis would put part of a step on a turn no distance sees (a neck about its head, a forearm
