@@ -242,32 +242,25 @@ def refine_on_bones(out: Motion, source: Motion, problem: DistanceProblem, legs:
         D = ds / np.where(tau1 > 0, tau1, 1.0)
         lo, hi = CONTACT_RANGE
         w += far * contact_weight * smoothstep(np.clip((hi - D) / (hi - lo), 0.0, 1.0))
-    sw = np.sqrt(w)
     under = below(parents)
     Du, Dv = under[np.ix_(movers, points[a])], under[np.ix_(movers, points[b])]  # (q, m)
     seen = (Du != Dv).any(axis=0)  # pairs a turn changes (the others, as two feet, add nothing)
     if not seen.any():
         return out
-    a, b, Du, Dv, sw, delta = a[seen], b[seen], Du[:, seen], Dv[:, seen], sw[:, seen], delta[:, seen]
+    a, b, Du, Dv, sw, delta = a[seen], b[seen], Du[:, seen], Dv[:, seen], np.sqrt(w)[:, seen], delta[:, seen]
     lone = _lone_points(under, movers, points)
     keyed = Motion(sk, out.values[keys], out.frame_time)
     L, T = keyed.local_rotations(), keyed.local_translations()
     C = np.broadcast_to(np.eye(3), (keys.size, movers.size, 3, 3))  # corrections, parent frame
     sigma = SMOOTH / (step * out.frame_time)
-    sides = None
-    if up is not None and touches is not None and touches.body is not None:
-        side_src, side_w = source_sides(src, touches)
-        if side_w.any():
-            sides = (side_src, side_w, under[np.ix_(movers, points)], np.sqrt(SIDE_WEIGHT * float(np.median(w))))
+    sides = _sides(src, touches, up, under[np.ix_(movers, points)], w)
     for _ in range(iterations):
         W, X = forward_kinematics(parents, L, T)
-        normal = None if sides is None else frontal_normal(X[:, points], touches.body, up)
         steps = np.empty((keys.size, movers.size, 3))
         for s in range(0, keys.size, _CHUNK):
             e = slice(s, s + _CHUNK)
-            held = None if sides is None else (sides[0][e] * touches.ratio, sides[1][e] * sides[3], normal[e], sides[2],
-                                               touches.body[0])
-            steps[e] = _step(X[e], points, movers, a, b, Du, Dv, sw[e], delta[e], held)
+            steps[e] = _step(X[e], points, movers, a, b, Du, Dv, sw[e], delta[e], None if sides is None else (
+                sides[0][e], sides[1][e], frontal_normal(X[e][:, points], touches.body, up)) + sides[2:])
         if keys.size >= 3:  # a keyframe unlike both neighbours (a glitch in the source) is no guide
             steps = _median3(steps)
         if sigma > 0.3:
@@ -282,6 +275,19 @@ def refine_on_bones(out: Motion, source: Motion, problem: DistanceProblem, legs:
         local = np.stack([out.local_rotation(int(j), s, e) for j in movers], axis=1)
         put_angles(values, sk, out, movers, _rotvec_matrices(cf) @ local, s, e)
     return Motion(sk, values, out.frame_time)
+
+
+def _sides(src: np.ndarray, touches, up: np.ndarray | None, under: np.ndarray, w: np.ndarray):
+    """What :func:`side_equations` needs but the rig's normal, for the keyframes' source points
+    ``src`` (K, n, 3): the source's signed distances in the rig's units (K, n), the square-root
+    weights (K, n), ``under`` (q, n) and the pelvis point; None where nothing is held (no up axis,
+    no touches or no body in them, no point in touch clear of the plane)."""
+    if up is None or touches is None or touches.body is None:
+        return None
+    dist, weight = source_sides(src, touches)
+    if not weight.any():
+        return None
+    return dist * touches.ratio, weight * np.sqrt(SIDE_WEIGHT * float(np.median(w))), under, touches.body[0]
 
 
 def _lone_points(under: np.ndarray, movers: np.ndarray, points: np.ndarray) -> np.ndarray:
