@@ -116,3 +116,21 @@ def test_median0_is_np_median():
             x = rng.normal(size=shape)
             x[rng.random(shape) < 0.1] = np.nan
         assert _same(median0(x), np.median(x, axis=0)), x
+
+
+def test_along_is_the_stacks_product_with_the_vector():
+    """:func:`along` gives ``v @ u`` on stacks of 1 to 4 dimensions: exactly where ``u`` is an
+    axis (the up axes the feet use: every product is exact), to rounding for any other ``u``."""
+    from mocap_retarget.core.arrays import along
+
+    rng = np.random.default_rng(11)
+    for shape in [(3,), (7, 3), (50, 2, 3), (9, 4, 5, 3)]:
+        v = rng.normal(size=shape) * 10.0 ** rng.integers(-3, 4, size=shape)
+        for u in (np.array([0.0, 1.0, 0.0]), np.array([0.0, 0.0, -1.0]), rng.normal(size=3)):
+            got, want = along(v, u), v @ u
+            assert got.shape == want.shape
+            if np.count_nonzero(u) == 1:
+                assert np.array_equal(got, want)
+            else:
+                assert np.allclose(got, want, rtol=1e-14, atol=1e-14 * np.abs(v).max())
+    assert along(rng.normal(size=(30, 2, 3))[:, ::-1], np.array([1.0, 0, 0])).shape == (30, 2)  # not contiguous

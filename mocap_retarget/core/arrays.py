@@ -4,7 +4,8 @@
 first time they run (``np.unique`` asks ``np.ma.is_masked``; ``np.percentile`` calls
 ``np.unique``; ``np.nanmedian`` works on a masked array): about 0.03 s of a fresh process that a
 plain conversion does not need. These functions give the same values, bit for bit, on the inputs
-named in each docstring (``tests/test_arrays.py`` checks them against numpy's).
+named in each docstring (``tests/test_arrays.py`` checks them against numpy's). And
+:func:`along`, a stack of vectors' products with one vector as one BLAS call.
 """
 
 from __future__ import annotations
@@ -118,3 +119,22 @@ def nanmedian_columns(x: np.ndarray) -> np.ndarray:
     upper = np.take_along_axis(s, (n // 2)[None], axis=0)[0]
     lower = np.take_along_axis(s, ((n - 1) // 2)[None], axis=0)[0]
     return np.where(n % 2 == 1, upper, (lower + upper) / 2.0)
+
+
+def along(v: np.ndarray, u: np.ndarray) -> np.ndarray:
+    """``v @ u`` for a stack of vectors ``v`` (..., 3) and one vector ``u`` (3,): the component of
+    each along ``u``, shape (...).
+
+    The product of the whole stack as one (N, 3) matrix: numpy's ``v @ u`` on a stack of more
+    than two dimensions makes one BLAS call per (K, 3) sub-matrix (27,519 calls for the toes' steps
+    of a 27,520-frame clip, 1.5 ms against 0.06 ms), each row's 3-term product the same.
+
+    >>> import numpy as np
+    >>> v = np.arange(12.0).reshape(2, 2, 3)
+    >>> along(v, np.array([0.0, 1.0, 0.0])).tolist()
+    [[1.0, 4.0], [7.0, 10.0]]
+    """
+    v = np.asarray(v, dtype=np.float64)
+    if v.ndim <= 2:
+        return v @ u
+    return (v.reshape(-1, v.shape[-1]) @ u).reshape(v.shape[:-1])

@@ -30,7 +30,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..rig.parts import foot_joints, leg_length, lowest_foot_height, toe_joints
-from ..core.arrays import median0, unique_ints
+from ..core.arrays import along, median0, unique_ints
 from ..core.filters import gaussian_smooth, smoothstep
 from ..core.kinematics import (
     _matmul,
@@ -327,7 +327,7 @@ def release_weights(n: int) -> np.ndarray:
 
 def _flat(v: np.ndarray, up: np.ndarray) -> np.ndarray:
     """The horizontal part of vectors (..., 3)."""
-    return v - (v @ up)[..., None] * up
+    return v - along(v, up)[..., None] * up
 
 
 def held_steps(toes: np.ndarray, guide: np.ndarray, hold: np.ndarray, up: np.ndarray) -> np.ndarray:
@@ -611,7 +611,7 @@ def lock_feet(parents: np.ndarray, local_r: np.ndarray, trans: np.ndarray, legs:
             continue
         c = corrections[:, k].copy()
         # lift to the floor: the lowest foot joint after the horizontal correction
-        h = (pos[:, feet[k]] @ up).min(axis=1)
+        h = along(pos[:, feet[k]], up).min(axis=1)
         c += lift * np.maximum(0.0, floor - h)[:, None] * up
         moving = np.linalg.norm(c, axis=-1) > 0
         if moving.any():  # (with the height the lowest foot joint must keep: the floor's, or the lift's)

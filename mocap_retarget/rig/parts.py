@@ -12,7 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..core.arrays import percentile
+from ..core.arrays import along, percentile
 from ..core.skeleton import Skeleton
 from .body import AXES, Body, axis_vector, find_body
 
@@ -287,4 +287,4 @@ def lowest_foot_height(positions: np.ndarray, feet: list[list[int]], up: np.ndar
     >>> lowest_foot_height(pos, [[1], [2]], np.array([0.0, 1.0, 0.0]))
     array([0.5])
     """
-    return np.min([(positions[:, f] @ up).min(axis=1) for f in feet], axis=0)
+    return np.min([along(positions[:, f], up).min(axis=1) for f in feet], axis=0)
