@@ -5,7 +5,8 @@ first time they run (``np.unique`` asks ``np.ma.is_masked``; ``np.percentile`` c
 ``np.unique``; ``np.nanmedian`` works on a masked array): about 0.03 s of a fresh process that a
 plain conversion does not need. These functions give the same values, bit for bit, on the inputs
 named in each docstring (``tests/test_arrays.py`` checks them against numpy's). And
-:func:`along`, a stack of vectors' products with one vector as one BLAS call.
+:func:`along`, a stack of vectors' products with one vector as one BLAS call, and
+:func:`horizontal`, the part of vectors across an axis.
 """
 
 from __future__ import annotations
@@ -138,3 +139,14 @@ def along(v: np.ndarray, u: np.ndarray) -> np.ndarray:
     if v.ndim <= 2:
         return v @ u
     return (v.reshape(-1, v.shape[-1]) @ u).reshape(v.shape[:-1])
+
+
+def horizontal(v: np.ndarray, up: np.ndarray) -> np.ndarray:
+    """The part of vectors ``v`` (..., 3) across the unit axis ``up`` (3,): ``v`` less its
+    component along it (:func:`along`), shape (..., 3).
+
+    >>> import numpy as np
+    >>> horizontal(np.array([[1.0, 2.0, 3.0]]), np.array([0.0, 1.0, 0.0])).tolist()
+    [[1.0, 0.0, 3.0]]
+    """
+    return v - along(v, up)[..., None] * up

@@ -30,7 +30,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..core.arrays import along
+from ..core.arrays import along, horizontal
 from ..core.filters import smoothstep
 from ..rig.parts import floor_level
 
@@ -111,7 +111,7 @@ def frame_speeds(positions: np.ndarray, joints: list[int], up: np.ndarray, frame
     if F < 2:
         return out
     d = np.diff(positions[:, joints], axis=0)
-    d = d - along(d, up)[..., None] * up
+    d = horizontal(d, up)
     v = np.linalg.norm(d, axis=-1) / frame_time
     out[:-1] = v
     out[1:] = np.minimum(out[1:], v)
@@ -263,7 +263,7 @@ def toe_guide(positions: np.ndarray, toes: list[int], up: np.ndarray, leg: float
     hold = np.zeros((max(F - 1, 0), K))
     if F > 1 and K:
         d = np.diff(positions[:, toes], axis=0)
-        d = d - along(d, up)[..., None] * up
+        d = horizontal(d, up)
         hold = hold_strength(np.linalg.norm(d, axis=-1) / frame_time, leg)
     return guide, hold
 

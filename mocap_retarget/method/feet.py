@@ -30,7 +30,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..rig.parts import foot_joints, leg_length, lowest_foot_height, toe_joints
-from ..core.arrays import along, median0, unique_ints
+from ..core.arrays import along, horizontal, median0, unique_ints
 from ..core.filters import gaussian_smooth, smoothstep
 from ..core.kinematics import (
     _matmul,
@@ -300,7 +300,7 @@ def flat_feet(parents: np.ndarray, local_r: np.ndarray, trans: np.ndarray, pivot
         v = pos[:, t] - pos[:, a]
         length = np.linalg.norm(v, axis=-1)
         h = v @ up
-        flat = _flat(v, up) + corr[:, i]
+        flat = horizontal(v, up) + corr[:, i]
         n = np.linalg.norm(flat, axis=-1)
         flat *= np.minimum(1.0, length / np.maximum(n, 1e-300))[:, None]
         rise = np.copysign(np.sqrt(np.maximum(length ** 2 - np.sum(flat * flat, axis=-1), 0.0)), h)
@@ -325,11 +325,6 @@ def release_weights(n: int) -> np.ndarray:
     return smoothstep(1.0 - np.arange(1, n + 1) / (n + 1.0))
 
 
-def _flat(v: np.ndarray, up: np.ndarray) -> np.ndarray:
-    """The horizontal part of vectors (..., 3)."""
-    return v - along(v, up)[..., None] * up
-
-
 def held_steps(toes: np.ndarray, guide: np.ndarray, hold: np.ndarray, up: np.ndarray) -> np.ndarray:
     """Horizontal steps (F-1, K, 3) of the toes the lock asks for.
 
@@ -337,9 +332,9 @@ def held_steps(toes: np.ndarray, guide: np.ndarray, hold: np.ndarray, up: np.nda
     at most the guide's (the source's toe scaled by the leg ratio, (F, K, 3)), times 1 - hold
     ((F-1, K): 0 where the toe is held still).
     """
-    d = _flat(np.diff(toes, axis=0), up)
+    d = horizontal(np.diff(toes, axis=0), up)
     n = np.linalg.norm(d, axis=-1)
-    g = np.linalg.norm(_flat(np.diff(guide, axis=0), up), axis=-1)
+    g = np.linalg.norm(horizontal(np.diff(guide, axis=0), up), axis=-1)
     scale = np.divide(g, n, out=np.ones_like(n), where=n > g)
     return d * (scale * (1.0 - hold))[..., None]
 
@@ -389,7 +384,7 @@ def hold_corrections(positions: np.ndarray, contacts: np.ndarray, toes: list[int
     n = int(np.ceil(release_frames))
     w_rel = release_weights(n)
     for k in range(K):
-        u = _flat(positions[:, toes[k]], up)
+        u = horizontal(positions[:, toes[k]], up)
         for a, b in runs(contacts[:, k]):
             e, x = max(a - 1, 0), min(b, F - 1)
             path = np.empty((x - e + 1, 3))
@@ -445,7 +440,7 @@ def root_shift(positions: np.ndarray, contacts: np.ndarray, toes: list[int], up:
     both = (contacts[:-1] & contacts[1:]).astype(np.float64)
     if blend_frames >= 2:
         both = np.minimum(both, gaussian_smooth(both, blend_frames / 3.0) * 1.5)
-    vel = _flat(np.diff(positions[:, toes], axis=0), up)
+    vel = horizontal(np.diff(positions[:, toes], axis=0), up)
     if guide is not None:
         vel -= held_steps(positions[:, toes], guide, hold, up)
     total = both.sum(axis=1)

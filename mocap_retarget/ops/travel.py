@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..core.arrays import horizontal
 from ..core.filters import gaussian_smooth
 from ..core.motion import Motion
 from ..core.skeleton import POSITION_CHANNELS, Skeleton
@@ -65,7 +66,7 @@ def in_place(motion: Motion, up: str | np.ndarray | None = None) -> Motion:
     if motion.n_frames == 0:
         return Motion(sk, values, motion.frame_time)
     pos = motion.positions()
-    drift = _level(pos[:, body.pelvis] - pos[0, body.pelvis], body.up)
+    drift = horizontal(pos[:, body.pelvis] - pos[0, body.pelvis], body.up)
     carrier = next((j for j in sk.path_to_root(body.pelvis)[::-1] if sk.has_position_channels(j)), None)
     if carrier is None:  # nothing carries a translation: the pelvis cannot travel
         return Motion(sk, values, motion.frame_time)
@@ -108,8 +109,8 @@ def facing(positions: np.ndarray, body: ClipBody, reference: np.ndarray, frame_t
     True
     """
     left, right = body.hips
-    axis = _level(positions[:, left] - positions[:, right], body.up)
-    ref = _level(reference, body.up)
+    axis = horizontal(positions[:, left] - positions[:, right], body.up)
+    ref = horizontal(reference, body.up)
     ref = ref / np.linalg.norm(ref)
     raw = np.unwrap(np.arctan2(np.cross(ref, axis) @ body.up, axis @ ref))
     return raw, gaussian_smooth(raw, smooth / frame_time) if smooth > 0 else raw.copy()
@@ -170,11 +171,11 @@ def root_motion(motion: Motion, up: str | np.ndarray | None = None, smooth: floa
     floor = float(toes.min())
     rest = sk.rest_positions(motion.realised_offsets())
     reference = rest[body.hips[0]] - rest[body.hips[1]]
-    if not body.stands or np.linalg.norm(_level(reference, body.up)) <= 0.5 * np.linalg.norm(reference):
+    if not body.stands or np.linalg.norm(horizontal(reference, body.up)) <= 0.5 * np.linalg.norm(reference):
         reference = pos[0, body.hips[0]] - pos[0, body.hips[1]]  # yaw 0: the first frame's facing
     _, yaw = facing(pos, body, reference, motion.frame_time, smooth)
     turn = _about(body.up, yaw)
-    place = _level(pos[:, body.pelvis], body.up) + floor * body.up
+    place = horizontal(pos[:, body.pelvis], body.up) + floor * body.up
     carrier = _carrier(motion, body)
     if carrier is not None:
         return _carried(motion, carrier, place, turn)
@@ -184,9 +185,6 @@ def root_motion(motion: Motion, up: str | np.ndarray | None = None, smooth: floa
     return Motion(out.skeleton.with_offsets(offsets), out.values, out.frame_time)
 
 
-def _level(v: np.ndarray, up: np.ndarray) -> np.ndarray:
-    """The horizontal part of vectors (..., 3)."""
-    return v - (v @ up)[..., None] * up
 
 
 def _about(up: np.ndarray, angle: np.ndarray) -> np.ndarray:
@@ -267,4 +265,3 @@ def _carried(motion: Motion, carrier: int, place: np.ndarray, turn: np.ndarray) 
     put_translation(values, sk, carrier, local_t)
     put_rotation(values, sk, carrier, local_r)
     return Motion(sk, values, motion.frame_time)
-
