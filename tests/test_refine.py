@@ -134,21 +134,57 @@ def test_movable_joints_are_above_a_shared_joint_and_carry_no_leg():
     assert movable_joints(parents, points, legs=[2, 3, 4], free=hinge).tolist() == [5, 7, 9]
 
 
+def _random_tree(f: int, rng, rotations_seed: int):
+    """The tree of the test above (parents, shared points, movers) with random local rotations and
+    translations on ``f`` frames: (parents, points, movers, L (f, J, 3, 3), T (f, J, 3))."""
+    from scipy.spatial.transform import Rotation
+
+    parents = np.array([-1, 0, 1, 2, 3, 1, 5, 6, 7, 6, 9, 10])
+    points = np.array([1, 2, 3, 4, 5, 6, 8, 10])
+    movers = movable_joints(parents, points, legs=[2, 3, 4])
+    J = parents.size
+    L = Rotation.random(f * J, random_state=rotations_seed).as_matrix().reshape(f, J, 3, 3)
+    return parents, points, movers, L, rng.normal(size=(f, J, 3))
+
+
+def _turned_points(parents, points, movers, L, T, steps):
+    """The shared points (f, n, 3) once ``turn`` has turned the movers by ``steps`` (f, q, 3)."""
+    from mocap_retarget.core.kinematics import forward_kinematics
+    from mocap_retarget.method.refine import turn
+
+    Lt = L.copy()
+    turn(Lt, forward_kinematics(parents, L, T)[0], parents, movers, steps)
+    return forward_kinematics(parents, Lt, T)[1][:, points]
+
+
+def _central_differences(residuals, f: int, q: int):
+    """The Jacobian (f, m, 3q) of ``residuals`` (steps (f, q, 3) -> (f, m)) by central differences,
+    and the residuals at no step (f, m)."""
+    h = 1e-6
+    r = residuals(np.zeros((f, q, 3)))
+    Jac = np.empty(r.shape + (3 * q,))
+    for c in range(3 * q):
+        e = np.zeros((f, q, 3))
+        e[:, c // 3, c % 3] = h
+        Jac[:, :, c] = (residuals(e) - residuals(-e)) / (2 * h)
+    return Jac, r
+
+
+def _assert_normal_equations(JtJ, Jtr, Jac, r):
+    assert np.allclose(JtJ, np.swapaxes(Jac, 1, 2) @ Jac, atol=1e-7 * np.abs(JtJ).max())
+    assert np.allclose(Jtr[..., 0], (np.swapaxes(Jac, 1, 2) @ r[..., None])[..., 0], atol=1e-7 * np.abs(Jtr).max())
+
+
 def test_normal_equations_are_those_of_the_residuals_finite_differences_give():
     """J^T J and J^T r of :func:`normal_equations` against the Jacobian of the pair residuals taken
     by central differences of :func:`turn` (world-frame turns about each mover), on the tree of
     the test above with random rotations: 2 frames, every pair of the shared joints."""
     from mocap_retarget.core.kinematics import forward_kinematics
-    from mocap_retarget.method.refine import below, normal_equations, turn
-    from scipy.spatial.transform import Rotation
+    from mocap_retarget.method.refine import below, normal_equations
 
     rng = np.random.default_rng(3)
-    parents = np.array([-1, 0, 1, 2, 3, 1, 5, 6, 7, 6, 9, 10])
-    points = np.array([1, 2, 3, 4, 5, 6, 8, 10])
-    movers = movable_joints(parents, points, legs=[2, 3, 4])
-    f, J = 2, parents.size
-    L = Rotation.random(f * J, random_state=4).as_matrix().reshape(f, J, 3, 3)
-    T = rng.normal(size=(f, J, 3))
+    f = 2
+    parents, points, movers, L, T = _random_tree(f, rng, 4)
     a, b = np.triu_indices(points.size, 1)
     under = below(parents)
     Du, Dv = under[np.ix_(movers, points[a])], under[np.ix_(movers, points[b])]
@@ -156,24 +192,14 @@ def test_normal_equations_are_those_of_the_residuals_finite_differences_give():
     delta = rng.uniform(0.5, 3.0, size=(f, a.size))
 
     def residuals(steps):
-        Lt = L.copy()
-        W = forward_kinematics(parents, L, T)[0]
-        turn(Lt, W, parents, movers, steps)
-        P = forward_kinematics(parents, Lt, T)[1][:, points]
+        P = _turned_points(parents, points, movers, L, T, steps)
         return sw * (np.linalg.norm(P[:, a] - P[:, b], axis=-1) - delta)
 
-    h = 1e-6
-    Jac = np.empty((f, a.size, 3 * movers.size))
-    for c in range(3 * movers.size):
-        e = np.zeros((f, movers.size, 3))
-        e[:, c // 3, c % 3] = h
-        Jac[:, :, c] = (residuals(e) - residuals(-e)) / (2 * h)
-    r = residuals(np.zeros((f, movers.size, 3)))
+    Jac, r = _central_differences(residuals, f, movers.size)
     X = forward_kinematics(parents, L, T)[1]
     JtJ, Jtr = normal_equations(X, points, movers, a, b, Du, Dv, sw, delta)
     assert np.abs(Jac).max() > 0.1  # the turns move the pairs
-    assert np.allclose(JtJ, np.swapaxes(Jac, 1, 2) @ Jac, atol=1e-7 * np.abs(JtJ).max())
-    assert np.allclose(Jtr[..., 0], (np.swapaxes(Jac, 1, 2) @ r[..., None])[..., 0], atol=1e-7 * np.abs(Jtr).max())
+    _assert_normal_equations(JtJ, Jtr, Jac, r)
 
 
 def test_side_equations_are_those_of_the_residuals_finite_differences_give():
@@ -182,16 +208,12 @@ def test_side_equations_are_those_of_the_residuals_finite_differences_give():
     on the source's side) taken by central differences of :func:`turn`; the plane's normal held
     as it is (it is the rig's pelvis and hips, which the stage does not turn)."""
     from mocap_retarget.core.kinematics import forward_kinematics
-    from mocap_retarget.method.refine import SIDE_MARGIN, below, side_equations, turn
+    from mocap_retarget.method.refine import SIDE_MARGIN, below, side_equations
     from scipy.spatial.transform import Rotation
 
     rng = np.random.default_rng(5)
-    parents = np.array([-1, 0, 1, 2, 3, 1, 5, 6, 7, 6, 9, 10])
-    points = np.array([1, 2, 3, 4, 5, 6, 8, 10])
-    movers = movable_joints(parents, points, legs=[2, 3, 4])
-    f, J = 3, parents.size
-    L = Rotation.random(f * J, random_state=6).as_matrix().reshape(f, J, 3, 3)
-    T = rng.normal(size=(f, J, 3))
+    f = 3
+    parents, points, movers, L, T = _random_tree(f, rng, 6)
     normal = Rotation.random(f, random_state=7).apply([0.0, 0.0, 1.0])
     X = forward_kinematics(parents, L, T)[1]
     P = X[:, points]
@@ -200,29 +222,18 @@ def test_side_equations_are_those_of_the_residuals_finite_differences_give():
     want = np.where(rng.random(dist.shape) < 0.5, -1.0, 1.0) * np.sign(dist) * rng.uniform(0.2, 0.6, dist.shape)
     want[:, 0] = 0.0
     sw = rng.uniform(0.5, 1.5, size=dist.shape)
-    under = below(parents)[np.ix_(movers, points)]
-    held = (want, sw, normal, under, 0)
+    held = (want, sw, normal, below(parents)[np.ix_(movers, points)], 0)
 
     def residuals(steps):
-        Lt = L.copy()
-        W = forward_kinematics(parents, L, T)[0]
-        turn(Lt, W, parents, movers, steps)
-        Q = forward_kinematics(parents, Lt, T)[1][:, points]
+        Q = _turned_points(parents, points, movers, L, T, steps)
         d = np.einsum("fnk,fk->fn", Q - Q[:, :1], normal)
         return sw * np.minimum(0.0, np.sign(want) * d - SIDE_MARGIN * np.abs(want))
 
-    h = 1e-6
     q = movers.size
-    Jac = np.empty((f, points.size, 3 * q))
-    for c in range(3 * q):
-        e = np.zeros((f, q, 3))
-        e[:, c // 3, c % 3] = h
-        Jac[:, :, c] = (residuals(e) - residuals(-e)) / (2 * h)
-    r = residuals(np.zeros((f, q, 3)))
+    Jac, r = _central_differences(residuals, f, q)
     JtJ, Jtr = side_equations(X, points, movers, held, np.zeros((f, 3 * q, 3 * q)), np.zeros((f, 3 * q, 1)))
     assert (r < 0).sum() >= 3 and np.abs(Jac).max() > 0.1  # some points are held, and the turns move them
-    assert np.allclose(JtJ, np.swapaxes(Jac, 1, 2) @ Jac, atol=1e-7 * np.abs(JtJ).max())
-    assert np.allclose(Jtr[..., 0], (np.swapaxes(Jac, 1, 2) @ r[..., None])[..., 0], atol=1e-7 * np.abs(Jtr).max())
+    _assert_normal_equations(JtJ, Jtr, Jac, r)
 
 
 @pytest.mark.parametrize("bad", [-1, 1.5, True])
