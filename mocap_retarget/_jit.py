@@ -51,6 +51,7 @@ EXPORTS: dict[str, tuple[str, str, str, tuple[str, ...]]] = {
                                          "f8", "f8", "i8", "i8", "f84o")),
     "convolve": ("core._fastkin", "_convolve", "void", ("f82", "f81", "i8", "i8", "f82o")),
     "to_euler": ("core._fastkin", "_to_euler", "void", ("f83", "i8", "i8", "i8", "f8", "f82", "b1", "f82o")),
+    "continuous": ("core._fastkin", "_continuous", "void", ("f82", "f81", "b1", "f82o")),
 }
 
 PACKAGE = Path(__file__).resolve().parent

@@ -105,6 +105,30 @@ def test_continuous_euler_starts_near_the_reference():
     assert abs(got[0, 0] - 320) < 180 and abs(got[0, 2] - 510) < 180
 
 
+def test_the_compiled_continuous_euler_takes_numpys_steps(monkeypatch):
+    """The compiled tail of :func:`continuous_euler` (branch parity, unwrap, shift of frame 0) on
+    paths that switch branch, turn many times round, pass through gimbal lock and sit on
+    +-180 degrees: numpy's angles, to rounding, with and without a reference."""
+    from mocap_retarget.core import _fastkin, kinematics
+    from mocap_retarget.method.refine import _rotvec_matrices
+
+    rng = np.random.default_rng(4)
+    paths = [_rotation_path(), euler_to_matrix(np.tile([0.0, 90.0, 30.0], (300, 1)), "ZXY"),
+             euler_to_matrix(np.tile([180.0, 0.0, -180.0], (300, 1)), "ZXY")]
+    paths += [_rotvec_matrices(np.cumsum(rng.normal(size=(800, 3)) * s, axis=0)) for s in (0.05, 0.7, 3.0)]
+    for R in paths:
+        for order in ("ZXY", "XYZ", "YXZ"):
+            for ref in (None, np.array([320.0, -150.0, 510.0])):
+                sol = kinematics.matrix_to_euler(R, order)
+                got = _fastkin.continuous(sol, ref)
+                with monkeypatch.context() as mp:  # numpy's tail after the same principal angles
+                    mp.setattr(kinematics, "_compiled", lambda n: None)
+                    mp.setattr(kinematics, "matrix_to_euler", lambda *a, **k: sol)
+                    want = kinematics.continuous_euler(R, order, ref)
+                np.testing.assert_allclose(got, want, rtol=0, atol=1e-9)
+    assert kinematics._compiled(10**6) is not None  # the compiled tail runs in continuous_euler on long clips
+
+
 # ------------------------------------------------------------------------------ up axis
 def test_up_axis_from_motion_else_rest():
     bandai = read_bvh(shared("bandai_bow_old_001.bvh"))

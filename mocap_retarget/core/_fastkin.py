@@ -511,6 +511,80 @@ def _to_euler(R, i, j, k, sign, near, use_near, out):
         out[f, 2] = np.rad2deg(s2)
 
 
+@njit(cache=True, nogil=True)
+def _mod360(x):
+    """``np.mod(x, 360.0)`` as numpy takes it (fmod, then the divisor's sign)."""
+    m = np.fmod(x, 360.0)
+    if m != 0.0:
+        if m < 0.0:
+            m += 360.0
+    else:
+        m = 0.0
+    return m
+
+
+@njit(cache=True, nogil=True)
+def _wrap180(x):
+    return _mod360(x + 180.0) - 180.0
+
+
+@njit(cache=True, nogil=True)
+def _continuous(sol, ref, use_ref, out):
+    """:func:`mocap_retarget.core.kinematics.continuous_euler` after the principal solutions sol
+    (F, 3): the running parity of the nearer branch, ``np.unwrap(period=360)`` and the shift of
+    frame 0 towards ``ref``, step by step as numpy's operations take them."""
+    F = sol.shape[0]
+    if F == 0:
+        return
+    parity = False
+    if use_ref:
+        a = abs(_wrap180(sol[0, 0] + 180.0 - ref[0])) + abs(_wrap180(180.0 - sol[0, 1] - ref[1])) + abs(
+            _wrap180(sol[0, 2] + 180.0 - ref[2]))
+        b = abs(_wrap180(sol[0, 0] - ref[0])) + abs(_wrap180(sol[0, 1] - ref[1])) + abs(_wrap180(sol[0, 2] - ref[2]))
+        parity = a < b
+    prev = np.empty(3)
+    corr = np.zeros(3)
+    for f in range(F):
+        if f > 0:
+            a = abs(_wrap180(sol[f, 0] + 180.0 - sol[f - 1, 0])) + abs(_wrap180(180.0 - sol[f, 1] - sol[f - 1, 1])) + abs(
+                _wrap180(sol[f, 2] + 180.0 - sol[f - 1, 2]))
+            b = (abs(_wrap180(sol[f, 0] - sol[f - 1, 0])) + abs(_wrap180(sol[f, 1] - sol[f - 1, 1]))
+                 + abs(_wrap180(sol[f, 2] - sol[f - 1, 2])))
+            if a < b:
+                parity = not parity
+        for k in range(3):
+            if parity:
+                x = 180.0 - sol[f, 1] if k == 1 else sol[f, k] + 180.0
+            else:
+                x = sol[f, k]
+            if f > 0:
+                dd = x - prev[k]
+                ddmod = _mod360(dd + 180.0) - 180.0
+                if ddmod == -180.0 and dd > 0:
+                    ddmod = 180.0
+                ph = ddmod - dd
+                if abs(dd) < 180.0:
+                    ph = 0.0
+                corr[k] = corr[k] + ph
+                out[f, k] = x + corr[k]
+            else:
+                out[f, k] = x
+            prev[k] = x
+    for k in range(3):
+        shift = 360.0 * np.rint((out[0, k] - (ref[k] if use_ref else 0.0)) / 360.0)
+        for f in range(F):
+            out[f, k] = out[f, k] - shift
+
+
+def continuous(sol: np.ndarray, reference: np.ndarray | None) -> np.ndarray:
+    """Compiled tail of :func:`mocap_retarget.core.kinematics.continuous_euler`: principal Euler
+    solutions (F, 3) in degrees -> the continuous angles (F, 3)."""
+    out = np.empty(sol.shape)
+    ref = np.zeros(3) if reference is None else np.ascontiguousarray(reference, dtype=np.float64).reshape(3)
+    _continuous(np.ascontiguousarray(sol, dtype=np.float64), ref, reference is not None, out)
+    return out
+
+
 def matrix_to_euler(R: np.ndarray, i: int, j: int, k: int, sign: float, near: np.ndarray | None) -> np.ndarray:
     """Compiled :func:`mocap_retarget.kinematics.matrix_to_euler` for R (F, 3, 3), near (F, 3)."""
     F = R.shape[0]

@@ -178,6 +178,9 @@ def continuous_euler(matrices: np.ndarray, order: str, reference: np.ndarray | N
     sol = matrix_to_euler(matrices, order)
     if sol.shape[0] == 0:
         return sol
+    fast = _compiled(sol.shape[0])
+    if fast is not None:  # the same steps, frame by frame
+        return fast.continuous(sol, reference)
     other = sol + np.array([180.0, 0.0, 180.0])
     other[:, 1] = 180.0 - sol[:, 1]
 
