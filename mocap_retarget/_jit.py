@@ -1,7 +1,7 @@
 """Compiled kernels: ahead-of-time (AOT) extension when built, numba JIT otherwise.
 
-The kernels of :mod:`.method.solver`, :mod:`.core._fastkin` and :mod:`.bvh._fastio` (each beside
-the code it speeds up) are written once, as plain
+The kernels of :mod:`.method.solver`, :mod:`.method._fastrefine`, :mod:`.core._fastkin` and
+:mod:`.bvh._fastio` (each beside the code it speeds up) are written once, as plain
 python functions decorated with :func:`njit` below, which defers ``numba.njit``: importing those
 modules does not import numba. Then, per module, :func:`bind` replaces every exported kernel
 (the entries of :data:`EXPORTS`) by one of
@@ -51,7 +51,11 @@ EXPORTS: dict[str, tuple[str, str, str, tuple[str, ...]]] = {
                                          "f8", "f8", "i8", "i8", "f84o")),
     "convolve": ("core._fastkin", "_convolve", "void", ("f82", "f81", "i8", "i8", "f82o")),
     "to_euler": ("core._fastkin", "_to_euler", "void", ("f83", "i8", "i8", "i8", "f8", "f82", "b1", "f82o")),
+    "refine_steps": ("method._fastrefine", "_refine_steps", "void", (
+        "f83", "i81", "i81", "i81", "i81", "i81", "i81", "f81", "f82", "f82", "b1", "f82", "f82", "f82", "i8",
+        "i81", "i81", "f8", "f8", "f8", "f83o")),
     "continuous": ("core._fastkin", "_continuous", "void", ("f82", "f81", "b1", "f82o")),
+    "rodrigues": ("method._fastrefine", "_rodrigues", "void", ("f82", "f83o")),
 }
 
 PACKAGE = Path(__file__).resolve().parent

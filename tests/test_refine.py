@@ -236,6 +236,56 @@ def test_side_equations_are_those_of_the_residuals_finite_differences_give():
     _assert_normal_equations(JtJ, Jtr, Jac, r)
 
 
+def test_the_compiled_steps_are_numpys_with_and_without_the_sides():
+    """:func:`~mocap_retarget.method._fastrefine.refine_steps` (the stage's kernel: each pair's
+    blocks alone, Cholesky) gives :func:`~mocap_retarget.method.refine._step`'s damped steps on
+    the random tree, with and without side rows; and a pair no mover changes adds nothing."""
+    from mocap_retarget.core.kinematics import forward_kinematics
+    from mocap_retarget.method._fastrefine import pair_movers, point_movers, refine_steps
+    from mocap_retarget.method.refine import DAMPING, SIDE_MARGIN, _step, below
+    from scipy.spatial.transform import Rotation
+
+    rng = np.random.default_rng(11)
+    f = 40
+    parents, points, movers, L, T = _random_tree(f, rng, 12)
+    X = forward_kinematics(parents, L, T)[1]
+    a, b = np.triu_indices(points.size, 1)
+    under = below(parents)
+    Du, Dv = under[np.ix_(movers, points[a])], under[np.ix_(movers, points[b])]
+    sw = np.sqrt(rng.uniform(0.2, 1.0, size=(f, a.size)))
+    delta = rng.uniform(0.5, 3.0, size=(f, a.size))
+    normal = Rotation.random(f, random_state=13).apply([0.0, 0.0, 1.0])
+    P = X[:, points]
+    dist = np.einsum("fnk,fk->fn", P - P[:, :1], normal)
+    want = np.where(rng.random(dist.shape) < 0.5, -1.0, 1.0) * np.sign(dist) * rng.uniform(0.2, 0.6, dist.shape)
+    ssw = np.where(rng.random(dist.shape) < 0.3, 0.0, rng.uniform(0.5, 1.5, size=dist.shape))
+    U = under[np.ix_(movers, points)]
+    for held in (None, (want, ssw, normal, U, 0)):
+        expected = _step(X, points, movers, a, b, Du, Dv, sw, delta, held)
+        kernel_held = None if held is None else (want, ssw, normal, 0, point_movers(U))
+        got = refine_steps(X, points, movers, a, b, pair_movers(Du, Dv), sw, delta, kernel_held, SIDE_MARGIN, DAMPING)
+        assert np.abs(expected).max() > 0.05  # steps that move
+        assert np.allclose(got, expected, rtol=0, atol=1e-9 * np.abs(expected).max())
+    ptr, idx, sgn = pair_movers(Du, Dv)
+    assert np.array_equal(np.diff(ptr), (Du ^ Dv).sum(axis=0))  # each pair's movers: above one end only
+    assert np.array_equal(sgn > 0, Du[idx, np.repeat(np.arange(a.size), np.diff(ptr))])
+
+
+def test_the_compiled_rotation_vectors_are_rodrigues():
+    """The kernel's rotation matrices of rotation vectors (tiny, ordinary, near pi) are numpy's
+    Rodrigues matrices, and rotations."""
+    from mocap_retarget.method._fastrefine import rotvec_matrices
+    from scipy.spatial.transform import Rotation
+
+    rng = np.random.default_rng(2)
+    w = np.concatenate([rng.normal(size=(300, 3)) * s for s in (1e-10, 1e-5, 0.3, 1.0)]
+                       + [rng.normal(size=(300, 3))])
+    w[-300:] *= (np.pi - 1e-6) / np.linalg.norm(w[-300:], axis=1, keepdims=True)
+    R = rotvec_matrices(w)
+    assert np.allclose(R, Rotation.from_rotvec(w).as_matrix(), rtol=0, atol=1e-12)
+    assert R.shape == (1500, 3, 3)
+
+
 @pytest.mark.parametrize("bad", [-1, 1.5, True])
 def test_a_bad_refine_is_a_one_line_error(bad):
     with pytest.raises(TargetError, match="refine"):

@@ -22,9 +22,10 @@ from __future__ import annotations
 
 import numpy as np
 
+from .. import _jit
 from ..core.arrays import median0, unique_ints
 from ..core.filters import gaussian_smooth, smoothstep
-from ..core.kinematics import forward_kinematics
+from ..core.kinematics import _matmul, forward_kinematics
 from ..core.motion import Motion, frame_blocks
 from ..rig.analysis import SourceAnalysis
 from .channels import put_angles
@@ -95,14 +96,19 @@ def turn(L: np.ndarray, W: np.ndarray, parents: np.ndarray, movers: np.ndarray, 
         p = parents[j]
         if p >= 0:
             Wp = W[:, p]
-            R = np.swapaxes(Wp, -1, -2) @ R @ Wp
-        L[:, j] = R @ L[:, j]
+            R = _matmul(_matmul(Wp, R, transpose_a=True), Wp)
+        L[:, j] = _matmul(R, L[:, j])
         out[:, i] = R
     return out
 
 
 def _rotvec_matrices(w: np.ndarray) -> np.ndarray:
-    """Rotation matrices (..., 3, 3) of rotation vectors (..., 3) (Rodrigues)."""
+    """Rotation matrices (..., 3, 3) of rotation vectors (..., 3) (Rodrigues; compiled where
+    kernels are loaded and the stack is large)."""
+    if w.size >= 3 * 256 and _jit.ready():
+        from ._fastrefine import rotvec_matrices
+
+        return rotvec_matrices(w)
     th = np.linalg.norm(w, axis=-1)
     small = th < 1e-8
     s = np.where(small, 1.0 - th ** 2 / 6.0, np.sin(th) / np.where(small, 1.0, th))  # sin(t)/t
@@ -254,13 +260,10 @@ def refine_on_bones(out: Motion, source: Motion, problem: DistanceProblem, legs:
     C = np.broadcast_to(np.eye(3), (keys.size, movers.size, 3, 3))  # corrections, parent frame
     sigma = SMOOTH / (step * out.frame_time)
     sides = _sides(src, touches, up, under[np.ix_(movers, points)], w)
+    steps_at = _stepper(points, movers, a, b, Du, Dv, sw, delta, sides, None if sides is None else touches.body, up)
     for _ in range(iterations):
         W, X = forward_kinematics(parents, L, T)
-        steps = np.empty((keys.size, movers.size, 3))
-        for s in range(0, keys.size, _CHUNK):
-            e = slice(s, s + _CHUNK)
-            steps[e] = _step(X[e], points, movers, a, b, Du, Dv, sw[e], delta[e], None if sides is None else (
-                sides[0][e], sides[1][e], frontal_normal(X[e][:, points], touches.body, up)) + sides[2:])
+        steps = steps_at(X)
         if keys.size >= 3:  # a keyframe unlike both neighbours (a glitch in the source) is no guide
             steps = _median3(steps)
         if sigma > 0.3:
@@ -273,8 +276,39 @@ def refine_on_bones(out: Motion, source: Motion, problem: DistanceProblem, legs:
         # piecewise-linear corrections would kink at every keyframe: a cubic B-spline does not
         cf = _bspline(c, np.arange(s, e) / step) if keys.size > 1 else np.broadcast_to(c, (e - s,) + c.shape[1:])
         local = np.stack([out.local_rotation(int(j), s, e) for j in movers], axis=1)
-        put_angles(values, sk, out, movers, _rotvec_matrices(cf) @ local, s, e)
+        R = _rotvec_matrices(cf)
+        put_angles(values, sk, out, movers, _matmul(R.reshape(-1, 3, 3), local.reshape(-1, 3, 3)).reshape(R.shape),
+                   s, e)
     return Motion(sk, values, out.frame_time)
+
+
+def _stepper(points, movers, a, b, Du, Dv, sw, delta, sides, body, up):
+    """The keyframes' damped Gauss-Newton steps as a function of their positions X (K, J, 3) ->
+    (K, q, 3): :func:`_step` (with :func:`side_equations` where ``sides`` holds some), or its
+    compiled kernel (:func:`._fastrefine.refine_steps`) where kernels cost nothing to load."""
+    if _jit.ready():
+        from ._fastrefine import pair_movers, point_movers, refine_steps
+
+        by_pair = pair_movers(Du, Dv)
+        by_point = None if sides is None else point_movers(sides[2])
+        sw, delta = np.ascontiguousarray(sw), np.ascontiguousarray(delta)
+
+        def compiled(X):
+            held = None if sides is None else (sides[0], sides[1], frontal_normal(X[:, points], body, up), sides[3],
+                                               by_point)
+            return refine_steps(X, points, movers, a, b, by_pair, sw, delta, held, SIDE_MARGIN, DAMPING)
+
+        return compiled
+
+    def chunked(X):
+        steps = np.empty((X.shape[0], movers.size, 3))
+        for s in range(0, X.shape[0], _CHUNK):
+            e = slice(s, s + _CHUNK)
+            steps[e] = _step(X[e], points, movers, a, b, Du, Dv, sw[e], delta[e], None if sides is None else (
+                sides[0][e], sides[1][e], frontal_normal(X[e][:, points], body, up)) + sides[2:])
+        return steps
+
+    return chunked
 
 
 def _sides(src: np.ndarray, touches, up: np.ndarray | None, under: np.ndarray, w: np.ndarray):
