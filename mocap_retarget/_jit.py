@@ -55,6 +55,7 @@ EXPORTS: dict[str, tuple[str, str, str, tuple[str, ...]]] = {
         "f83", "i81", "i81", "i81", "i81", "i81", "i81", "f81", "f82", "f82", "b1", "f82", "f82", "f82", "i8",
         "i81", "i81", "f8", "f8", "f8", "f83o")),
     "continuous": ("core._fastkin", "_continuous", "void", ("f82", "f81", "b1", "f82o")),
+    "fk_channels": ("core._fastkin", "_fk_channels", "void", ("i81", "f82", "i82", "i81", "f83", "f84o", "f83o")),
     "rodrigues": ("method._fastrefine", "_rodrigues", "void", ("f82", "f83o")),
 }
 

@@ -177,6 +177,56 @@ def _rot_channels(values, cols, axes, out):
             _axis_product(c, s, axes, out[f, j])
 
 
+@njit(cache=True, nogil=True)
+def _fk_channels(parents, values, cols, axes, T, WR, P):
+    """FK straight from the channels: each frame's local rotations (as :func:`_rot_channels`
+    makes them) into one frame's buffer, then :func:`_fk_frame`'s products; world rotations
+    written joint-major, WR (J, F, 3, 3), positions P (F, J, 3). No (F, J, 3, 3) array of local
+    rotations, and no copy to turn the world rotations joint-major."""
+    J = parents.shape[0]
+    K = axes.size
+    deg = np.pi / 180.0
+    c = np.empty(K)
+    s = np.empty(K)
+    R = np.empty((J, 3, 3))
+    for f in range(values.shape[0]):
+        for j in range(J):
+            for k in range(K):
+                a = values[f, cols[j, k]] * deg
+                c[k] = np.cos(a)
+                s[k] = np.sin(a)
+            _axis_product(c, s, axes, R[j])
+        for j in range(J):
+            p = parents[j]
+            if p < 0:
+                for a in range(3):
+                    for b in range(3):
+                        WR[j, f, a, b] = R[j, a, b]
+                    P[f, j, a] = T[f, j, a]
+            else:
+                for a in range(3):
+                    for b in range(3):
+                        WR[j, f, a, b] = (WR[p, f, a, 0] * R[j, 0, b] + WR[p, f, a, 1] * R[j, 1, b]
+                                          + WR[p, f, a, 2] * R[j, 2, b])
+                    P[f, j, a] = P[f, p, a] + (WR[p, f, a, 0] * T[f, j, 0] + WR[p, f, a, 1] * T[f, j, 1]
+                                               + WR[p, f, a, 2] * T[f, j, 2])
+
+
+def world_by_joint(parents: np.ndarray, values: np.ndarray, cols: np.ndarray, axes: np.ndarray,
+                   T: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """World rotations joint-major (J, F, 3, 3) and positions (F, J, 3) from channel values (F, C)
+    in degrees (joint j's angles in columns ``cols[j]`` (J, K), about ``axes`` (K,)) and local
+    translations T (F, J, 3): the same numbers as :func:`rotations_from_channels` then
+    :func:`forward_kinematics`."""
+    F, J = T.shape[:2]
+    WR = np.empty((J, F, 3, 3))
+    P = np.empty((F, J, 3))
+    _fk_channels(np.ascontiguousarray(parents, dtype=np.int64), np.ascontiguousarray(values, dtype=np.float64),
+                 np.ascontiguousarray(cols, dtype=np.int64), np.ascontiguousarray(axes, dtype=np.int64),
+                 np.ascontiguousarray(T, dtype=np.float64), WR, P)
+    return WR, P
+
+
 def rotations_from_channels(values: np.ndarray, cols: np.ndarray, axes: np.ndarray) -> np.ndarray:
     """Rotation matrices (F, J, 3, 3) of channel values (F, C) in degrees, joint j's angles in
     columns ``cols[j]`` (J, K), applied about ``axes`` (K,) in order: the same matrices as

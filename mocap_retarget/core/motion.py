@@ -178,6 +178,23 @@ class Motion:
         """World rotations (F, J, 3, 3) and positions (F, J, 3) of every joint."""
         return forward_kinematics(self.skeleton.parents, self.local_rotations(), self.local_translations())
 
+    def world_by_joint(self) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`world` with the rotations joint-major: (J, F, 3, 3), each joint's frames
+        contiguous, and the positions (F, J, 3). Where every joint has the same three rotation
+        channels and the kernels are loaded, straight from the channels (no (F, J, 3, 3) array
+        of local rotations, no copy); the same numbers either way."""
+        sk = self.skeleton
+        orders = {sk.rotation_order(j) for j in range(sk.n_joints)}
+        cols = [sk.rotation_columns(j) for j in range(sk.n_joints)]
+        order = next(iter(orders))
+        if len(orders) == 1 and len(order) == 3 and all(len(c) == 3 for c in cols):
+            fast = _compiled(self.n_frames * sk.n_joints)
+            if fast is not None:
+                return fast.world_by_joint(sk.parents, self.values, np.array(cols),
+                                           np.array([_AXIS[a] for a in order]), self.local_translations())
+        w, p = self.world()
+        return np.ascontiguousarray(np.swapaxes(w, 0, 1)), p
+
     def positions(self) -> np.ndarray:
         """World positions of every joint, shape (F, J, 3), computed block by block (no
         (F, J, 3, 3) array)."""

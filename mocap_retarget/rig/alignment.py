@@ -759,8 +759,7 @@ def rig_copy(source: Motion, rig: Motion | Skeleton, joint_map: JointMap | None 
     G = minimal_rotation(s_up, r_up)
     kind, anchor, below, frac = _kinds(rv, src_of)
     chains = {j: (anchor[j], below[j], float(frac[j])) for j in range(rig_sk.n_joints) if kind[j] == "chain"}
-    w_src, p_src = source.world()
-    w_src = np.ascontiguousarray(np.swapaxes(w_src, 0, 1))  # joint-major: each joint's frames contiguous
+    w_src, p_src = source.world_by_joint()  # joint-major: each joint's frames contiguous
     spans = _Spans(sv, src_of, G, w_src, p_src)
     facing = _rest_facing(source, rig, sb, rb, G, s_up, r_up)
     A = _alignments(rv, sv, src_of, G, kind, facing, chains, spans)
