@@ -197,11 +197,11 @@ class RigCopy:
         Source world -> rig world (the smallest turn of the source's up axis onto the rig's).
     align : ndarray, shape (J_rig, 3, 3)
         Rest alignment A_j of each rig joint.
-    world_rotations : ndarray, shape (F, J_rig, 3, 3)
-        World rotation of every rig joint, as the written channels give them (a view of a
-        joint-major array: each joint's frames are contiguous).
     positions : ndarray, shape (F, J_rig, 3)
         World position of every rig joint.
+    source_positions : ndarray, shape (F, J_src, 3), or None
+        The source's joint positions the copy was made from (FK of ``source``), for a caller
+        that needs them next (the target side's postures), which takes them and sets None.
     leg_ratio : float
         Rig hip-to-ankle length / source's: the scale of the root trajectory.
     carrier : int or None
@@ -229,7 +229,6 @@ class RigCopy:
     joint_map: JointMap
     G: np.ndarray
     align: np.ndarray
-    world_rotations: np.ndarray
     positions: np.ndarray
     leg_ratio: float
     carrier: int | None
@@ -237,6 +236,13 @@ class RigCopy:
     chains: dict[int, tuple[int, int, float]]
     source_up: np.ndarray
     rig_up: np.ndarray
+    source_positions: np.ndarray | None = None
+
+    @property
+    def world_rotations(self) -> np.ndarray:
+        """World rotation of every rig joint (F, J_rig, 3, 3), as the written channels give them:
+        FK of :attr:`motion`, on each access (the copy holds no (F, J, 3, 3) array)."""
+        return self.motion.world()[0]
 
 
 def _first_paired_below(rv: _View, j: int, src_of: np.ndarray) -> list[int]:
@@ -779,7 +785,8 @@ def rig_copy(source: Motion, rig: Motion | Skeleton, joint_map: JointMap | None 
     carrier = _carrier(rig_sk, r_pelvis)
     pos = _place(values, world, rig_sk, rv.offsets, carrier, r_pelvis, ratio * (p_src[:, s_pelvis] @ G.T))
     motion = Motion(rig_sk, values, source.frame_time)
-    return RigCopy(motion, jm, G, A, np.swapaxes(world, 0, 1), pos, float(ratio), carrier, kind, chains, s_up, r_up)
+    del world
+    return RigCopy(motion, jm, G, A, pos, float(ratio), carrier, kind, chains, s_up, r_up, p_src)
 
 
 def _fk_positions(parents: np.ndarray, world: np.ndarray, offsets: np.ndarray) -> np.ndarray:

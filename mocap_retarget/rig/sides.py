@@ -423,6 +423,7 @@ class OtherRig(TargetSide):
 
         rc = rig_copy(motion, target.rig, target.joint_map, source_up=_axis_name(info.parts.up), rig_up=target.up)
         self.rig_copy = rc
+        self._motion = motion  # whose FK the copy holds (rc.source_positions), until postures takes it
         self.source_skeleton = motion.skeleton
         self.source_parents = motion.skeleton.parents
         self.skeleton = target.skeleton
@@ -478,7 +479,12 @@ class OtherRig(TargetSide):
     def postures(self, motion: Motion, n_jobs: int = 1) -> Postures:
         """FK of the source, and the copy's positions on the rig (the same array as
         ``rig_copy.positions``: the feet stage's shift of the reference moves both)."""
-        return Postures(motion.positions(), self.rig_copy.positions)
+        rc = self.rig_copy
+        mine = rc.source_positions is not None and rc.source_positions.shape[0] == motion.n_frames and (
+            motion is self._motion)
+        source = rc.source_positions if mine else motion.positions()  # the copy's FK of this clip: the same array
+        rc.source_positions = None
+        return Postures(source, rc.positions)
 
     def copy_positions(self) -> np.ndarray:
         """The copy's positions on the rig, ``rig_copy.positions`` (F, J_rig, 3)."""
