@@ -8,6 +8,9 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
+from conftest import shared
+from mocap_retarget import read_bvh
+
 from mocap_retarget.core.kinematics import (
     euler_to_matrix,
     fit_rotations,
@@ -212,3 +215,15 @@ def test_threaded_stages_match_one_thread(monkeypatch):
     monkeypatch.setattr(motion_mod, "BLOCK_BYTES", 72 * m.skeleton.n_joints * 1024)  # blocks of 512 frames
     two = format_bvh(retarget(m, target, options=RetargetOptions(n_jobs=2)).motion, n_jobs=2)
     assert two == one
+
+
+@pytest.mark.parametrize("name", ["cmu_01_01_jumps_long.bvh", "pybvh_test3_60j_mixed_orders.bvh"])
+def test_world_by_joint_is_world_joint_major(name):
+    """Motion.world_by_joint: world()'s rotations joint-major, C-contiguous, and its positions;
+    on a clip of one rotation order (straight from the channels) and of mixed orders."""
+    m = read_bvh(shared(name))
+    w, p = m.world()
+    wj, pj = m.world_by_joint()
+    assert wj.shape == (m.skeleton.n_joints, m.n_frames, 3, 3) and wj.flags.c_contiguous
+    np.testing.assert_allclose(wj, np.swapaxes(w, 0, 1), rtol=0, atol=1e-12)
+    np.testing.assert_allclose(pj, p, rtol=0, atol=1e-12 * np.abs(p).max())
