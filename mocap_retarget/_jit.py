@@ -1,7 +1,8 @@
 """Compiled kernels: ahead-of-time (AOT) extension when built, numba JIT otherwise.
 
-The kernels of :mod:`.method.solver`, :mod:`.method._fastrefine`, :mod:`.core._fastkin` and
-:mod:`.bvh._fastio` (each beside the code it speeds up) are written once, as plain
+The kernels of :mod:`.method.solver`, :mod:`.method._fastrefine`, :mod:`.method._fastfeet`,
+:mod:`.core._fastkin` and :mod:`.bvh._fastio` (each beside the code it speeds up) are written
+once, as plain
 python functions decorated with :func:`njit` below, which defers ``numba.njit``: importing those
 modules does not import numba. Then, per module, :func:`bind` replaces every exported kernel
 (the entries of :data:`EXPORTS`) by one of
@@ -57,6 +58,8 @@ EXPORTS: dict[str, tuple[str, str, str, tuple[str, ...]]] = {
     "continuous": ("core._fastkin", "_continuous", "void", ("f82", "f81", "b1", "f82o")),
     "fk_channels": ("core._fastkin", "_fk_channels", "void", ("i81", "f82", "i82", "i81", "f83", "f84o", "f83o")),
     "rodrigues": ("method._fastrefine", "_rodrigues", "void", ("f82", "f83o")),
+    "leg_turns": ("method._fastfeet", "_leg_turns", "void", ("f82", "f82", "f82", "f82", "f82", "b1", "f8", "f81",
+                                                          "f81", "b11", "f83o", "f83o")),
 }
 
 PACKAGE = Path(__file__).resolve().parent

@@ -313,3 +313,38 @@ def test_the_lock_holds_the_floor_exactly_with_a_soft_knee():
     _, Y = forward_kinematics(parents, out, trans)
     assert Y[:, 3:, 1].min() >= floor - 1e-9
     assert np.allclose(np.linalg.norm(Y[:, 3] - Y[:, 2], axis=-1), 0.45, atol=1e-9)
+
+
+def test_the_compiled_leg_turns_are_numpys(monkeypatch):
+    """The foot lock's kernel (method._fastfeet.leg_turns: soft-knee IK, the floor's exact lift,
+    the thigh's and shin's smallest turns) against the numpy steps of feet._leg_turns, on random
+    legs: bent and straight, targets out of reach and at the ankle, with and without the toes'
+    hint, feet left below the floor (lifted), frames held still (identity)."""
+    from mocap_retarget.method import feet
+    from mocap_retarget.method._fastfeet import leg_turns
+
+    rng = np.random.default_rng(21)
+    f = 2000
+    hip = rng.normal(size=(f, 3))
+    thigh = rng.normal(size=(f, 3)) * 0.1 + [0.0, -0.45, 0.0]
+    shin = rng.normal(size=(f, 3)) * 0.1 + [0.0, -0.42, 0.0]
+    shin[:200] = thigh[:200] * 0.9  # straight legs
+    knee = hip + thigh
+    ankle = knee + shin
+    c = rng.normal(size=(f, 3)) * 0.05
+    c[200:300] *= 40.0  # out of reach
+    c[300:350] = 0.0  # at the ankle
+    room = rng.normal(size=f) * 0.03
+    up = np.array([0.0, 1.0, 0.0])
+    moving = rng.random(f) > 0.1
+    hint = rng.normal(size=(f, 3))
+    for h in (hint, None):
+        got = leg_turns(hip, knee, ankle, c, h, feet.KNEE_SOFT, room, up, moving)
+        with monkeypatch.context() as mp:
+            mp.setattr(feet._jit, "ready", lambda: False)
+            want = feet._leg_turns(hip, knee, ankle, c, h, room, up, moving)
+        for g, w in zip(got, want):
+            np.testing.assert_allclose(g, w, rtol=0, atol=1e-12)
+    short = room - (feet.two_bone_ik(hip, knee, ankle, ankle + c, hint, soft=feet.KNEE_SOFT)[1] - ankle) @ up
+    assert (short > 0).sum() > 100 and (~moving).sum() > 100  # lifted feet, and still frames, are in it
+    assert feet._jit.ready()  # with the kernel's module loaded, the lock takes the kernel

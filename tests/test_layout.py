@@ -187,7 +187,7 @@ MAX_LINES = 60
 #: the exemptions, by name: the compiled kernels (functions decorated ``@njit``, a loop each that
 #: numba compiles whole, in these modules) and the argparse parser builder (one call per option)
 KERNEL_MODULES = {"mocap_retarget/bvh/_fastio.py", "mocap_retarget/core/_fastkin.py", "mocap_retarget/method/solver.py",
-                  "mocap_retarget/method/_fastrefine.py"}
+                  "mocap_retarget/method/_fastrefine.py", "mocap_retarget/method/_fastfeet.py"}
 LONG_OK = {"mocap_retarget/cli/commands.py:build_parser"}
 
 

@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from .. import _jit
 from ..rig.parts import foot_joints, leg_length, lowest_foot_height, toe_joints
 from ..core.arrays import along, horizontal, median0, unique_ints
 from ..core.filters import gaussian_smooth, smoothstep
@@ -619,6 +620,30 @@ def lock_feet(parents: np.ndarray, local_r: np.ndarray, trans: np.ndarray, legs:
     return out
 
 
+def _leg_turns(hip_p, knee_p, ankle_p, c, hint, room, up, moving):
+    """The thigh's and the shin's world turns (f, 3, 3) that put the ankle at ``ankle_p + c``
+    (two-bone IK with a soft knee, :data:`KNEE_SOFT`): where that leaves a foot lower than
+    ``room`` (f,) allows, exactly up to it; the identity where not ``moving`` (f,). The compiled
+    kernel (:func:`._fastfeet.leg_turns`) where kernels are loaded, the same steps in numpy else."""
+    if _jit.ready():
+        from ._fastfeet import leg_turns
+
+        return leg_turns(hip_p, knee_p, ankle_p, c, hint, KNEE_SOFT, room, up, moving)
+    knee_n, ankle_n = two_bone_ik(hip_p, knee_p, ankle_p, ankle_p + c, hint, soft=KNEE_SOFT)
+    # the foot moves with the ankle (it keeps its world orientation): below the floor, lifted exactly
+    short = np.maximum(room - (ankle_n - ankle_p) @ up, 0.0)
+    lifted = np.flatnonzero(short > 0)  # (those frames only: a frame's turn is its own, whatever its block)
+    if lifted.size:
+        knee_n[lifted], ankle_n[lifted] = two_bone_ik(
+            hip_p[lifted], knee_n[lifted], ankle_n[lifted], ankle_n[lifted] + short[lifted, None] * up,
+            None if hint is None else hint[lifted])
+    q1 = minimal_rotation(knee_p - hip_p, knee_n - hip_p)
+    thigh_child = _matvec(q1, ankle_p - knee_p)
+    q2 = minimal_rotation(thigh_child, ankle_n - knee_n)
+    eye = np.eye(3)
+    return np.where(moving[:, None, None], q1, eye), np.where(moving[:, None, None], q2, eye)
+
+
 def _lock_block(parents: np.ndarray, local_r: np.ndarray, pos: np.ndarray, feet: list[list[int]], plan: list,
                 up: np.ndarray, a: int, b: int) -> None:
     """:func:`lock_feet` on frames a:b: each leg of ``plan`` (k, knee, ankle, correction (F, 3),
@@ -650,19 +675,7 @@ def _lock_block(parents: np.ndarray, local_r: np.ndarray, pos: np.ndarray, feet:
         c, moving = c[a:b], moving[a:b]
         hip_p, knee_p, ankle_p = pos[a:b, r1], pos[a:b, knee_j], pos[a:b, ankle_j]
         hint = pos[a:b, feet[k][-1]] - ankle_p if feet[k][-1] != ankle_j else None  # the toes point forward
-        knee_n, ankle_n = two_bone_ik(hip_p, knee_p, ankle_p, ankle_p + c, hint, soft=KNEE_SOFT)
-        # the foot moves with the ankle (it keeps its world orientation): below the floor, lifted exactly
-        short = np.maximum(least[a:b] - low[a:b] - (ankle_n - ankle_p) @ up, 0.0)
-        lifted = np.flatnonzero(short > 0)  # (those frames only: a frame's turn is its own, whatever its block)
-        if lifted.size:
-            knee_n[lifted], ankle_n[lifted] = two_bone_ik(
-                hip_p[lifted], knee_n[lifted], ankle_n[lifted], ankle_n[lifted] + short[lifted, None] * up,
-                None if hint is None else hint[lifted])
-        q1 = minimal_rotation(knee_p - hip_p, knee_n - hip_p)
-        thigh_child = _matvec(q1, ankle_p - knee_p)
-        q2 = minimal_rotation(thigh_child, ankle_n - knee_n)
-        q1 = np.where(moving[:, None, None], q1, eye)
-        q2 = np.where(moving[:, None, None], q2, eye)
+        q1, q2 = _leg_turns(hip_p, knee_p, ankle_p, c, hint, least[a:b] - low[a:b], up, moving)
         # this leg's world rotations, all taken before any of its local rotations change
         w_p1, w_r1, w_p2, w_r2, w_pa, w_a = (world_of(int(j)) for j in (
             parents[r1], r1, parents[r2], r2, parents[ankle_j], ankle_j))
