@@ -101,6 +101,22 @@ def without(sk: Skeleton, drop: list[str]) -> tuple[Skeleton, list[str]]:
     return rebuild(sk, keep, end_sites=es), [sk.names[j] for j in keep]
 
 
+def collapsed(sk: Skeleton, drop: list[str]) -> tuple[Skeleton, list[str]]:
+    """The joints ``drop`` removed, their children hung from the removed joint's parent with the
+    offsets summed (every other joint's rest position unchanged): a finger's carpal link taken
+    out, its knuckle on the hand."""
+    gone = {sk.index(n) for n in drop}
+    off = sk.offsets.copy()
+    parents = sk.parents.copy()
+    for j in range(sk.n_joints):
+        while parents[j] in gone:
+            off[j] = off[j] + off[parents[j]]
+            parents[j] = sk.parents[parents[j]]
+    keep = [j for j in range(sk.n_joints) if j not in gone]
+    tmp = Skeleton(list(sk.names), parents, off, sk.channels, sk.end_sites)
+    return rebuild(tmp, keep), [sk.names[j] for j in keep]
+
+
 def floor_root(sk: Skeleton, name: str = "Root") -> tuple[Skeleton, list[str | None]]:
     """A static root at the floor above the old root, which keeps its position channels (Bandai)."""
     names = [name] + list(sk.names)

@@ -340,8 +340,9 @@ CONTACT_MISSES = {
     # meets 5.97 where 5.56 is asked, the fit and stage 10 take it to 6.46, rotation copy 6.34)
     ("pymo_av_8walk_xyz.bvh", "pybvh_test3_60j_mixed_orders.bvh"): ("0.0149 / 0.0147 = 1.02x (1.07x without the"
                                                                    " temporal pull, 1.17x before the touches)"),
-    ("mixamo55_walk.bvh", "pybvh_test3_60j_mixed_orders.bvh"): ("0.0247 / 0.0165 = 1.50x (1.51x without the"
-                                                                  " temporal pull, 1.68x before the touches)"),
+    # (1.50x while the map paired the source's knuckles with the rig's carpal links; 0.82x with
+    # the rig's fingers taken off: its fingers' touches still pull the wrist from the hip)
+    ("mixamo55_walk.bvh", "pybvh_test3_60j_mixed_orders.bvh"): "0.0176 / 0.0165 = 1.07x",
     # (CMU 02_01 with the hands clasped onto Biovision's rig, 0.0091 against the 0.0089 bar, and
     # CMU 02_01 onto Bandai's, 0.0067 against 0.0041, met from the solve's temporal pull: 0.0083
     # and 0.0036)

@@ -13,6 +13,7 @@ import itertools
 import json
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 import rig_support as rs
@@ -432,14 +433,83 @@ def test_vendor_like_rigs_map_role_to_role(vendor, name, clips):
 
 
 def test_fingers_by_name_sixty_joints_to_vendor_rigs(clips):
-    """Each finger's first and last joints pair with the same finger's (matched at the ends)."""
+    """Each finger's knuckle and last joint pair with the same finger's (matched at the ends). The
+    60-joint file's index, ring and pinky start with a carpal link (``HandIndex``: 0.05 of the
+    hand's reach from the wrist, its knuckle ``HandIndex1`` at 0.52; the rigs' first joints,
+    knuckles, at 0.49 and 0.56): the carpals are left out, both ways."""
     src = clips["pybvh_test3_60j_mixed_orders.bvh"]
     mixamo = find_map(src, rs.zero_frames(rs.mixamo_like()))
     unreal = find_map(src, rs.zero_frames(rs.unreal_like()))
-    first = {"Thumb": "Thumb1", "Index": "Index", "Middle": "Middle1", "Ring": "Ring", "Pinky": "Pinky"}
+    back = find_map(rs.zero_frames(rs.unreal_like()), src)
     for s, u in (("Left", "l"), ("Right", "r")):
-        for f, j in first.items():
-            assert mixamo.pairs[f"{s}Hand{j}"] == f"mixamorig:{s}Hand{f}1"
+        for f in ("Thumb", "Index", "Middle", "Ring", "Pinky"):
+            assert mixamo.pairs[f"{s}Hand{f}1"] == f"mixamorig:{s}Hand{f}1"
             assert mixamo.pairs[f"{s}Hand{f}3"] == f"mixamorig:{s}Hand{f}4"
-            assert unreal.pairs[f"{s}Hand{j}"] == f"{f.lower()}_01_{u}"
+            assert unreal.pairs[f"{s}Hand{f}1"] == f"{f.lower()}_01_{u}"
             assert unreal.pairs[f"{s}Hand{f}3"] == f"{f.lower()}_03_{u}"
+            assert back.pairs[f"{f.lower()}_01_{u}"] == f"{s}Hand{f}1"
+        for f in ("Index", "Ring", "Pinky"):
+            assert f"{s}Hand{f}" in mixamo.unmatched_source and f"{s}Hand{f}" in unreal.unmatched_source
+            assert f"{s}Hand{f}" in back.unmatched_target
+
+
+#: the 60-joint file's carpal links: a short link from the wrist (0.05-0.12 of the hand's reach)
+#: before the index's, ring's and pinky's knuckles (0.46-0.52)
+CARPALS = [f"{s}Hand{f}" for s in ("Left", "Right") for f in ("Index", "Ring", "Pinky")]
+KNUCKLES = [f"{s}Hand{f}1" for s in ("Left", "Right") for f in ("Thumb", "Index", "Middle", "Ring", "Pinky")]
+
+
+def _prefixed(sk, prefix="rig_"):
+    return rs.zero_frames(rs.renamed(sk, lambda n: prefix + n)[0])
+
+
+def _with_metacarpals(sk, fraction):
+    """Mixamo-style fingers with a metacarpal link: a joint on each index, ring and pinky palm
+    bone at ``fraction`` of it from the wrist (``...Meta``)."""
+    for s in ("Left", "Right"):
+        for f in ("Index", "Ring", "Pinky"):
+            sk, _ = rs.insert_joint(sk, f"mixamorig:{s}Hand{f}1", f"mixamorig:{s}Hand{f}Meta", fraction)
+    return sk
+
+
+@pytest.mark.parametrize("case", ["carpals onto none", "none onto carpals", "carpals onto carpals",
+                                  "carpals onto metacarpals", "metacarpals onto none"])
+def test_finger_knuckles_pair_across_carpal_links(case, clips):
+    """A finger's knuckle pairs with the other finger's knuckle whether either, both or neither
+    starts with a carpal or metacarpal link (by where the joints lie from the wrist along the
+    finger; names cannot help: every rig joint renamed); a link the other finger lacks is left
+    out, links on both pair; the map back is the inverse. (Pairing the first joints as such put
+    the 60-joint file's carpal, 0.05 of its hand's reach from the wrist, with a knuckle at 0.5.)"""
+    sixty = clips["pybvh_test3_60j_mixed_orders.bvh"]
+    if case == "carpals onto none":
+        src, rig = sixty, _prefixed(rs.collapsed(sixty.skeleton, CARPALS)[0])
+        want = {k: "rig_" + k for k in KNUCKLES}
+        left_out = CARPALS
+    elif case == "none onto carpals":
+        src, rig = _prefixed(rs.collapsed(sixty.skeleton, CARPALS)[0]), sixty
+        want = {"rig_" + k: k for k in KNUCKLES}
+        left_out = CARPALS
+    elif case == "carpals onto carpals":
+        src, rig = sixty, _prefixed(sixty.skeleton)
+        want = {k: "rig_" + k for k in KNUCKLES + CARPALS}
+        left_out = []
+    else:
+        base = read_bvh(Path(__file__).parent / "fixtures" / "mixamo55_rig.bvh").skeleton
+        metas = [f"mixamorig:{s}Hand{f}Meta" for s in ("Left", "Right") for f in ("Index", "Ring", "Pinky")]
+        if case == "carpals onto metacarpals":
+            src, rig = sixty, rs.zero_frames(_with_metacarpals(base, 0.3))
+            want = {k: "mixamorig:" + k for k in KNUCKLES}
+            want.update({c: "mixamorig:" + c + "Meta" for c in CARPALS})
+            left_out = []
+        else:
+            src, rig = rs.zero_frames(_with_metacarpals(base, 0.3)), rs.zero_frames(base)
+            want = {"mixamorig:" + k: "mixamorig:" + k for k in KNUCKLES}
+            left_out = metas
+    there, back = find_map(src, rig), find_map(rig, src)
+    for s, r in want.items():
+        assert there.pairs.get(s) == r, s
+        assert back.pairs.get(r) == s, r
+    for s in left_out:  # on whichever side has them
+        assert s in there.unmatched_source + there.unmatched_target, s
+        assert s in back.unmatched_source + back.unmatched_target, s
+    assert {r: s for s, r in there.pairs.items()} == back.pairs

@@ -16,6 +16,8 @@ What is checked, on the shared files and on rigs made from them (tests/rig_suppo
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 import rig_support as rs
@@ -539,6 +541,28 @@ def test_blender_imports_the_rig_outputs(pair, written):
 
 
 # ------------------------------------------------------------------------------ vendor-like rigs
+@pytest.mark.parametrize("there", [True, False])
+def test_hand_turns_as_the_source_hand_through_carpal_links(there):
+    """The 60-joint file's index, ring and pinky start with carpal links (``HandRing``: 0.37 from
+    the wrist, its knuckle ``HandRing1`` 3.55 out) that a Mixamo-style hand lacks: onto it and
+    from it, the rig's hand is fitted to the bones from the wrist to the knuckles (through the
+    carpals), not to the carpals' own short links, so the middle finger's knuckle (no carpal on
+    either side) leaves the wrist within 4 degrees of the source's on every frame (the hands'
+    rest shapes differ by 2.8); fitted to the carpal links it was 11.6."""
+    sixty = read_bvh(shared("pybvh_test3_60j_mixed_orders.bvh"))
+    mixamo = read_bvh(Path(__file__).parent / "fixtures" / "mixamo55_walk.bvh")
+    src, rig = (mixamo, rs.zero_frames(sixty.skeleton)) if there else (sixty, rs.zero_frames(mixamo.skeleton))
+    rc = rotation_copy(src, rig)
+    P, Q = src.positions() @ rc.G.T, rc.positions
+    for side in ("Left", "Right"):
+        name = {sk: [next(n for n in sk.names if n.endswith(f"{side}Hand{j}")) for j in ("", "Middle1")]
+                for sk in (src.skeleton, rig.skeleton)}
+        (a0, a1), (b0, b1) = ([sk.index(n) for n in name[sk]] for sk in (src.skeleton, rig.skeleton))
+        a, b = P[:, a1] - P[:, a0], Q[:, b1] - Q[:, b0]
+        cos = np.sum(a * b, axis=-1) / np.linalg.norm(a, axis=-1) / np.linalg.norm(b, axis=-1)
+        assert np.degrees(np.arccos(np.clip(cos, -1.0, 1.0))).max() < 4.0, side
+
+
 @pytest.mark.parametrize("name", ["cmu_02_01_walk.bvh", "bandai_bow_old_001.bvh", "pybvh_test3_60j_mixed_orders.bvh"])
 def test_onto_unreal_like_rig_and_back(name, tmp_path):
     """Onto a Z-up A-pose rig with a floor root, IK helpers and twist leaves: Z-up output whose head

@@ -287,22 +287,42 @@ def _targets(rv: _View, sv: _View, j: int, src_of: np.ndarray, spans: "_Spans") 
         s_path = set(sv.sk.path_to_root(int(src_of[t]))[1:])
         if not any(u in r_path and int(src_of[u]) in s_path and not through
                    for u, (_, _, through, _) in found.items() if u != t):
-            out.append((_first_piece(rv, j, t), spans.rest(k, int(src_of[t])), t))
+            out.append((_first_piece(rv, j, t, spans.base_r), spans.rest(k, int(src_of[t])), t))
     return out
 
 
-def _first_piece(v: _View, top: int, bottom: int) -> np.ndarray:
+def _first_piece(v: _View, top: int, bottom: int, through: frozenset = frozenset()) -> np.ndarray:
     """Rest vector from ``top`` to the first joint apart from it on the path down to ``bottom``
     (its descendant): the piece of the bone to ``bottom`` that ``top``'s own rotation turns (the
-    whole bone where no joint lies between; joints at ``top``'s place are seen through)."""
+    whole bone where no joint lies between; joints at ``top``'s place are seen through, and so
+    are those of ``through``: a finger's carpal links, :func:`_finger_bases`)."""
     path = v.sk.path_to_root(bottom)
     path = path[: path.index(top)][::-1]
     eps = 1e-9 * v.scale
     for r in path:
         d = v.rest[r] - v.rest[top]
-        if np.linalg.norm(d) > eps:
+        if r not in through and np.linalg.norm(d) > eps:
             return d
     return v.rest[bottom] - v.rest[top]
+
+
+def _finger_bases(v: _View, body, paired: np.ndarray) -> frozenset:
+    """A skeleton's finger joints that come before their finger's first paired joint, the
+    finger's knuckle (``paired`` (J,) bool): the carpal links a joint map leaves out where the
+    other skeleton has none (the 60-joint file's ``HandIndex``, ``HandRing``, ``HandPinky``).
+    The hand's own rotation turns its knuckles through them: its bones to the knuckles are the
+    whole way there on both skeletons (:func:`_first_piece`), at rest (:class:`_Spans`). A
+    carpal's own turns are what the other skeleton cannot carry; followed per frame they would
+    tilt the hand and its other fingers, and a round trip onto a rig without carpals and back
+    would not bring the hand home. Fingers with no paired joint give none."""
+    out = set()
+    for arm in body.arms.values():
+        for path in arm.fingers.values():
+            first = next((i for i, j in enumerate(path) if paired[j]), None)
+            if first:
+                down = v.sk.path_to_root(path[first])
+                out.update(down[1: down.index(arm.end)])
+    return frozenset(j for j in out if not paired[j])
 
 
 def _tip(v: _View, j: int) -> np.ndarray | None:
@@ -390,8 +410,10 @@ class _Spans:
 
     ``w_src`` joint-major (J_s, F, 3, 3), ``p_src`` (F, J_s, 3): the source's motion."""
 
-    def __init__(self, sv: _View, src_of: np.ndarray, G: np.ndarray, w_src: np.ndarray, p_src: np.ndarray):
+    def __init__(self, sv: _View, src_of: np.ndarray, G: np.ndarray, w_src: np.ndarray, p_src: np.ndarray,
+                 base_s: frozenset = frozenset(), base_r: frozenset = frozenset()):
         self.sv, self.G, self.w, self.p = sv, G, w_src, p_src
+        self.base_s, self.base_r = base_s, base_r  # the fingers' carpal links (:func:`_finger_bases`)
         self.paired = set(int(k) for k in src_of[src_of >= 0])
         self._moving: dict[tuple[int, int], bool] = {}
 
@@ -404,7 +426,8 @@ class _Spans:
         if key not in self._moving:
             path = self.sv.sk.path_to_root(kd)
             between = path[1: path.index(k)] if k in path else []
-            apart = any(np.linalg.norm(self.sv.rest[r] - self.sv.rest[k]) > 1e-9 * self.sv.scale for r in between)
+            apart = any(np.linalg.norm(self.sv.rest[r] - self.sv.rest[k]) > 1e-9 * self.sv.scale
+                        for r in between if r not in self.base_s)
             ok = apart and not any(r in self.paired for r in between) and self.p.shape[0] > 1
             if ok:
                 d = self.chord(k, kd)
@@ -417,7 +440,7 @@ class _Spans:
         """The source's rest vector (3,) of the bone k -> kd (not turned by G)."""
         if self.moving(k, kd):
             return self.sv.rest[kd] - self.sv.rest[k]
-        return _first_piece(self.sv, k, kd)
+        return _first_piece(self.sv, k, kd, self.base_s)
 
 
 def _frame_alignments(rv: _View, sv: _View, src_of: np.ndarray, G: np.ndarray, kind: list[str],
@@ -761,7 +784,8 @@ def rig_copy(source: Motion, rig: Motion | Skeleton, joint_map: JointMap | None 
     chains = {j: (anchor[j], below[j], float(frac[j])) for j in range(rig_sk.n_joints) if kind[j] == "chain"}
     w_src, p_src = source.world()
     w_src = np.ascontiguousarray(np.swapaxes(w_src, 0, 1))  # joint-major: each joint's frames contiguous
-    spans = _Spans(sv, src_of, G, w_src, p_src)
+    spans = _Spans(sv, src_of, G, w_src, p_src, _finger_bases(sv, sb, np.isin(np.arange(sv.sk.n_joints), jm.source_index)),
+                   _finger_bases(rv, rb, src_of >= 0))
     facing = _rest_facing(source, rig, sb, rb, G, s_up, r_up)
     A = _alignments(rv, sv, src_of, G, kind, facing, chains, spans)
 

@@ -9,7 +9,8 @@
 2. the parts are paired role by role; the joints between two roles (spine, neck, collar, twist
    joints, phalanges) are paired along their chains, at the ends and proportionally in between
    (by where each joint lies along the chain), so 3 spine joints pair with 1 and Neck + Neck1
-   with Neck;
+   with Neck; a finger's carpal link that the other finger lacks is left out, so knuckles pair
+   with knuckles (:func:`_base_links`);
 3. joints still unpaired under paired parents (eyes, twist leaves, end joints) are paired by
    the direction of their bone in the body's frame.
 
@@ -117,6 +118,37 @@ def _chain_positions(v: _View, start: int | None, joints: list[int], end: int) -
     return arc[off:off + len(joints)] / arc[-1]
 
 
+def _finger_reach(v: _View, wrist: int, fingers: dict[str, list[int]]) -> tuple[dict[int, float], float]:
+    """Where each finger joint lies from the wrist along the tree (the sum of the links on the
+    path, through joints another finger owns: the 60-joint file's pinky hangs off ``HandRing``),
+    and the hand's reach: the longest such path to a finger's far end (its last joint's End
+    Site, else the joint). Returns ({joint: distance}, reach)."""
+    out, reach = {}, 0.0
+    for path in fingers.values():
+        down = v.sk.path_to_root(path[-1])
+        down = down[: down.index(wrist) + 1][::-1]
+        pts = np.vstack([v.rest[down], v.tip(path[-1], rest=True)[None]])
+        arc = np.concatenate(([0.0], np.cumsum(np.linalg.norm(np.diff(pts, axis=0), axis=1))))
+        out.update({j: float(arc[down.index(j)]) for j in path})
+        reach = max(reach, float(arc[-1]))
+    return out, reach
+
+
+def _base_links(a: list[float], b: list[float]) -> tuple[int, int]:
+    """How many leading joints of two fingers to leave out so that their first joints pair:
+    ``a``, ``b`` where each finger's joints lie from the wrist (fractions of their hand's reach,
+    :func:`_finger_reach`). A finger that starts with a carpal or metacarpal link the other lacks
+    (the 60-joint file's ``HandRing``, 0.05 of its hand's reach out, before its knuckle
+    ``HandRing1`` at 0.49) has the other's first joint (a knuckle: 0.51 on a Mixamo-like rig)
+    nearest one of its later joints: those before it are left out. The same answer, swapped,
+    whichever finger is the source."""
+    if not a or not b:
+        return 0, 0
+    i = int(np.argmin([abs(x - b[0]) for x in a]))
+    j = int(np.argmin([abs(y - a[0]) for y in b]))
+    return (i, 0) if i > 0 else (0, j)
+
+
 def _align(a: np.ndarray, b: np.ndarray, a_names: list[str], b_names: list[str]) -> list[tuple[int, int]]:
     """Monotone pairing of min(len(a), len(b)) positions of two chains, least total |a_i - b_j|
     (names that agree break ties). Returns index pairs (i, j)."""
@@ -218,9 +250,17 @@ class _Matcher:
             if r not in paired:
                 self.parts.append((part, None, r))
 
-    def path(self, part: str, s_path: list[int], r_path: list[int], tip_s: bool, tip_r: bool) -> None:
+    def path(self, part: str, s_path: list[int], r_path: list[int], tip_s: bool, tip_r: bool,
+             lead: tuple[int, int] = (0, 0)) -> None:
         """Pair two paths (a finger, a foot) at their first joints, at their tips (when both are
-        named as tips, or neither is) and proportionally in between."""
+        named as tips, or neither is) and proportionally in between. ``lead``: how many leading
+        joints of each (a finger's carpal link, :func:`_base_links`) are left out first; the
+        tips stay paired."""
+        anchored = tip_s == tip_r and len(s_path) > 1 and len(r_path) > 1
+        i, j = (min(lead[0], len(s_path) - 1 - anchored), min(lead[1], len(r_path) - 1 - anchored))
+        if i > 0 or j > 0:
+            self.parts += [(part, s, None) for s in s_path[:i]] + [(part, None, r) for r in r_path[:j]]
+            s_path, r_path = s_path[i:], r_path[j:]
         if not s_path or not r_path:
             for s in s_path:
                 self.parts.append((part, s, None))
@@ -248,13 +288,17 @@ class _Matcher:
         self.chain(f"{word}: {'upper arm' if arm else 'thigh'}", s.root, s.upper, s.mid, r.root, r.upper, r.mid)
         self.chain(f"{word}: {'forearm' if arm else 'shin'}", s.mid, s.lower, s.end, r.mid, r.lower, r.end)
         if arm:
+            (at_s, reach_s), (at_r, reach_r) = _finger_reach(self.sv, s.end, s.fingers), _finger_reach(self.rv, r.end, r.fingers)
             for f in FINGERS:
                 if f in s.fingers or f in r.fingers:
                     sp, rp = s.fingers.get(f, []), r.fingers.get(f, [])
                     if sp and rp and not _same_spread(self.sv, s, sp, self.rv, r, rp):
                         sp, rp = [], []  # a thumb is not a hand's end joint
+                    lead = (0, 0)
+                    if reach_s > 1e-9 * self.sv.scale and reach_r > 1e-9 * self.rv.scale:
+                        lead = _base_links([at_s[k] / reach_s for k in sp], [at_r[k] / reach_r for k in rp])
                     self.path(f"{word}: {f}", sp, rp, bool(sp) and _is_tip(self.sv.name(sp[-1])),
-                              bool(rp) and _is_tip(self.rv.name(rp[-1])))
+                              bool(rp) and _is_tip(self.rv.name(rp[-1])), lead)
         else:
             sx, rx = s.extremity, r.extremity
             self.path(f"{word}: toes", sx, rx, bool(sx) and _is_tip(self.sv.name(sx[-1])),
