@@ -445,6 +445,16 @@ def test_touching_hands_keep_the_sources_side_of_the_body(pair, pair_rows):
     assert row["distance_side"] <= 0.05, (row["distance_side"], row["copy_side"])
 
 
+def test_a_walks_elbow_pulled_to_the_hip_keeps_its_side(pair_rows):
+    """CMU 12_01's walk onto the 60-joint file: where the contact weight pulls an elbow or a wrist
+    to the hip, stage 10 holds its side too (its touch test is the contact weight's range). With
+    the sides held only below 0.12 of the scaled distance while the weight pulls until 0.15, 10 of
+    the 37 touching joint-frames came out on the other side of the frontal plane (0.27; copy 0.00)."""
+    row = pair_rows[("cmu_12_01_walk.bvh", "pybvh_test3_60j_mixed_orders.bvh")]
+    assert row["side_frames"] >= 30
+    assert row["distance_side"] <= 0.1, (row["distance_side"], row["copy_side"])
+
+
 def test_the_solve_both_ways_keeps_the_deeper_minimum():
     """The Bandai bow onto H36M's rig, solved only forwards, follows one local minimum of the
     stress until it falls into a deeper one (by more than 15% in two frames; the wrists dip

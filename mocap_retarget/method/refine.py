@@ -32,7 +32,7 @@ from .distances import DistanceProblem, ancestor_matrix
 from .options import RetargetOptions
 from .solver import CONTACT_RANGE
 
-__all__ = ["RATE", "SMOOTH", "DAMPING", "SIDE_RANGE", "SIDE_CLEAR", "SIDE_MARGIN", "SIDE_WEIGHT", "movable_joints",
+__all__ = ["RATE", "SMOOTH", "DAMPING", "SIDE_CLEAR", "SIDE_MARGIN", "SIDE_WEIGHT", "movable_joints",
            "below", "normal_equations", "frontal_normal", "source_sides", "side_equations", "turn", "refine_on_bones",
            "refine_target"]
 
@@ -43,11 +43,8 @@ SMOOTH = 0.1
 #: Marquardt damping of each step (times the diagonal of the normal equations)
 DAMPING = 0.5
 #: :func:`side_equations`: a point is held on the source's side of the body's frontal plane while
-#: it touches another (its scaled distance, as :attr:`~.problem.Touches.scale` makes it, below the
-#: first value, none from the second: a hand at the pelvis, not a walk's hand swinging by the hip)
-SIDE_RANGE = (0.06, 0.12)
-#: ... where the source has it at least this far (times its stature) from that plane, fully from
-#: twice it (a hand in the plane has no side to keep)
+#: it touches another (:func:`source_sides`) and the source has it at least this far (times its
+#: stature) from that plane, fully from twice it (a hand in the plane has no side to keep)
 SIDE_CLEAR = 0.02
 #: ... at least this share of the source's distance from the plane (times the statures' ratio)
 SIDE_MARGIN = 0.5
@@ -287,7 +284,7 @@ def _sides(src: np.ndarray, touches, up: np.ndarray | None, under: np.ndarray, w
     dist, weight = source_sides(src, touches)
     if not weight.any():
         return None
-    return dist * touches.ratio, weight * np.sqrt(SIDE_WEIGHT * float(np.median(w))), under, touches.body[0]
+    return dist * touches.ratio, weight * np.sqrt(SIDE_WEIGHT * float(median0(w.ravel()))), under, touches.body[0]
 
 
 def _lone_points(under: np.ndarray, movers: np.ndarray, points: np.ndarray) -> np.ndarray:
@@ -363,12 +360,13 @@ def frontal_normal(P: np.ndarray, body: tuple[int, int, int], up: np.ndarray) ->
 def source_sides(src: np.ndarray, touches) -> tuple[np.ndarray, np.ndarray]:
     """For the source's points ``src`` (f, n, 3): each point's signed distance from the body's
     frontal plane through the pelvis (f, n), and the weight (f, n) in [0, 1] of keeping that side
-    on the rig: the point touches another (:data:`SIDE_RANGE`) and is clear of the plane
+    on the rig: the point touches another (its :attr:`~.problem.Touches.scale`-d distance within
+    :data:`~.solver.CONTACT_RANGE`, the contact weight's fade) and is clear of the plane
     (:data:`SIDE_CLEAR`)."""
     normal = frontal_normal(src, touches.body, touches.up)
     p = touches.body[0]
     dist = np.einsum("fnk,fk->fn", src - src[:, p:p + 1], normal)
-    lo, hi = SIDE_RANGE
+    lo, hi = CONTACT_RANGE  # the contact weight's fade: a point pulled to another keeps its side meanwhile
     touch = np.zeros(dist.shape)
     for u, v in zip(*np.nonzero(np.triu(touches.pairs, 1))):
         d = np.linalg.norm(src[:, u] - src[:, v], axis=-1) * touches.scale[u, v]
