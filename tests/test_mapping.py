@@ -473,7 +473,8 @@ def _with_metacarpals(sk, fraction):
 
 
 @pytest.mark.parametrize("case", ["carpals onto none", "none onto carpals", "carpals onto carpals",
-                                  "carpals onto metacarpals", "metacarpals onto none"])
+                                  "carpals onto metacarpals", "carpals onto metacarpals far out",
+                                  "metacarpals onto none", "two-joint fingers with carpals onto none"])
 def test_finger_knuckles_pair_across_carpal_links(case, clips):
     """A finger's knuckle pairs with the other finger's knuckle whether either, both or neither
     starts with a carpal or metacarpal link (by where the joints lie from the wrist along the
@@ -489,6 +490,12 @@ def test_finger_knuckles_pair_across_carpal_links(case, clips):
         src, rig = _prefixed(rs.collapsed(sixty.skeleton, CARPALS)[0]), sixty
         want = {"rig_" + k: k for k in KNUCKLES}
         left_out = CARPALS
+    elif case == "two-joint fingers with carpals onto none":  # a carpal and a knuckle, no phalanges after
+        drop = [f"{side}Hand{f}{k}" for side in ("Left", "Right") for f in ("Index", "Ring") for k in (2, 3)]
+        src = rs.zero_frames(rs.collapsed(sixty.skeleton, drop)[0])
+        rig = rs.zero_frames(read_bvh(Path(__file__).parent / "fixtures" / "mixamo55_rig.bvh").skeleton)
+        want = {k: "mixamorig:" + k for k in KNUCKLES}
+        left_out = CARPALS
     elif case == "carpals onto carpals":
         src, rig = sixty, _prefixed(sixty.skeleton)
         want = {k: "rig_" + k for k in KNUCKLES + CARPALS}
@@ -496,8 +503,8 @@ def test_finger_knuckles_pair_across_carpal_links(case, clips):
     else:
         base = read_bvh(Path(__file__).parent / "fixtures" / "mixamo55_rig.bvh").skeleton
         metas = [f"mixamorig:{s}Hand{f}Meta" for s in ("Left", "Right") for f in ("Index", "Ring", "Pinky")]
-        if case == "carpals onto metacarpals":
-            src, rig = sixty, rs.zero_frames(_with_metacarpals(base, 0.3))
+        if case.startswith("carpals onto metacarpals"):  # links on both pair, wherever on the palm
+            src, rig = sixty, rs.zero_frames(_with_metacarpals(base, 0.7 if case.endswith("far out") else 0.3))
             want = {k: "mixamorig:" + k for k in KNUCKLES}
             want.update({c: "mixamorig:" + c + "Meta" for c in CARPALS})
             left_out = []

@@ -201,7 +201,8 @@ class RigCopy:
         World position of every rig joint.
     source_positions : ndarray, shape (F, J_src, 3), or None
         The source's joint positions the copy was made from (FK of ``source``), for a caller
-        that needs them next (the target side's postures), which takes them and sets None.
+        that needs them next: the target side's postures take them and set None (a run of
+        rotation copy alone, which poses no postures, keeps them with the copy).
     leg_ratio : float
         Rig hip-to-ankle length / source's: the scale of the root trajectory.
     carrier : int or None
@@ -241,7 +242,8 @@ class RigCopy:
     @property
     def world_rotations(self) -> np.ndarray:
         """World rotation of every rig joint (F, J_rig, 3, 3), as the written channels give them:
-        FK of :attr:`motion`, on each access (the copy holds no (F, J, 3, 3) array)."""
+        FK of :attr:`motion`, computed on each access (the copy holds no (F, J, 3, 3) array; a
+        caller that reads it more than once keeps the array itself)."""
         return self.motion.world()[0]
 
 

@@ -135,18 +135,24 @@ def _finger_reach(v: _View, wrist: int, fingers: dict[str, list[int]]) -> tuple[
 
 
 def _base_links(a: list[float], b: list[float]) -> tuple[int, int]:
-    """How many leading joints of two fingers to leave out so that their first joints pair:
-    ``a``, ``b`` where each finger's joints lie from the wrist (fractions of their hand's reach,
-    :func:`_finger_reach`). A finger that starts with a carpal or metacarpal link the other lacks
-    (the 60-joint file's ``HandRing``, 0.05 of its hand's reach out, before its knuckle
-    ``HandRing1`` at 0.49) has the other's first joint (a knuckle: 0.51 on a Mixamo-like rig)
-    nearest one of its later joints: those before it are left out. The same answer, swapped,
-    whichever finger is the source."""
+    """How many leading joints of two fingers to leave out so that their knuckles pair: ``a``,
+    ``b`` where each finger's joints lie from the wrist (fractions of their hand's reach,
+    :func:`_finger_reach`). Of the shifts that leave out the first i joints of one finger (i >= 0),
+    the one whose overlapping joints lie closest to each other along the finger (the least mean
+    |a - b| over the joints it pairs): a finger that starts with a carpal or metacarpal link the
+    other lacks (the 60-joint file's ``HandRing``, 0.05 of its hand's reach out, before its
+    knuckle ``HandRing1`` at 0.49, onto a Mixamo-like knuckle at 0.51) leaves the link out; links
+    on both fingers (a carpal at 0.05 and a metacarpal at 0.3) pair with each other, whatever
+    their places. The same answer, swapped, whichever finger is the source."""
     if not a or not b:
         return 0, 0
-    i = int(np.argmin([abs(x - b[0]) for x in a]))
-    j = int(np.argmin([abs(y - a[0]) for y in b]))
-    return (i, 0) if i > 0 else (0, j)
+    best, cost = (0, 0), np.inf
+    for i, j in [(0, 0)] + [(k, 0) for k in range(1, len(a))] + [(0, k) for k in range(1, len(b))]:
+        n = min(len(a) - i, len(b) - j)
+        c = float(np.mean(np.abs(np.asarray(a[i:i + n]) - np.asarray(b[j:j + n]))))
+        if c < cost - 1e-12:
+            best, cost = (i, j), c
+    return best
 
 
 def _align(a: np.ndarray, b: np.ndarray, a_names: list[str], b_names: list[str]) -> list[tuple[int, int]]:
@@ -257,7 +263,7 @@ class _Matcher:
         joints of each (a finger's carpal link, :func:`_base_links`) are left out first; the
         tips stay paired."""
         anchored = tip_s == tip_r and len(s_path) > 1 and len(r_path) > 1
-        i, j = (min(lead[0], len(s_path) - 1 - anchored), min(lead[1], len(r_path) - 1 - anchored))
+        i, j = (min(lead[0], len(s_path) - 1), min(lead[1], len(r_path) - 1))  # the knuckle is kept
         if i > 0 or j > 0:
             self.parts += [(part, s, None) for s in s_path[:i]] + [(part, None, r) for r in r_path[:j]]
             s_path, r_path = s_path[i:], r_path[j:]

@@ -483,7 +483,7 @@ class OtherRig(TargetSide):
         mine = rc.source_positions is not None and rc.source_positions.shape[0] == motion.n_frames and (
             motion is self._motion)
         source = rc.source_positions if mine else motion.positions()  # the copy's FK of this clip: the same array
-        rc.source_positions = None
+        rc.source_positions = self._motion = None
         return Postures(source, rc.positions)
 
     def copy_positions(self) -> np.ndarray:
