@@ -180,9 +180,9 @@ def _rot_channels(values, cols, axes, out):
 @njit(cache=True, nogil=True)
 def _fk_channels(parents, values, cols, axes, T, WR, P):
     """FK straight from the channels: each frame's local rotations (as :func:`_rot_channels`
-    makes them) into one frame's buffer, then :func:`_fk_frame`'s products; world rotations
-    written joint-major, WR (J, F, 3, 3), positions P (F, J, 3). No (F, J, 3, 3) array of local
-    rotations, and no copy to turn the world rotations joint-major."""
+    makes them) into one frame's buffer, then :func:`_fk_frame` on that frame of the outputs;
+    world rotations written joint-major, WR (J, F, 3, 3), positions P (F, J, 3). No (F, J, 3, 3)
+    array of local rotations, and no copy to turn the world rotations joint-major."""
     J = parents.shape[0]
     K = axes.size
     deg = np.pi / 180.0
@@ -196,20 +196,7 @@ def _fk_channels(parents, values, cols, axes, T, WR, P):
                 c[k] = np.cos(a)
                 s[k] = np.sin(a)
             _axis_product(c, s, axes, R[j])
-        for j in range(J):
-            p = parents[j]
-            if p < 0:
-                for a in range(3):
-                    for b in range(3):
-                        WR[j, f, a, b] = R[j, a, b]
-                    P[f, j, a] = T[f, j, a]
-            else:
-                for a in range(3):
-                    for b in range(3):
-                        WR[j, f, a, b] = (WR[p, f, a, 0] * R[j, 0, b] + WR[p, f, a, 1] * R[j, 1, b]
-                                          + WR[p, f, a, 2] * R[j, 2, b])
-                    P[f, j, a] = P[f, p, a] + (WR[p, f, a, 0] * T[f, j, 0] + WR[p, f, a, 1] * T[f, j, 1]
-                                               + WR[p, f, a, 2] * T[f, j, 2])
+        _fk_frame(parents, R, T[f], WR[:, f], P[f])
 
 
 def world_by_joint(parents: np.ndarray, values: np.ndarray, cols: np.ndarray, axes: np.ndarray,

@@ -55,6 +55,19 @@ def run_blocks(fn, blocks: list[tuple[int, int]], n_jobs: int = 1) -> None:
             pass
 
 
+def _one_order(sk: Skeleton) -> tuple[str, np.ndarray] | None:
+    """The rotation order every joint's channels share and their columns (J, k), or None (mixed
+    orders, or a joint without its own rotation channels)."""
+    orders = {sk.rotation_order(j) for j in range(sk.n_joints)}
+    if len(orders) != 1:
+        return None
+    order = orders.pop()
+    cols = [sk.rotation_columns(j) for j in range(sk.n_joints)]
+    if not order or any(len(c) != len(order) for c in cols):
+        return None
+    return order, np.array(cols)
+
+
 @dataclass(eq=False)
 class Motion:
     """A BVH clip.
@@ -130,17 +143,16 @@ class Motion:
         """Local rotation matrices of frames ``start:stop`` (default all), shape (F, J, 3, 3)."""
         sk = self.skeleton
         values = self.values[start:stop]
+        shared = _one_order(sk)
+        if shared is not None:  # one order for all: no copy
+            order, cols = shared
+            fast = _compiled(values.shape[0] * sk.n_joints)  # where euler_to_matrix compiles
+            if fast is not None:  # straight from the channels, the same matrices
+                return fast.rotations_from_channels(values, cols, np.array([_AXIS[a] for a in order]))
+            return euler_to_matrix(values[:, cols], order)
         by_order: dict[str, list[int]] = {}
         for j in range(sk.n_joints):
             by_order.setdefault(sk.rotation_order(j), []).append(j)
-        if len(by_order) == 1:
-            (order, joints), = by_order.items()
-            cols = [sk.rotation_columns(j) for j in joints]
-            if order and all(len(c) == len(order) for c in cols):  # one order for all: no copy
-                fast = _compiled(values.shape[0] * len(joints))  # where euler_to_matrix compiles
-                if fast is not None:  # straight from the channels, the same matrices
-                    return fast.rotations_from_channels(values, np.array(cols), np.array([_AXIS[a] for a in order]))
-                return euler_to_matrix(values[:, np.array(cols)], order)
         out = np.empty((values.shape[0], sk.n_joints, 3, 3))
         for order, joints in by_order.items():
             if not order:
@@ -180,18 +192,16 @@ class Motion:
 
     def world_by_joint(self) -> tuple[np.ndarray, np.ndarray]:
         """:meth:`world` with the rotations joint-major: (J, F, 3, 3), each joint's frames
-        contiguous, and the positions (F, J, 3). Where every joint has the same three rotation
-        channels and the kernels are loaded, straight from the channels (no (F, J, 3, 3) array
-        of local rotations, no copy); the same numbers either way."""
+        contiguous, and the positions (F, J, 3). Where every joint has the same rotation channels
+        (as :meth:`local_rotations`' fast path asks) and the kernels are loaded, straight from the
+        channels (no (F, J, 3, 3) array of local rotations, no copy); the same numbers either way."""
         sk = self.skeleton
-        orders = {sk.rotation_order(j) for j in range(sk.n_joints)}
-        cols = [sk.rotation_columns(j) for j in range(sk.n_joints)]
-        order = next(iter(orders))
-        if len(orders) == 1 and len(order) == 3 and all(len(c) == 3 for c in cols):
-            fast = _compiled(self.n_frames * sk.n_joints)
-            if fast is not None:
-                return fast.world_by_joint(sk.parents, self.values, np.array(cols),
-                                           np.array([_AXIS[a] for a in order]), self.local_translations())
+        shared = _one_order(sk)
+        fast = _compiled(self.n_frames * sk.n_joints) if shared is not None else None
+        if fast is not None:
+            order, cols = shared
+            return fast.world_by_joint(sk.parents, self.values, cols, np.array([_AXIS[a] for a in order]),
+                                       self.local_translations())
         w, p = self.world()
         return np.ascontiguousarray(np.swapaxes(w, 0, 1)), p
 
