@@ -185,8 +185,6 @@ def root_motion(motion: Motion, up: str | np.ndarray | None = None, smooth: floa
     return Motion(out.skeleton.with_offsets(offsets), out.values, out.frame_time)
 
 
-
-
 def _about(up: np.ndarray, angle: np.ndarray) -> np.ndarray:
     """Rotations (F, 3, 3) by ``angle`` (F,) radians about the unit axis ``up`` (Rodrigues)."""
     k = np.array([[0.0, -up[2], up[1]], [up[2], 0.0, -up[0]], [-up[1], up[0], 0.0]])

@@ -811,7 +811,6 @@ def rig_copy(source: Motion, rig: Motion | Skeleton, joint_map: JointMap | None 
     carrier = _carrier(rig_sk, r_pelvis)
     pos = _place(values, world, rig_sk, rv.offsets, carrier, r_pelvis, ratio * (p_src[:, s_pelvis] @ G.T))
     motion = Motion(rig_sk, values, source.frame_time)
-    del world
     return RigCopy(motion, jm, G, A, pos, float(ratio), carrier, kind, chains, s_up, r_up, p_src)
 
 
