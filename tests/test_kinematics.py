@@ -217,6 +217,28 @@ def test_threaded_stages_match_one_thread(monkeypatch):
     assert two == one
 
 
+def test_threaded_stages_onto_another_rig_match_one_thread(monkeypatch):
+    """Onto another family's rig, the rotation copy (the source's FK, the rig's Euler angles) and
+    stage 10 (its keyframes' steps, its frames' angles) give the same file in 1 or 2 threads (the
+    solve, both ways, kept on one thread)."""
+    from conftest import shared
+
+    from mocap_retarget.bvh import format_bvh, read_bvh
+    from mocap_retarget.method import solver
+    from mocap_retarget.method.options import RetargetOptions
+    from mocap_retarget.method.pipeline import retarget
+    from mocap_retarget.rig.target import make_target
+
+    m = read_bvh(shared("cmu_01_01_jumps_long.bvh"))
+    target = make_target(m, target=read_bvh(shared("pymo_av_8walk_xyz.bvh")))
+    one = retarget(m, target, options=RetargetOptions(n_jobs=1))
+    plain = solver.solve_sequence
+    monkeypatch.setattr(solver, "solve_sequence", lambda *a, **k: plain(*a, **{**k, "n_jobs": 1}))
+    two = retarget(m, target, options=RetargetOptions(n_jobs=2))
+    assert np.array_equal(two.copy.values, one.copy.values)
+    assert format_bvh(two.motion, n_jobs=1) == format_bvh(one.motion, n_jobs=1)
+
+
 @pytest.mark.parametrize("name", ["cmu_01_01_jumps_long.bvh", "pybvh_test3_60j_mixed_orders.bvh"])
 def test_world_by_joint_is_world_joint_major(name):
     """Motion.world_by_joint: world()'s rotations joint-major, C-contiguous, and its positions;
@@ -227,3 +249,5 @@ def test_world_by_joint_is_world_joint_major(name):
     assert wj.shape == (m.skeleton.n_joints, m.n_frames, 3, 3) and wj.flags.c_contiguous
     np.testing.assert_allclose(wj, np.swapaxes(w, 0, 1), rtol=0, atol=1e-12)
     np.testing.assert_allclose(pj, p, rtol=0, atol=1e-12 * np.abs(p).max())
+    wt, pt = m.world_by_joint(n_jobs=3)  # frames in three threads: the same numbers
+    assert np.array_equal(wt, wj) and np.array_equal(pt, pj)

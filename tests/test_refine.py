@@ -271,6 +271,32 @@ def test_the_compiled_steps_are_numpys_with_and_without_the_sides():
     assert np.array_equal(sgn > 0, Du[idx, np.repeat(np.arange(a.size), np.diff(ptr))])
 
 
+def test_the_compiled_steps_in_threads_are_the_same_steps():
+    """refine_steps with the keyframes split over threads: each keyframe's step is its own, so the
+    same numbers as in one thread, with and without side rows."""
+    from mocap_retarget.core.kinematics import forward_kinematics
+    from mocap_retarget.method._fastrefine import pair_movers, point_movers, refine_steps
+    from mocap_retarget.method.refine import DAMPING, SIDE_MARGIN, below
+
+    rng = np.random.default_rng(5)
+    f = 301
+    parents, points, movers, L, T = _random_tree(f, rng, 12)
+    X = forward_kinematics(parents, L, T)[1]
+    a, b = np.triu_indices(points.size, 1)
+    under = below(parents)
+    pairs = pair_movers(under[np.ix_(movers, points[a])], under[np.ix_(movers, points[b])])
+    sw = np.sqrt(rng.uniform(0.2, 1.0, size=(f, a.size)))
+    delta = rng.uniform(0.5, 3.0, size=(f, a.size))
+    normal = np.tile([0.0, 0.0, 1.0], (f, 1))
+    want = rng.uniform(-0.6, 0.6, size=(f, points.size))
+    ssw = rng.uniform(0.0, 1.5, size=(f, points.size))
+    for held in (None, (want, ssw, normal, 0, point_movers(under[np.ix_(movers, points)]))):
+        one = refine_steps(X, points, movers, a, b, pairs, sw, delta, held, SIDE_MARGIN, DAMPING)
+        for jobs in (2, 3):
+            assert np.array_equal(refine_steps(X, points, movers, a, b, pairs, sw, delta, held, SIDE_MARGIN,
+                                               DAMPING, jobs), one)
+
+
 def test_the_compiled_rotation_vectors_are_rodrigues():
     """The kernel's rotation matrices of rotation vectors (tiny, ordinary, near pi) are numpy's
     Rodrigues matrices, and rotations."""

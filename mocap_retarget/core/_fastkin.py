@@ -178,18 +178,18 @@ def _rot_channels(values, cols, axes, out):
 
 
 @njit(cache=True, nogil=True)
-def _fk_channels(parents, values, cols, axes, T, WR, P):
-    """FK straight from the channels: each frame's local rotations (as :func:`_rot_channels`
-    makes them) into one frame's buffer, then :func:`_fk_frame` on that frame of the outputs;
-    world rotations written joint-major, WR (J, F, 3, 3), positions P (F, J, 3). No (F, J, 3, 3)
-    array of local rotations, and no copy to turn the world rotations joint-major."""
+def _fk_channels(parents, values, cols, axes, T, f0, f1, WR, P):
+    """FK straight from the channels, frames f0:f1: each frame's local rotations (as
+    :func:`_rot_channels` makes them) into one frame's buffer, then :func:`_fk_frame` on that frame
+    of the outputs; world rotations written joint-major, WR (J, F, 3, 3), positions P (F, J, 3). No
+    (F, J, 3, 3) array of local rotations, and no copy to turn the world rotations joint-major."""
     J = parents.shape[0]
     K = axes.size
     deg = np.pi / 180.0
     c = np.empty(K)
     s = np.empty(K)
     R = np.empty((J, 3, 3))
-    for f in range(values.shape[0]):
+    for f in range(f0, f1):
         for j in range(J):
             for k in range(K):
                 a = values[f, cols[j, k]] * deg
@@ -200,17 +200,26 @@ def _fk_channels(parents, values, cols, axes, T, WR, P):
 
 
 def world_by_joint(parents: np.ndarray, values: np.ndarray, cols: np.ndarray, axes: np.ndarray,
-                   T: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+                   T: np.ndarray, n_jobs: int = 1) -> tuple[np.ndarray, np.ndarray]:
     """World rotations joint-major (J, F, 3, 3) and positions (F, J, 3) from channel values (F, C)
     in degrees (joint j's angles in columns ``cols[j]`` (J, K), about ``axes`` (K,)) and local
     translations T (F, J, 3): the same numbers as :func:`rotations_from_channels` then
-    :func:`forward_kinematics`."""
+    :func:`forward_kinematics`, in up to ``n_jobs`` threads over frames (the same numbers)."""
     F, J = T.shape[:2]
     WR = np.empty((J, F, 3, 3))
     P = np.empty((F, J, 3))
-    _fk_channels(np.ascontiguousarray(parents, dtype=np.int64), np.ascontiguousarray(values, dtype=np.float64),
-                 np.ascontiguousarray(cols, dtype=np.int64), np.ascontiguousarray(axes, dtype=np.int64),
-                 np.ascontiguousarray(T, dtype=np.float64), WR, P)
+    args = (np.ascontiguousarray(parents, dtype=np.int64), np.ascontiguousarray(values, dtype=np.float64),
+            np.ascontiguousarray(cols, dtype=np.int64), np.ascontiguousarray(axes, dtype=np.int64),
+            np.ascontiguousarray(T, dtype=np.float64))
+    n_jobs = max(1, min(n_jobs, F // 512 or 1))
+    bounds = np.linspace(0, F, n_jobs + 1).astype(np.int64)
+    if n_jobs == 1:
+        _fk_channels(*args, 0, F, WR, P)
+    else:
+        from concurrent.futures import ThreadPoolExecutor
+
+        with ThreadPoolExecutor(n_jobs) as ex:
+            list(ex.map(lambda i: _fk_channels(*args, bounds[i], bounds[i + 1], WR, P), range(n_jobs)))
     return WR, P
 
 

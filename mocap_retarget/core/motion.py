@@ -190,18 +190,19 @@ class Motion:
         """World rotations (F, J, 3, 3) and positions (F, J, 3) of every joint."""
         return forward_kinematics(self.skeleton.parents, self.local_rotations(), self.local_translations())
 
-    def world_by_joint(self) -> tuple[np.ndarray, np.ndarray]:
+    def world_by_joint(self, n_jobs: int = 1) -> tuple[np.ndarray, np.ndarray]:
         """:meth:`world` with the rotations joint-major: (J, F, 3, 3), each joint's frames
         contiguous, and the positions (F, J, 3). Where every joint has the same rotation channels
         (as :meth:`local_rotations`' fast path asks) and the kernels are loaded, straight from the
-        channels (no (F, J, 3, 3) array of local rotations, no copy); the same numbers either way."""
+        channels (no (F, J, 3, 3) array of local rotations, no copy), in up to ``n_jobs`` threads
+        over frames; the same numbers either way."""
         sk = self.skeleton
         shared = _one_order(sk)
         fast = _compiled(self.n_frames * sk.n_joints) if shared is not None else None
         if fast is not None:
             order, cols = shared
             return fast.world_by_joint(sk.parents, self.values, cols, np.array([_AXIS[a] for a in order]),
-                                       self.local_translations())
+                                       self.local_translations(), n_jobs=n_jobs)
         w, p = self.world()
         return np.ascontiguousarray(np.swapaxes(w, 0, 1)), p
 

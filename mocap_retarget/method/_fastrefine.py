@@ -196,10 +196,12 @@ def point_movers(under: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 def refine_steps(X: np.ndarray, points: np.ndarray, movers: np.ndarray, a: np.ndarray, b: np.ndarray, pairs,
-                 sw: np.ndarray, delta: np.ndarray, held, margin: float, damping: float) -> np.ndarray:
+                 sw: np.ndarray, delta: np.ndarray, held, margin: float, damping: float, n_jobs: int = 1) -> np.ndarray:
     """Damped Gauss-Newton steps (f, q, 3) of stage 10 (:func:`.refine._step`) for positions X
     (f, J, 3): ``pairs`` from :func:`pair_movers`, ``held`` None or (want (f, n), square-root
-    weights (f, n), normal (f, 3), the pelvis point, :func:`point_movers`' pair)."""
+    weights (f, n), normal (f, 3), the pelvis point, :func:`point_movers`' pair). Each keyframe's
+    step is its own: with ``n_jobs`` > 1, contiguous runs of keyframes in that many threads (the
+    same steps)."""
     f, q = X.shape[0], movers.size
     out = np.empty((f, q, 3))
     ptr, idx, sgn = pairs
@@ -209,9 +211,24 @@ def refine_steps(X: np.ndarray, points: np.ndarray, movers: np.ndarray, a: np.nd
         normal, pelvis, uptr, uidx = np.zeros((1, 3)), 0, np.zeros(points.size + 1, dtype=np.int64), idx[:0]
     else:
         want, ssw, normal, pelvis, (uptr, uidx) = held
-    _refine_steps(np.ascontiguousarray(X), points, movers, a, b, ptr, idx, sgn, sw, delta, held is not None,
-                  want, ssw, normal, int(pelvis), uptr, uidx, float(margin), float(damping),
-                  float(np.finfo(np.float64).tiny), out)
+    X = np.ascontiguousarray(X)
+    tiny = float(np.finfo(np.float64).tiny)
+
+    def run(s, e):  # keyframes s:e, each array's rows of them (C-contiguous slices)
+        rows = (lambda x: x[s:e]) if held is not None else (lambda x: x)
+        _refine_steps(X[s:e], points, movers, a, b, ptr, idx, sgn, sw[s:e], delta[s:e], held is not None,
+                      rows(want), rows(ssw), rows(normal), int(pelvis), uptr, uidx, float(margin), float(damping),
+                      tiny, out[s:e])
+
+    n_jobs = max(1, min(int(n_jobs), f // 64 or 1))
+    if n_jobs == 1:
+        run(0, f)
+    else:
+        from concurrent.futures import ThreadPoolExecutor
+
+        bounds = np.linspace(0, f, n_jobs + 1).astype(np.int64)
+        with ThreadPoolExecutor(n_jobs) as ex:
+            list(ex.map(lambda i: run(int(bounds[i]), int(bounds[i + 1])), range(n_jobs)))
     return out
 
 

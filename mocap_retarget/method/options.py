@@ -36,9 +36,10 @@ class RetargetOptions:
         from the source posture); 'source': every frame from the source posture (the paper).
         With ``anchor > 0`` the postures moved are the anchors (rotation copy) instead.
     n_jobs : int or None
-        Threads for the solve, forward kinematics, rotation fit and smoothing (None: all cores
-        on clips of 2000 frames or more, else 1). Only the solve's results depend on it (each
-        thread's chunk of frames is warm-started on its own); the other stages' do not.
+        Threads for the solve, forward kinematics, another rig's rotation copy, rotation fit,
+        smoothing and stage 10 (None: all cores on clips of 2000 frames or more, else 1). Only
+        the solve's results depend on it (each thread's chunk of frames is warm-started on its
+        own); the other stages' do not.
     up : str or None
         Up axis ('y', 'z', ...); detected from the motion when None.
     anchor : float

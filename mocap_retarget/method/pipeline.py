@@ -172,14 +172,14 @@ def retarget(motion: Motion, target: Skeleton, mode: str | None = None,
     info = analysis or analyse(motion, up=opts.up)
     # 3. rotation copy on the target: the baseline, and the fit's reference rotations (the
     #    target's side: the source's skeleton rescaled, or another rig through a joint map)
-    side = target_side(motion, info, target, pose_problem)
+    jobs = int(opts.n_jobs) if opts.n_jobs is not None else _jit.default_jobs(F)
+    side = target_side(motion, info, target, pose_problem, n_jobs=jobs)
     if opts.method == "copy":
         if progress:
             progress(F)
         return _finished(RetargetResult(side.copy, np.zeros(F, dtype=np.int64), np.zeros(F), np.ones(F, dtype=bool),
                                         leg_ratio=side.ratio, analysis=info, target=side.skeleton, side=side,
                                         source=motion), kept, opts)
-    jobs = int(opts.n_jobs) if opts.n_jobs is not None else _jit.default_jobs(F)
     # 2. the distance problem of the two skeletons
     problem = with_touches(side.problem(), side.source_info)
     strength = lock_strength(side, problem, F, foot_lock=opts.foot_lock, foot_strength=opts.foot_strength)
@@ -212,7 +212,7 @@ def retarget(motion: Motion, target: Skeleton, mode: str | None = None,
         if problem.target_joints is not None:  # (refine_target's own first test: the module loaded where needed)
             from .refine import refine_target
 
-            out = refine_target(out, motion, problem, side.info, opts)
+            out = refine_target(out, motion, problem, side.info, opts, n_jobs=jobs)
     return _finished(RetargetResult(out, solution.iterations, solution.stress, solution.converged, clock, problem,
                                     side.ratio, info, side.skeleton, side, source=motion), kept, opts)
 

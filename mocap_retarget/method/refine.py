@@ -26,7 +26,7 @@ from .. import _jit
 from ..core.arrays import median0, unique_ints
 from ..core.filters import gaussian_smooth, smoothstep
 from ..core.kinematics import _matmul, forward_kinematics
-from ..core.motion import Motion, frame_blocks
+from ..core.motion import Motion, frame_blocks, run_blocks
 from ..rig.analysis import SourceAnalysis
 from .channels import put_angles
 from .distances import DistanceProblem, ancestor_matrix
@@ -155,7 +155,7 @@ def _bspline(c: np.ndarray, t: np.ndarray) -> np.ndarray:
 
 
 def refine_target(out: Motion, source: Motion, problem: DistanceProblem, info: SourceAnalysis,
-                  options: RetargetOptions) -> Motion:
+                  options: RetargetOptions, n_jobs: int = 1) -> Motion:
     """Stage 10: the target's upper body re-solved on its own bones (:func:`refine_on_bones`,
     ``options.refine`` steps), its legs (``info``'s leg chains), pelvis and root as the feet left them.
 
@@ -175,6 +175,8 @@ def refine_target(out: Motion, source: Motion, problem: DistanceProblem, info: S
     info : SourceAnalysis
         The target skeleton's.
     options : RetargetOptions
+    n_jobs : int
+        Threads (:func:`refine_on_bones`: the same values with any count).
 
     Returns
     -------
@@ -185,11 +187,11 @@ def refine_target(out: Motion, source: Motion, problem: DistanceProblem, info: S
         return out
     legs = sorted({int(j) for chain in info.parts.leg_chains for j in chain})
     return refine_on_bones(out, source, problem, legs, iterations=options.refine, contact_weight=options.contact_weight,
-                           up=info.parts.up)
+                           up=info.parts.up, n_jobs=n_jobs)
 
 
 def refine_on_bones(out: Motion, source: Motion, problem: DistanceProblem, legs: list[int], *, iterations: int = 2,
-           contact_weight: float = 0.0, up: np.ndarray | None = None) -> Motion:
+           contact_weight: float = 0.0, up: np.ndarray | None = None, n_jobs: int = 1) -> Motion:
     """The rig's upper body turned to the problem's target distances (rotations mode).
 
     Parameters
@@ -210,6 +212,9 @@ def refine_on_bones(out: Motion, source: Motion, problem: DistanceProblem, legs:
     up : ndarray, shape (3,), optional
         The rig's up axis: with it (and the problem's touches), a point the source holds in touch
         keeps the source's side of the body's frontal plane (:func:`side_equations`).
+    n_jobs : int
+        Threads for the keyframes' steps (compiled) and the frames' rewritten angles: the same
+        values with any count.
 
     Returns
     -------
@@ -257,7 +262,8 @@ def refine_on_bones(out: Motion, source: Motion, problem: DistanceProblem, legs:
     C = np.broadcast_to(np.eye(3), (keys.size, movers.size, 3, 3))  # corrections, parent frame
     sigma = SMOOTH / (step * out.frame_time)
     sides = _sides(src, touches, up, under[np.ix_(movers, points)], w)
-    steps_at = _stepper(points, movers, a, b, Du, Dv, sw, delta, sides, None if sides is None else touches.body, up)
+    steps_at = _stepper(points, movers, a, b, Du, Dv, sw, delta, sides, None if sides is None else touches.body, up,
+                        n_jobs)
     for _ in range(iterations):
         W, X = forward_kinematics(parents, L, T)
         steps = steps_at(X)
@@ -267,22 +273,33 @@ def refine_on_bones(out: Motion, source: Motion, problem: DistanceProblem, legs:
             steps = gaussian_smooth(steps, sigma)
         steps = _untwisted(steps, X, movers, lone)
         C = turn(L, W, parents, movers, steps) @ C
-    c = _matrix_rotvecs(C)  # (K, q, 3)
+    return _corrected(out, movers, _matrix_rotvecs(C), step, n_jobs)
+
+
+def _corrected(out: Motion, movers: np.ndarray, c: np.ndarray, step: float, n_jobs: int) -> Motion:
+    """``out`` with the movers' local rotations turned by the keyframes' corrections ``c``
+    (K, q, 3) (rotation vectors, keyframes ``step`` frames apart), each frame's by their cubic
+    B-spline (piecewise-linear corrections would kink at every keyframe), block by block in up
+    to ``n_jobs`` threads (each block writes its own frames)."""
+    sk = out.skeleton
     values = out.values.copy()
-    for s, e in frame_blocks(F, sk.n_joints):
-        # piecewise-linear corrections would kink at every keyframe: a cubic B-spline does not
-        cf = _bspline(c, np.arange(s, e) / step) if keys.size > 1 else np.broadcast_to(c, (e - s,) + c.shape[1:])
+
+    def rewrite(s, e):
+        cf = _bspline(c, np.arange(s, e) / step) if c.shape[0] > 1 else np.broadcast_to(c, (e - s,) + c.shape[1:])
         local = np.stack([out.local_rotation(int(j), s, e) for j in movers], axis=1)
         R = _rotvec_matrices(cf)
         put_angles(values, sk, out, movers, _matmul(R.reshape(-1, 3, 3), local.reshape(-1, 3, 3)).reshape(R.shape),
                    s, e)
+
+    run_blocks(rewrite, frame_blocks(out.n_frames, sk.n_joints, n_jobs=n_jobs), n_jobs)
     return Motion(sk, values, out.frame_time)
 
 
-def _stepper(points, movers, a, b, Du, Dv, sw, delta, sides, body, up):
+def _stepper(points, movers, a, b, Du, Dv, sw, delta, sides, body, up, n_jobs=1):
     """The keyframes' damped Gauss-Newton steps as a function of their positions X (K, J, 3) ->
     (K, q, 3): :func:`_step` (with :func:`side_equations` where ``sides`` holds some), or its
-    compiled kernel (:func:`._fastrefine.refine_steps`) where kernels cost nothing to load."""
+    compiled kernel (:func:`._fastrefine.refine_steps`, keyframes in ``n_jobs`` threads) where
+    kernels cost nothing to load."""
     if _jit.ready():
         from ._fastrefine import pair_movers, point_movers, refine_steps
 
@@ -293,7 +310,7 @@ def _stepper(points, movers, a, b, Du, Dv, sw, delta, sides, body, up):
         def compiled(X):
             held = None if sides is None else (sides[0], sides[1], frontal_normal(X[:, points], body, up), sides[3],
                                                by_point)
-            return refine_steps(X, points, movers, a, b, by_pair, sw, delta, held, SIDE_MARGIN, DAMPING)
+            return refine_steps(X, points, movers, a, b, by_pair, sw, delta, held, SIDE_MARGIN, DAMPING, n_jobs)
 
         return compiled
 

@@ -664,7 +664,7 @@ def _times(R: np.ndarray, M: np.ndarray) -> np.ndarray:
 
 def _write_rotations(w_src: np.ndarray, G: np.ndarray, A: np.ndarray, rig_sk: Skeleton, source: Motion,
                      src_of: np.ndarray, values: np.ndarray, paired: np.ndarray | None = None,
-                     per_frame: dict[int, np.ndarray] | None = None) -> np.ndarray:
+                     per_frame: dict[int, np.ndarray] | None = None, n_jobs: int = 1) -> np.ndarray:
     """Write each rig joint's local rotation into its rotation channels of ``values`` (F, C_rig)
     and return the world rotations the written angles give, joint-major (J_rig, F, 3, 3).
 
@@ -676,9 +676,28 @@ def _write_rotations(w_src: np.ndarray, G: np.ndarray, A: np.ndarray, rig_sk: Sk
     one (local identity relative to the alignment). ``per_frame``: joints whose alignment
     changes from frame to frame, (F, 3, 3) each (:func:`_frame_alignments`). A joint with
     fewer than three rotation channels holds what it can, and its children are written relative
-    to what it holds.
+    to what it holds. With ``n_jobs`` > 1, the angles of joints with three rotation axes (which
+    nothing after them reads) are taken in that many threads while the loop goes on (compiled
+    kernels, which release the GIL): the same values.
     """
     n, F = rig_sk.n_joints, w_src.shape[1]
+    pool = None
+    if n_jobs > 1 and F >= 512:
+        from concurrent.futures import ThreadPoolExecutor
+
+        pool = ThreadPoolExecutor(n_jobs)
+    try:
+        world = _rotations_into(w_src, G, A, rig_sk, source, src_of, values, paired, per_frame, pool)
+    finally:
+        if pool is not None:
+            pool.shutdown()
+    return world
+
+
+def _rotations_into(w_src, G, A, rig_sk, source, src_of, values, paired, per_frame, pool) -> np.ndarray:
+    """:func:`_write_rotations`' loop, the angles of three-axis joints taken in ``pool`` when given."""
+    n, F = rig_sk.n_joints, w_src.shape[1]
+    pending = []
     world = np.empty((n, F, 3, 3))
     wanted: dict[int, np.ndarray] = {}  # wanted world rotations that the channels could not hold
     first = source.values[0] if F else None
@@ -703,6 +722,10 @@ def _write_rotations(w_src: np.ndarray, G: np.ndarray, A: np.ndarray, rig_sk: Sk
         own = k >= 0 and (paired is None or paired[j])
         near = (first[source.skeleton.rotation_columns(k)]
                 if first is not None and own and source.skeleton.rotation_order(k) == order else None)
+        if pool is not None and len(order) == 3 and len(set(order)) == 3:
+            pending.append((pool.submit(_channel_angles, local, order, near), rig_sk.rotation_columns(j)))
+            world[j] = want
+            continue
         ang = _channel_angles(local, order, near)
         values[:, rig_sk.rotation_columns(j)] = ang
         if len(order) == 3 and len(set(order)) == 3:
@@ -711,6 +734,8 @@ def _write_rotations(w_src: np.ndarray, G: np.ndarray, A: np.ndarray, rig_sk: Sk
             written = euler_to_matrix(ang, order)
             world[j] = written if p < 0 else _matmul(world[p], written)
             wanted[j] = want
+    for angles, cols in pending:
+        values[:, cols] = angles.result()
     return world
 
 
@@ -750,7 +775,7 @@ def _place(values: np.ndarray, world: np.ndarray, rig_sk: Skeleton, offsets: np.
 
 def rig_copy(source: Motion, rig: Motion | Skeleton, joint_map: JointMap | None = None, *,
                   source_up: str | None = None, rig_up: str | None = None,
-                  user_map: dict | str | None = None) -> RigCopy:
+                  user_map: dict | str | None = None, n_jobs: int = 1) -> RigCopy:
     """Copy the source's rotations onto another character's rig, rest poses aligned.
 
     Parameters
@@ -766,6 +791,9 @@ def rig_copy(source: Motion, rig: Motion | Skeleton, joint_map: JointMap | None 
         Override the up axes ('y', 'z', '-y'...).
     user_map : dict or str, optional
         A user's map, when ``joint_map`` is not given.
+    n_jobs : int
+        Threads for the source's forward kinematics and the rig's Euler angles (compiled kernels
+        over frames, and joints): the same copy with any count.
 
     Returns
     -------
@@ -790,7 +818,7 @@ def rig_copy(source: Motion, rig: Motion | Skeleton, joint_map: JointMap | None 
     G = minimal_rotation(s_up, r_up)
     kind, anchor, below, frac = _kinds(rv, src_of)
     chains = {j: (anchor[j], below[j], float(frac[j])) for j in range(rig_sk.n_joints) if kind[j] == "chain"}
-    w_src, p_src = source.world_by_joint()  # joint-major: each joint's frames contiguous
+    w_src, p_src = source.world_by_joint(n_jobs)  # joint-major: each joint's frames contiguous
     spans = _Spans(sv, src_of, G, w_src, p_src, _finger_bases(sv, sb, np.isin(np.arange(sv.sk.n_joints), jm.source_index)),
                    _finger_bases(rv, rb, src_of >= 0))
     facing = _rest_facing(source, rig, sb, rb, G, s_up, r_up)
@@ -801,7 +829,7 @@ def rig_copy(source: Motion, rig: Motion | Skeleton, joint_map: JointMap | None 
     for j, (up, _, _) in chains.items():
         turns_with[j] = src_of[up]
     per_frame = _frame_alignments(rv, sv, src_of, G, kind, chains, A, facing, spans)
-    world = _write_rotations(w_src, G, A, rig_sk, source, turns_with, values, src_of >= 0, per_frame)
+    world = _write_rotations(w_src, G, A, rig_sk, source, turns_with, values, src_of >= 0, per_frame, n_jobs)
     del w_src, spans
 
     ratio = _leg_ratio(sv, sb, rv, rb, jm)

@@ -418,10 +418,11 @@ class OtherRig(TargetSide):
     'LeftUpLeg'
     """
 
-    def __init__(self, motion: Motion, info: SourceAnalysis, target: RigTarget, pose: Callable):
+    def __init__(self, motion: Motion, info: SourceAnalysis, target: RigTarget, pose: Callable, n_jobs: int = 1):
         from .alignment import _kinds, rig_copy
 
-        rc = rig_copy(motion, target.rig, target.joint_map, source_up=_axis_name(info.parts.up), rig_up=target.up)
+        rc = rig_copy(motion, target.rig, target.joint_map, source_up=_axis_name(info.parts.up), rig_up=target.up,
+                      n_jobs=n_jobs)
         self.rig_copy = rc
         self._motion = motion  # whose FK the copy holds (rc.source_positions), until postures takes it
         self.source_skeleton = motion.skeleton
@@ -639,7 +640,8 @@ def _axis_name(v: np.ndarray) -> str:
     return ("-" if v[k] < 0 else "") + "xyz"[k]
 
 
-def target_side(motion: Motion, info: SourceAnalysis, target: Skeleton | RigTarget, pose) -> TargetSide:
+def target_side(motion: Motion, info: SourceAnalysis, target: Skeleton | RigTarget, pose,
+                n_jobs: int = 1) -> TargetSide:
     """The side of a target: :class:`SameSkeleton` or :class:`OtherRig`.
 
     Parameters
@@ -657,6 +659,8 @@ def target_side(motion: Motion, info: SourceAnalysis, target: Skeleton | RigTarg
         :class:`ProblemTrees` -> the distance problem of those trees: the method's
         (:func:`mocap_retarget.method.problem.pose_problem`), which the side poses its
         :meth:`~TargetSide.problem` with.
+    n_jobs : int
+        Threads for another rig's rotation copy (:func:`~.alignment.rig_copy`: the same copy).
 
     Returns
     -------
@@ -679,5 +683,5 @@ def target_side(motion: Motion, info: SourceAnalysis, target: Skeleton | RigTarg
             return SameSkeleton(motion, info, target, pose)
         target = RigTarget.of(motion, target)
     if isinstance(target, RigTarget):
-        return OtherRig(motion, info, target, pose)
+        return OtherRig(motion, info, target, pose, n_jobs=n_jobs)
     return target.side(motion, info, pose)  # a kind of target of one's own
