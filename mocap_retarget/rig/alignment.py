@@ -677,7 +677,7 @@ def _write_rotations(w_src: np.ndarray, G: np.ndarray, A: np.ndarray, rig_sk: Sk
     changes from frame to frame, (F, 3, 3) each (:func:`_frame_alignments`). A joint with
     fewer than three rotation channels holds what it can, and its children are written relative
     to what it holds. With ``n_jobs`` > 1, the angles of joints with three rotation axes (which
-    nothing after them reads) are taken in that many threads while the loop goes on (compiled
+    nothing after them reads) are taken in ``n_jobs`` - 1 threads beside the loop (compiled
     kernels, which release the GIL): the same values.
     """
     n, F = rig_sk.n_joints, w_src.shape[1]
@@ -685,7 +685,7 @@ def _write_rotations(w_src: np.ndarray, G: np.ndarray, A: np.ndarray, rig_sk: Sk
     if n_jobs > 1 and F >= 512:
         from concurrent.futures import ThreadPoolExecutor
 
-        pool = ThreadPoolExecutor(n_jobs)
+        pool = ThreadPoolExecutor(n_jobs - 1)
     try:
         world = _rotations_into(w_src, G, A, rig_sk, source, src_of, values, paired, per_frame, pool)
     finally:
