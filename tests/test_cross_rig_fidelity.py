@@ -430,6 +430,22 @@ def test_feet_jitter_bones_and_up_axis_across_rigs(pair, pair_rows):
         assert row["distance_skating"] <= 0.5 * row["copy_skating"], (row["distance_skating"], row["copy_skating"])
 
 
+def test_a_rig_of_the_sources_proportions_gets_its_clip_back_with_its_own_sliding(pair_rows):
+    """The Unreal-like rig is the Mixamo-style table's bones renamed, A-posed and Z-up, with twist
+    leaves, IK bones and a root: the source mixamo55_walk's own proportions (target 1's identity
+    rig). No clean-up of the feet is asked there, so the distance method gives the clip as it is,
+    its own sliding included (CMU 02_01's walk scaled onto other proportions slides): skating equal
+    to rotation copy's, the pair judged by that instead of the 0.5x bar (``feet_bars``); on a rig of
+    other proportions the bar is 0.5x."""
+    row = pair_rows[("mixamo55_walk.bvh", "unreal_like:0")]
+    assert row["cleanup"] < 1e-9 and row["copy_skating"] > 0.05
+    assert abs(row["distance_skating"] - row["copy_skating"]) <= 1e-4
+    assert cc.feet_bars(row) == {"jitter": True, "skating_as_copy": True}
+    other = pair_rows[("mixamo55_walk.bvh", "h36m17_walk.bvh")]
+    assert other["cleanup"] == 1.0 and set(cc.feet_bars(other)) == {"jitter", "skating"}
+    assert cc.feet_bars({**row, "distance_skating": 0.5 * row["copy_skating"]})["skating_as_copy"] is False
+
+
 SIDE_PAIRS = [("bandai_bow_old_001.bvh", "h36m17_walk.bvh"), ("bandai_bow_old_001.bvh", "cmu_02_01_walk.bvh"),
               ("bandai_bow_old_001.bvh", "pybvh_test3_60j_mixed_orders.bvh")]
 
