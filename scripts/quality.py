@@ -40,8 +40,8 @@ methods: the contact error across skeletons (key joints in units of stature,
 mocap_retarget.measures.key_contacts, on the outputs as written, posed by tests/bvh_oracle.py),
 contact skating and jitter, with the issue's bars on the contact error (distance <= 0.5 x copy's +
 0.002 on sustained touches, <= 0.8 x + 0.002 on walks) and on the feet and jitter (contact skating
-<= 0.5 x copy's, jitter <= 1.1 x; on a rig of the source's own proportions, which asks for no
-clean-up, skating equal to copy's: tests/cross_rig_cases.py's ``feet_bars``); written to
+<= 0.5 x copy's, jitter <= 1.1 x; on a pair of one body, the rig the source's skeleton
+re-expressed, skating equal to copy's: tests/cross_rig_cases.py's ``feet_bars``); written to
 ``cross_rig.md`` and ``cross_rig.csv`` (``--cross-rig`` alone: that table only).
 
 Usage: ``python scripts/quality.py [--out out] [--jobs 2] [--quick] [--extra DIR ...] [--cross-rig] [--only TEXT ...]``. Prints
@@ -224,13 +224,14 @@ def cross_rig_text(rows: list[dict]) -> tuple[str, int]:
                          f"copy's + 0.002; distance / copy median {np.median(r):.2f}, range {r[0]:.2f} to {r[-1]:.2f}.")
     feet = [cc.feet_bars(row) for row in rows]
     for key, label in (("skating", "Contact skating within 0.5x rotation copy's"),
-                       ("skating_as_copy", "Pairs of the source's own proportions (no clean-up asked; target 1: "
-                                           "both methods give the clip as it is), contact skating equal to copy's"),
+                       ("skating_as_copy", "Pairs of one body, the rig the source's skeleton re-expressed "
+                                           "(target 1: both methods give the clip as it is), contact skating equal "
+                                           "to copy's"),
                        ("jitter", "Jitter within 1.1x rotation copy's")):
         v = [f[key] for f in feet if key in f]
         if v:
             missed = [f"{r['source'].replace('.bvh', '')} onto {r['rig'].replace('.bvh', '')}"
-                      for r, f in zip(rows, feet) if f.get(key) is False]
+                      for r, f in zip(rows, feet) if key in f and not f[key]]
             lines.append(f"{label}: {sum(v)} of {len(v)} pairs" + (f" (missed: {', '.join(missed)})." if missed else "."))
     lines.append("Contact error: over pairs of key joints at least three edges apart on the key-joint tree, on the "
                  "frames where the source has them within 0.1 of its stature, the mean of |d_out / H_rig - d_src / "

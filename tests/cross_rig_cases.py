@@ -141,11 +141,6 @@ def measure_pair(src_name: str, rig_name: str, max_frames: int = MAX_FRAMES) -> 
         row[f"{method}_jitter"] = m["clip_jitter"]
         row[f"{method}_bone"] = float(m["bone_error"].max()) if src.n_frames else 0.0
         if method == "distance":
-            from mocap_retarget.method.feet import cleanup_strength
-
-            # how much clean-up of the feet the pair asks for: 0 where the rig has the source's
-            # proportions (target 1: the clip comes back as it is, its own sliding included)
-            row["cleanup"] = cleanup_strength(*res.side.shared_bones(res.problem))
             row["rig_legs"] = len(res.side.info.parts.leg_chains)  # the legs the feet stage holds
             row["rig_up"] = _axis(res.side.info.parts.up)
             row["output_up"] = _axis(analyse(parse_bvh(text, check_with_bvhio=False)).parts.up)
@@ -176,15 +171,21 @@ def _axis(v) -> str:
     return ("-" if v[k] < 0 else "") + "xyz"[k]
 
 
+#: (source, rig) pairs of one body: the rig is the source's own skeleton re-expressed, by how the
+#: fixtures are built (rig_support.unreal_like is the Mixamo-style table's bones, the ones
+#: make_rig_fixtures.py gives mixamo55_walk, renamed, A-posed and Z-up, with twist leaves, IK
+#: bones and a root), not by anything the package measures
+ONE_BODY = {("mixamo55_walk.bvh", "unreal_like:0")}
+
+
 def feet_bars(row: dict) -> dict[str, bool]:
     """Issue 22's bars on the feet and the jitter (target 3): contact skating <= 0.5x copy's,
-    jitter <= 1.1x copy's. Where the rig has the source's proportions (no clean-up asked, the
-    lock off: ``row["cleanup"]`` 0 but for the rounding of the bones' ratios) target 1 asks both
-    methods for the clip as it is, its own sliding included, so the bar there is skating equal
-    to rotation copy's (to 1e-4 leg lengths per second) instead."""
+    jitter <= 1.1x copy's. On a pair of :data:`ONE_BODY`, target 1 asks both methods for the clip
+    as it is, its own sliding included, so the skating bar there is skating equal to rotation
+    copy's (to 1e-4 leg lengths per second) instead."""
     eps = 1e-12
     ok = {"jitter": row["distance_jitter"] <= 1.1 * row["copy_jitter"] + eps}
-    if row.get("rig_legs", 0) and row.get("cleanup", 1.0) < 1e-9:
+    if row.get("rig_legs", 0) and (row["source"], row["rig"]) in ONE_BODY:
         ok["skating_as_copy"] = abs(row["distance_skating"] - row["copy_skating"]) <= 1e-4
     elif row.get("rig_legs", 0):
         ok["skating"] = row["distance_skating"] <= 0.5 * row["copy_skating"] + eps

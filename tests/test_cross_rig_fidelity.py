@@ -425,25 +425,39 @@ def test_feet_jitter_bones_and_up_axis_across_rigs(pair, pair_rows):
     assert row["distance_bone"] < 1e-6
     assert row["rig_legs"] == 2
     assert row["output_up"] == RIG_UP.get(pair[1], "y") == row["rig_up"]
-    assert row["distance_jitter"] <= 1.1 * row["copy_jitter"], (row["distance_jitter"], row["copy_jitter"])
+    bars = cc.feet_bars(row)
+    assert bars["jitter"], (row["distance_jitter"], row["copy_jitter"])
     if row["copy_skating"] > 0:  # a clip whose feet never slide in either (the bow) has nothing to compare
-        assert row["distance_skating"] <= 0.5 * row["copy_skating"], (row["distance_skating"], row["copy_skating"])
+        assert bars["skating"], (row["distance_skating"], row["copy_skating"])
 
 
-def test_a_rig_of_the_sources_proportions_gets_its_clip_back_with_its_own_sliding(pair_rows):
+@pytest.mark.parametrize("pair", sorted(cc.ONE_BODY), ids=_pair_id)
+def test_a_rig_of_the_sources_own_body_gets_its_clip_back_with_its_own_sliding(pair, pair_rows):
     """The Unreal-like rig is the Mixamo-style table's bones renamed, A-posed and Z-up, with twist
-    leaves, IK bones and a root: the source mixamo55_walk's own proportions (target 1's identity
-    rig). No clean-up of the feet is asked there, so the distance method gives the clip as it is,
-    its own sliding included (CMU 02_01's walk scaled onto other proportions slides): skating equal
-    to rotation copy's, the pair judged by that instead of the 0.5x bar (``feet_bars``); on a rig of
-    other proportions the bar is 0.5x."""
-    row = pair_rows[("mixamo55_walk.bvh", "unreal_like:0")]
-    assert row["cleanup"] < 1e-9 and row["copy_skating"] > 0.05
-    assert abs(row["distance_skating"] - row["copy_skating"]) <= 1e-4
+    leaves, IK bones and a root: mixamo55_walk's own skeleton re-expressed (target 1's identity
+    rig). Both methods give the clip as it is: every key joint within 1e-3 of the stature of the
+    source's on every frame (the oracle's positions of the written file, turned onto the rig's
+    up axis), so its own sliding (CMU 02_01's walk scaled onto other proportions slides) stays:
+    skating equal to rotation copy's, the pair's bar instead of 0.5x (``feet_bars``)."""
+    src = cc.source(pair[0], FRAMES * 2)
+    target = make_target(src, target=cc.rig(pair[1]))
+    S = bo.parse(format_bvh(src)).positions()
+    keys = kc.key_joints(src)
+    h = kc.stature(S, src.skeleton.parents, keys)
+    for method in METHODS:
+        res = retarget(src, target, options=RetargetOptions(method=method))
+        P = bo.parse(format_bvh(res.motion)).positions()
+        names = bo.parse(format_bvh(res.motion)).names
+        pairs = res.side.joint_map.pairs
+        worst = max(float(np.linalg.norm(P[:, names.index(pairs[src.skeleton.names[j]])] - S[:, j] @ res.side.G.T,
+                                         axis=-1).max()) for j in keys.values())
+        assert worst <= LOSSLESS * h, (method, worst / h)
+    row = pair_rows[pair]
+    assert row["copy_skating"] > 0.05
     assert cc.feet_bars(row) == {"jitter": True, "skating_as_copy": True}
-    other = pair_rows[("mixamo55_walk.bvh", "h36m17_walk.bvh")]
-    assert other["cleanup"] == 1.0 and set(cc.feet_bars(other)) == {"jitter", "skating"}
     assert cc.feet_bars({**row, "distance_skating": 0.5 * row["copy_skating"]})["skating_as_copy"] is False
+    other = pair_rows[("mixamo55_walk.bvh", "h36m17_walk.bvh")]
+    assert set(cc.feet_bars(other)) == {"jitter", "skating"}
 
 
 SIDE_PAIRS = [("bandai_bow_old_001.bvh", "h36m17_walk.bvh"), ("bandai_bow_old_001.bvh", "cmu_02_01_walk.bvh"),
