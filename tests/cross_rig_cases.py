@@ -171,6 +171,27 @@ def _axis(v) -> str:
     return ("-" if v[k] < 0 else "") + "xyz"[k]
 
 
+#: (source, rig) pairs of one body: the rig is the source's own skeleton re-expressed, by how the
+#: fixtures are built (rig_support.unreal_like is the Mixamo-style table's bones, the ones
+#: make_rig_fixtures.py gives mixamo55_walk, renamed, A-posed and Z-up, with twist leaves, IK
+#: bones and a root), not by anything the package measures
+ONE_BODY = {("mixamo55_walk.bvh", "unreal_like:0")}
+
+
+def feet_bars(row: dict) -> dict[str, bool]:
+    """Issue 22's bars on the feet and the jitter (target 3): contact skating <= 0.5x copy's,
+    jitter <= 1.1x copy's. On a pair of :data:`ONE_BODY`, target 1 asks both methods for the clip
+    as it is, its own sliding included, so the skating bar there is skating equal to rotation
+    copy's (to 1e-4 leg lengths per second) instead."""
+    eps = 1e-12
+    ok = {"jitter": row["distance_jitter"] <= 1.1 * row["copy_jitter"] + eps}
+    if row.get("rig_legs", 0) and (row["source"], row["rig"]) in ONE_BODY:
+        ok["skating_as_copy"] = abs(row["distance_skating"] - row["copy_skating"]) <= 1e-4
+    elif row.get("rig_legs", 0):
+        ok["skating"] = row["distance_skating"] <= 0.5 * row["copy_skating"] + eps
+    return ok
+
+
 def contact_bar(row: dict) -> float:
     """The issue's bar on the distance method's contact error: 0.5x copy's + 0.002 on sustained
     touches, 0.8x + 0.002 on walks (other clips: copy's + 0.002)."""
