@@ -338,11 +338,13 @@ def pair_rows():
 CONTACT_MISSES = {
     # onto the 60-joint file: its hands hang further from the hips than the touch asks (the solve
     # meets 5.97 where 5.56 is asked, the fit and stage 10 take it to 6.46, rotation copy 6.34)
-    ("pymo_av_8walk_xyz.bvh", "pybvh_test3_60j_mixed_orders.bvh"): ("0.0149 / 0.0147 = 1.02x (1.07x without the"
+    ("pymo_av_8walk_xyz.bvh", "pybvh_test3_60j_mixed_orders.bvh"): ("0.0147 / 0.0147 = 1.00x (1.02x before stage 10's"
+                                                                   " pairs out of reach gave way, 1.07x without the"
                                                                    " temporal pull, 1.17x before the touches)"),
     # (1.50x while the map paired the source's knuckles with the rig's carpal links; 0.82x with
     # the rig's fingers taken off: its fingers' touches still pull the wrist from the hip)
-    ("mixamo55_walk.bvh", "pybvh_test3_60j_mixed_orders.bvh"): "0.0176 / 0.0165 = 1.07x",
+    ("mixamo55_walk.bvh", "pybvh_test3_60j_mixed_orders.bvh"): "0.0173 / 0.0165 = 1.05x (1.07x before stage 10's"
+                                                                 " pairs out of reach gave way)",
     # (CMU 02_01 with the hands clasped onto Biovision's rig, 0.0091 against the 0.0089 bar, and
     # CMU 02_01 onto Bandai's, 0.0067 against 0.0041, met from the solve's temporal pull: 0.0083
     # and 0.0036)
@@ -390,15 +392,13 @@ def test_contacts_across_rigs(pair, pair_rows):
 
 #: (source, rig) -> the figure measured on the code before the method work, where a bar is missed
 FEET_MISSES = {
-    # H36M onto the 60-joint rig: stage 10 turns its fingers, which no distance sees, with the hands,
-    # and the body's shift holds the video toes' noise
-    ("h36m17_walk.bvh", "pybvh_test3_60j_mixed_orders.bvh"): ("jitter 1.12x rotation copy's (1.08x without stage 10,"
-                                                              " 1.03x with root_smooth 0.15 s as well)"),
     # (H36M onto Bandai's rig, jitter 1.15x, met from the solve's temporal pull: 1.09x; the Bandai
     # bow onto CMU's and H36M's rigs, 1.20x and 1.34x, met from the solve both ways: 0.88x, 0.92x;
     # the 60-joint file onto Xsens's rig and H36M onto it, 1.15x and 1.10x, met from the lock's
     # soft knee: 1.02x, 1.09x; the bow onto the 60-joint file, 1.23x, its hands passing behind the
-    # pelvis and back twice, met from stage 10 keeping the sides: 0.97x)
+    # pelvis and back twice, met from stage 10 keeping the sides: 0.97x; H36M onto the 60-joint
+    # rig, 1.13x, its left arm swung in and out at the walk's pace by a wrist-hip target the rig
+    # does not reach, met from stage 10's pairs out of reach giving way: 1.09x)
 }
 FEET_PAIRS = [("mixamo55_walk.bvh", "bandai_bow_old_001.bvh"), ("mixamo55_walk.bvh", "h36m17_walk.bvh"),
               ("h36m17_walk.bvh", "bandai_bow_old_001.bvh"), ("h36m17_walk.bvh", "pymo_av_8walk_xyz.bvh"),

@@ -362,3 +362,43 @@ def test_clips_of_one_two_and_three_frames_onto_a_rig(n):
     src = _cut(read_bvh(shared("cmu_12_01_walk.bvh")), n)
     res = retarget(src, make_target(src, target=read_bvh(shared("pymo_av_8walk_xyz.bvh"))))
     assert res.motion.n_frames == n and np.isfinite(res.motion.values).all()
+
+
+def test_a_pair_the_rig_does_not_reach_swings_no_arm():
+    """H36M's walk holds its left wrist 0.14-0.15 of the stature from its hip, where the 60-joint
+    file's rig posed alike has 0.08-0.10: pulled there against the pairs that oppose it, the arm
+    swung in and out at the walk's pace (the left hand and its fingers 1.32x rotation copy's
+    jitter, the clip 1.13x). Out of reach, the pair gives way but for its slow part."""
+    src = read_bvh(ROOT / "tests" / "fixtures" / "h36m17_walk.bvh")
+    target = make_target(src, target=read_bvh(shared("pybvh_test3_60j_mixed_orders.bvh")))
+    res, copy = retarget(src, target), retarget(src, target, options=RetargetOptions(method="copy"))
+    names = res.motion.skeleton.names
+    hand = [i for i, n in enumerate(names) if n.startswith("LeftHand")]
+    ours = jitter(res.motion.positions()[:, hand], 1.0, src.frame_time)[1]
+    theirs = jitter(copy.motion.positions()[:, hand], 1.0, src.frame_time)[1]
+    assert ours <= 1.25 * theirs, ours / theirs
+
+
+def test_pairs_in_contact_or_on_target_keep_the_full_step():
+    """:func:`refine._within_reach` changes nothing where every pair is held in contact by the
+    source, nor where every pair is at its target."""
+    from mocap_retarget.method.refine import _Reach, _within_reach
+
+    rng = np.random.default_rng(3)
+    K, m = 7, 4
+    X = rng.normal(size=(K, 5, 3))
+    points, a, b = np.arange(5), np.array([0, 1, 2, 3]), np.array([4, 4, 0, 1])
+    dist = np.linalg.norm(X[:, a] - X[:, b], axis=-1)
+    sw = np.full((K, m), 0.7)
+    full = rng.normal(size=(K, 2, 3))
+
+    def steps_at(_, weights):  # a step that moves with the weights, as the real one does
+        return full * (weights / sw).mean(axis=1)[:, None, None]
+
+    far = dist + 1.0  # every pair a whole unit from its target
+    held = _within_reach(full, steps_at, X, points, a, b, sw, far, _Reach(0.01, 1.0, np.ones((K, m))))
+    assert np.allclose(held, full)
+    at = _within_reach(full, steps_at, X, points, a, b, sw, dist, _Reach(0.01, 1.0, np.zeros((K, m))))
+    assert np.allclose(at, full)
+    loose = _within_reach(full, steps_at, X, points, a, b, sw, far, _Reach(0.01, 1.0, np.zeros((K, m))))
+    assert not np.allclose(loose, full)  # out of reach and in no contact: the step's fast part gives way

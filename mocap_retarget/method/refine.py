@@ -15,10 +15,14 @@ to every frame by a uniform cubic B-spline on the rotation vectors of each joint
 its parent's frame (twice differentiable: no kink at a keyframe; it passes through the end
 keyframes and, between them, smooths once more: (c[i-1] + 4 c[i] + c[i+1]) / 6 at keyframe i).
 The steps follow the clip, not each frame: a frame's own error may rise a little where its
-neighbours' fall. Pure numpy: a run onto a rig imports no scipy (its import alone took 0.5-0.65 s).
+neighbours' fall. A pair the rig's bones do not bring to its target (another family's pelvis
+and build) gives way but for the slow part of its pull, unless the source holds it in contact
+(:func:`_within_reach`): the compromise it forces moves with the posture, at the walk's pace. Pure numpy: a run onto a rig imports no scipy (its import alone took 0.5-0.65 s).
 """
 
 from __future__ import annotations
+
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -33,7 +37,8 @@ from .distances import DistanceProblem, ancestor_matrix
 from .options import RetargetOptions
 from .solver import CONTACT_RANGE
 
-__all__ = ["RATE", "SMOOTH", "DAMPING", "SIDE_CLEAR", "SIDE_MARGIN", "SIDE_WEIGHT", "movable_joints",
+__all__ = ["RATE", "SMOOTH", "DAMPING", "SIDE_CLEAR", "SIDE_MARGIN", "SIDE_WEIGHT", "REACH", "REACH_TIME",
+           "movable_joints",
            "below", "normal_equations", "frontal_normal", "source_sides", "side_equations", "turn", "refine_on_bones",
            "refine_target"]
 
@@ -51,6 +56,12 @@ SIDE_CLEAR = 0.02
 SIDE_MARGIN = 0.5
 #: ... with this weight, times the median weight of the problem's pairs
 SIDE_WEIGHT = 20.0
+#: :func:`_within_reach`: a pair's gap from its target (times the rig's stature, its root mean
+#: square over :data:`REACH_TIME`) at which its weight is halved, unless the source holds it in
+#: contact
+REACH = 0.03
+#: ... the time (s) over which a gap counts, and over which what those pairs give up is kept
+REACH_TIME = 1.0
 _CHUNK = 128
 
 
@@ -264,9 +275,10 @@ def refine_on_bones(out: Motion, source: Motion, problem: DistanceProblem, legs:
     sides = _sides(src, touches, up, under[np.ix_(movers, points)], w)
     steps_at = _stepper(points, movers, a, b, Du, Dv, sw, delta, sides, None if sides is None else touches.body, up,
                         n_jobs)
+    reach = _reach(ds[:, seen], touches, iu, use, seen, step * out.frame_time)
     for _ in range(iterations):
         W, X = forward_kinematics(parents, L, T)
-        steps = steps_at(X)
+        steps = _within_reach(steps_at(X), steps_at, X, points, a, b, sw, delta, reach)
         if keys.size >= 3:  # a keyframe unlike both neighbours (a glitch in the source) is no guide
             steps = _median3(steps)
         if sigma > 0.3:
@@ -299,7 +311,8 @@ def _stepper(points, movers, a, b, Du, Dv, sw, delta, sides, body, up, n_jobs=1)
     """The keyframes' damped Gauss-Newton steps as a function of their positions X (K, J, 3) ->
     (K, q, 3): :func:`_step` (with :func:`side_equations` where ``sides`` holds some), or its
     compiled kernel (:func:`._fastrefine.refine_steps`, keyframes in ``n_jobs`` threads) where
-    kernels cost nothing to load."""
+    kernels cost nothing to load. An optional second argument (K, m) takes the place of the
+    square-root weights ``sw``."""
     if _jit.ready():
         from ._fastrefine import pair_movers, point_movers, refine_steps
 
@@ -307,22 +320,79 @@ def _stepper(points, movers, a, b, Du, Dv, sw, delta, sides, body, up, n_jobs=1)
         by_point = None if sides is None else point_movers(sides[2])
         sw, delta = np.ascontiguousarray(sw), np.ascontiguousarray(delta)
 
-        def compiled(X):
+        def compiled(X, weights=None):
             held = None if sides is None else (sides[0], sides[1], frontal_normal(X[:, points], body, up), sides[3],
                                                by_point)
-            return refine_steps(X, points, movers, a, b, by_pair, sw, delta, held, SIDE_MARGIN, DAMPING, n_jobs)
+            w = sw if weights is None else np.ascontiguousarray(weights)
+            return refine_steps(X, points, movers, a, b, by_pair, w, delta, held, SIDE_MARGIN, DAMPING, n_jobs)
 
         return compiled
 
-    def chunked(X):
+    def chunked(X, weights=None):
+        w = sw if weights is None else weights
         steps = np.empty((X.shape[0], movers.size, 3))
         for s in range(0, X.shape[0], _CHUNK):
             e = slice(s, s + _CHUNK)
-            steps[e] = _step(X[e], points, movers, a, b, Du, Dv, sw[e], delta[e], None if sides is None else (
+            steps[e] = _step(X[e], points, movers, a, b, Du, Dv, w[e], delta[e], None if sides is None else (
                 sides[0][e], sides[1][e], frontal_normal(X[e][:, points], body, up)) + sides[2:])
         return steps
 
     return chunked
+
+
+@dataclass
+class _Reach:
+    """What :func:`_within_reach` needs (:func:`_reach`): the gap (rig units) at which a weight is
+    halved, the time (keyframes) over which a gap counts and the slow part is kept, and each
+    pair's contact (K, m) in [0, 1], whose weight is kept."""
+
+    gap: float
+    sigma: float
+    contact: np.ndarray
+
+
+def _reach(ds: np.ndarray, touches, iu, use: np.ndarray, seen: np.ndarray, key_time: float) -> _Reach | None:
+    """:func:`_within_reach`'s terms for the pairs ``iu`` [``use``][``seen``] (source distances ``ds``
+    (K, m) at keyframes ``key_time`` seconds apart): the rig's stature times :data:`REACH`,
+    :data:`REACH_TIME` in keyframes, and how far each pair is in contact in the source, as the
+    solve's contact weight tells it (:attr:`~.problem.Touches.scale`-d distance within
+    :data:`~.solver.CONTACT_RANGE`, pairs that may touch); None without touches."""
+    if touches is None or touches.stature <= 0:
+        return None
+    lo, hi = CONTACT_RANGE
+    scale = touches.scale[iu][use][seen]
+    contact = smoothstep(np.clip((hi - ds * scale) / (hi - lo), 0.0, 1.0)) * touches.pairs[iu][use][seen]
+    return _Reach(REACH * touches.stature * touches.ratio, REACH_TIME / key_time, contact)
+
+
+def _within_reach(steps: np.ndarray, steps_at, X: np.ndarray, points: np.ndarray, a: np.ndarray, b: np.ndarray,
+                  sw: np.ndarray, delta: np.ndarray, reach: _Reach | None) -> np.ndarray:
+    """The keyframes' steps (K, q, 3) with the pairs the rig does not reach giving way (``steps``
+    itself where ``reach`` is None: no touches, no stature).
+
+    A pair whose target the rig's own bones cannot give (its rigid pelvis, another family's
+    build: H36M's wrist beside its hip, 0.15 of the stature, is 0.09 on the 60-joint file's rig
+    posed alike) pulls the posture to a compromise with the pairs that oppose it, and that
+    compromise moves with the posture: the arm swung in and out at the walk's pace, which is no
+    motion of the source's (1.13x rotation copy's jitter there). So each pair's weight falls with
+    its gap from its target over the last second or so (Cauchy: ``1 / (1 + (g / gap)^2)``, ``g``
+    the gap's root mean square over ``sigma`` keyframes), except while the source holds the pair in
+    contact; and of what the full step would have added, only the slow part (the same time) is
+    kept, so the pull such a pair keeps on average stays, without its swing.
+
+    ``steps`` the full steps at ``X`` (K, J, 3); ``steps_at`` the stepper (:func:`_stepper`);
+    ``points``, ``a``, ``b``, ``sw``, ``delta`` as there."""
+    if reach is None:
+        return steps
+    P = X[:, points]
+    gap = (np.linalg.norm(P[:, a] - P[:, b], axis=-1) - delta) / reach.gap
+    gap2 = gaussian_smooth(gap ** 2, reach.sigma) if gap.shape[0] > 1 else gap ** 2
+    weight = reach.contact + (1.0 - reach.contact) / (1.0 + gap2)
+    held = steps_at(X, sw * np.sqrt(weight))
+    gone = steps - held
+    if gone.shape[0] >= 3:
+        gone = _median3(gone)
+    return held + gaussian_smooth(gone, reach.sigma)
 
 
 def _sides(src: np.ndarray, touches, up: np.ndarray | None, under: np.ndarray, w: np.ndarray):
