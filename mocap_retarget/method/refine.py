@@ -17,7 +17,8 @@ keyframes and, between them, smooths once more: (c[i-1] + 4 c[i] + c[i+1]) / 6 a
 The steps follow the clip, not each frame: a frame's own error may rise a little where its
 neighbours' fall. A pair the rig's bones do not bring to its target (another family's pelvis
 and build) gives way but for the slow part of its pull, unless the source holds it in contact
-(:func:`_within_reach`): the compromise it forces moves with the posture, at the walk's pace. Pure numpy: a run onto a rig imports no scipy (its import alone took 0.5-0.65 s).
+(:func:`_within_reach`): the compromise it forces moves with the posture, at the walk's pace.
+Pure numpy: a run onto a rig imports no scipy (its import alone took 0.5-0.65 s).
 """
 
 from __future__ import annotations
