@@ -541,7 +541,12 @@ ROUND_TRIPS = [("cmu_02_01_walk.bvh", "bandai_bow_old_001.bvh"), ("pymo_av_8walk
                ("xsens_style_test2_yxz.bvh", "cmu_02_01_walk.bvh"), ("bandai_bow_old_001.bvh", "h36m17_walk.bvh")]
 #: the measured miss: posture mean / max, pelvis path mean (of the stature)
 ROUND_TRIP_MISSES = {
-    ("bandai_bow_old_001.bvh", "h36m17_walk.bvh", "distance"): "posture 0.070 / 0.126, pelvis 0.010 (0.059 / 0.220 "
+    ("bandai_bow_old_001.bvh", "h36m17_walk.bvh", "distance"): "posture 0.096 / 0.208, pelvis 0.012 (0.070 / 0.126 "
+                                                               "before stage 10's pairs out of reach gave way, the "
+                                                               "first leg's contact error unchanged at 0.0284 and "
+                                                               "the way back turning the pelvis further, its hip "
+                                                               "line 131 degrees off the source's on average "
+                                                               "against 84; 0.059 / 0.220 "
                                                                "before stage 10 kept the sides, with the bow's "
                                                                "hands behind the back on the rig): on H36M's "
                                                                "proportions (a forearm 0.72x the source's) the "
