@@ -14,6 +14,7 @@ MODULES = ["mocap_retarget", "mocap_retarget._moved", "mocap_retarget.bvh", "moc
            "mocap_retarget.core.arrays",
            "mocap_retarget.rig.target", "mocap_retarget.method.options", "mocap_retarget.method.pipeline",
            "mocap_retarget.method.feet", "mocap_retarget.method.distances", "mocap_retarget.method.problem",
+           "mocap_retarget.method.refine",
            "mocap_retarget.core.kinematics", "mocap_retarget.ops", "mocap_retarget.ops.frames", "mocap_retarget.ops.rate",
            "mocap_retarget.ops.sides", "mocap_retarget.ops.travel", "mocap_retarget.ops.steps"]
 #: the target side (mocap_retarget.rig): a doctest example for every public function and class

@@ -469,8 +469,8 @@ def frontal_normal(P: np.ndarray, body: tuple[int, int, int], up: np.ndarray) ->
     is within 30 degrees of the up axis (a body lying on its side has no frontal plane here).
 
     >>> P = np.array([[[0.0, 1, 0], [0.1, 1, 0], [-0.1, 1, 0]]])  # x: the body's left, y: up
-    >>> frontal_normal(P, (0, 1, 2), np.array([0.0, 1, 0])).round(6).tolist()
-    [[0.0, 0.0, -1.0]]
+    >>> frontal_normal(P, (0, 1, 2), np.array([0.0, 1, 0])).round(6).tolist()  # facing +z
+    [[0.0, 0.0, 1.0]]
     """
     side = P[:, body[1]] - P[:, body[2]]
     n = np.cross(side, np.asarray(up, dtype=np.float64))
