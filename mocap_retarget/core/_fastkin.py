@@ -199,6 +199,21 @@ def _fk_channels(parents, values, cols, axes, T, f0, f1, WR, P):
         _fk_frame(parents, R, T[f], WR[:, f], P[f])
 
 
+def in_ranges(run, n: int, n_jobs: int, least: int) -> None:
+    """Call ``run(a, b)`` on contiguous ranges covering ``0:n``, in up to ``n_jobs`` threads (one
+    range each, at most one per ``least`` items; below that one range, in this thread). For
+    kernels that release the GIL and write only their own range of the output."""
+    n_jobs = max(1, min(int(n_jobs), n // least or 1))
+    if n_jobs == 1:
+        run(0, n)
+        return
+    from concurrent.futures import ThreadPoolExecutor
+
+    bounds = np.linspace(0, n, n_jobs + 1).astype(np.int64)
+    with ThreadPoolExecutor(n_jobs) as ex:
+        list(ex.map(lambda i: run(int(bounds[i]), int(bounds[i + 1])), range(n_jobs)))
+
+
 def world_by_joint(parents: np.ndarray, values: np.ndarray, cols: np.ndarray, axes: np.ndarray,
                    T: np.ndarray, n_jobs: int = 1) -> tuple[np.ndarray, np.ndarray]:
     """World rotations joint-major (J, F, 3, 3) and positions (F, J, 3) from channel values (F, C)
@@ -211,15 +226,7 @@ def world_by_joint(parents: np.ndarray, values: np.ndarray, cols: np.ndarray, ax
     args = (np.ascontiguousarray(parents, dtype=np.int64), np.ascontiguousarray(values, dtype=np.float64),
             np.ascontiguousarray(cols, dtype=np.int64), np.ascontiguousarray(axes, dtype=np.int64),
             np.ascontiguousarray(T, dtype=np.float64))
-    n_jobs = max(1, min(n_jobs, F // 512 or 1))
-    bounds = np.linspace(0, F, n_jobs + 1).astype(np.int64)
-    if n_jobs == 1:
-        _fk_channels(*args, 0, F, WR, P)
-    else:
-        from concurrent.futures import ThreadPoolExecutor
-
-        with ThreadPoolExecutor(n_jobs) as ex:
-            list(ex.map(lambda i: _fk_channels(*args, bounds[i], bounds[i + 1], WR, P), range(n_jobs)))
+    in_ranges(lambda a, b: _fk_channels(*args, a, b, WR, P), F, n_jobs, 512)
     return WR, P
 
 
@@ -462,15 +469,7 @@ def fit_rotations(parents, trans, positions, reference, fit_mask, kids, kid_weig
     args = (np.asarray(parents, dtype=np.int64), np.ascontiguousarray(trans), np.ascontiguousarray(positions),
             np.ascontiguousarray(reference), np.asarray(fit_mask, dtype=np.bool_), ptr, idx, wts,
             float(tiny), float(prior))
-    n_jobs = max(1, min(n_jobs, F // 512 or 1))
-    bounds = np.linspace(0, F, n_jobs + 1).astype(np.int64)
-    if n_jobs == 1:
-        _fit(*args, 0, F, out)
-    else:
-        from concurrent.futures import ThreadPoolExecutor
-
-        with ThreadPoolExecutor(n_jobs) as ex:
-            list(ex.map(lambda i: _fit(*args, bounds[i], bounds[i + 1], out), range(n_jobs)))
+    in_ranges(lambda a, b: _fit(*args, a, b, out), F, n_jobs, 512)
     return out
 
 
@@ -505,17 +504,9 @@ def convolve_frames(padded: np.ndarray, k: np.ndarray, n_frames: int, n_jobs: in
     """out[f] = sum_t k[t] padded[f + t] for f < n_frames; padded (F + K - 1, C), threads over frames.
 
     The same sums, in the same order, as the numpy loop of ``retarget.gaussian_smooth``."""
-    from concurrent.futures import ThreadPoolExecutor
-
     columns = np.ascontiguousarray(padded.T)
     out = np.empty((padded.shape[1], n_frames))
-    n_jobs = max(1, min(n_jobs, n_frames // 2048 or 1))
-    bounds = np.linspace(0, n_frames, n_jobs + 1).astype(np.int64)
-    if n_jobs == 1:
-        _convolve(columns, k, 0, n_frames, out)
-    else:
-        with ThreadPoolExecutor(n_jobs) as ex:
-            list(ex.map(lambda i: _convolve(columns, k, bounds[i], bounds[i + 1], out), range(n_jobs)))
+    in_ranges(lambda a, b: _convolve(columns, k, a, b, out), n_frames, n_jobs, 2048)
     return out.T
 
 

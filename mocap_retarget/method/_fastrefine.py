@@ -15,6 +15,7 @@ import numpy as np
 
 from .. import _jit
 from .._jit import njit  # deferred numba.njit: numba is imported only where no AOT kernel is built
+from ..core._fastkin import in_ranges
 
 __all__ = ["refine_steps", "pair_movers", "point_movers", "rotvec_matrices"]
 
@@ -220,15 +221,7 @@ def refine_steps(X: np.ndarray, points: np.ndarray, movers: np.ndarray, a: np.nd
                       rows(want), rows(ssw), rows(normal), int(pelvis), uptr, uidx, float(margin), float(damping),
                       tiny, out[s:e])
 
-    n_jobs = max(1, min(int(n_jobs), f // 64 or 1))
-    if n_jobs == 1:
-        run(0, f)
-    else:
-        from concurrent.futures import ThreadPoolExecutor
-
-        bounds = np.linspace(0, f, n_jobs + 1).astype(np.int64)
-        with ThreadPoolExecutor(n_jobs) as ex:
-            list(ex.map(lambda i: run(int(bounds[i]), int(bounds[i + 1])), range(n_jobs)))
+    in_ranges(run, f, n_jobs, 64)
     return out
 
 
