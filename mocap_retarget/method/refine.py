@@ -260,8 +260,7 @@ def refine_on_bones(out: Motion, source: Motion, problem: DistanceProblem, legs:
         far = problem.counts[iu][use] >= 4
         tau1 = problem.tau1[iu][use]
         D = ds / np.where(tau1 > 0, tau1, 1.0)
-        lo, hi = CONTACT_RANGE
-        w += far * contact_weight * smoothstep(np.clip((hi - D) / (hi - lo), 0.0, 1.0))
+        w += far * contact_weight * _contact_fade(D)
     under = below(parents)
     Du, Dv = under[np.ix_(movers, points[a])], under[np.ix_(movers, points[b])]  # (q, m)
     seen = (Du != Dv).any(axis=0)  # pairs a turn changes (the others, as two feet, add nothing)
@@ -341,6 +340,13 @@ def _stepper(points, movers, a, b, Du, Dv, sw, delta, sides, body, up, n_jobs=1)
     return chunked
 
 
+def _contact_fade(d: np.ndarray) -> np.ndarray:
+    """The solve's contact weight's fade for scaled distances ``d``: 1 below
+    :data:`~.solver.CONTACT_RANGE`'s start, 0 from its end, smooth between."""
+    lo, hi = CONTACT_RANGE
+    return smoothstep(np.clip((hi - d) / (hi - lo), 0.0, 1.0))
+
+
 @dataclass
 class _Reach:
     """What :func:`_within_reach` needs (:func:`_reach`): the gap (rig units) at which a weight is
@@ -360,9 +366,7 @@ def _reach(ds: np.ndarray, touches, iu, use: np.ndarray, seen: np.ndarray, key_t
     :data:`~.solver.CONTACT_RANGE`, pairs that may touch); None without touches."""
     if touches is None or touches.stature <= 0:
         return None
-    lo, hi = CONTACT_RANGE
-    scale = touches.scale[iu][use][seen]
-    contact = smoothstep(np.clip((hi - ds * scale) / (hi - lo), 0.0, 1.0)) * touches.pairs[iu][use][seen]
+    contact = _contact_fade(ds * touches.scale[iu][use][seen]) * touches.pairs[iu][use][seen]
     return _Reach(REACH * touches.stature * touches.ratio, REACH_TIME / key_time, contact)
 
 
@@ -488,11 +492,9 @@ def source_sides(src: np.ndarray, touches) -> tuple[np.ndarray, np.ndarray]:
     normal = frontal_normal(src, touches.body, touches.up)
     p = touches.body[0]
     dist = np.einsum("fnk,fk->fn", src - src[:, p:p + 1], normal)
-    lo, hi = CONTACT_RANGE  # the contact weight's fade: a point pulled to another keeps its side meanwhile
-    touch = np.zeros(dist.shape)
+    touch = np.zeros(dist.shape)  # the contact weight's fade: a point pulled to another keeps its side meanwhile
     for u, v in zip(*np.nonzero(np.triu(touches.pairs, 1))):
-        d = np.linalg.norm(src[:, u] - src[:, v], axis=-1) * touches.scale[u, v]
-        t = smoothstep(np.clip((hi - d) / (hi - lo), 0.0, 1.0))
+        t = _contact_fade(np.linalg.norm(src[:, u] - src[:, v], axis=-1) * touches.scale[u, v])
         touch[:, u] = np.maximum(touch[:, u], t)
         touch[:, v] = np.maximum(touch[:, v], t)
     H = touches.stature
