@@ -236,24 +236,34 @@ def test_side_equations_are_those_of_the_residuals_finite_differences_give():
     _assert_normal_equations(JtJ, Jtr, Jac, r)
 
 
+def _random_pairs(f: int, seed: int):
+    """The random tree (:func:`_random_tree`) posed on ``f`` frames, with every pair of its shared
+    points weighted and given a target: (the generator, for what a test draws next, positions X
+    (f, J, 3), points, movers, the pairs' ends a and b, ``below``'s (J, J), square-root weights
+    and targets (f, m))."""
+    from mocap_retarget.core.kinematics import forward_kinematics
+    from mocap_retarget.method.refine import below
+
+    rng = np.random.default_rng(seed)
+    parents, points, movers, L, T = _random_tree(f, rng, 12)
+    X = forward_kinematics(parents, L, T)[1]
+    a, b = np.triu_indices(points.size, 1)
+    sw = np.sqrt(rng.uniform(0.2, 1.0, size=(f, a.size)))
+    delta = rng.uniform(0.5, 3.0, size=(f, a.size))
+    return rng, X, points, movers, a, b, below(parents), sw, delta
+
+
 def test_the_compiled_steps_are_numpys_with_and_without_the_sides():
     """:func:`~mocap_retarget.method._fastrefine.refine_steps` (the stage's kernel: each pair's
     blocks alone, Cholesky) gives :func:`~mocap_retarget.method.refine._step`'s damped steps on
     the random tree, with and without side rows; and a pair no mover changes adds nothing."""
-    from mocap_retarget.core.kinematics import forward_kinematics
     from mocap_retarget.method._fastrefine import pair_movers, point_movers, refine_steps
-    from mocap_retarget.method.refine import DAMPING, SIDE_MARGIN, _step, below
+    from mocap_retarget.method.refine import DAMPING, SIDE_MARGIN, _step
     from scipy.spatial.transform import Rotation
 
-    rng = np.random.default_rng(11)
     f = 40
-    parents, points, movers, L, T = _random_tree(f, rng, 12)
-    X = forward_kinematics(parents, L, T)[1]
-    a, b = np.triu_indices(points.size, 1)
-    under = below(parents)
+    rng, X, points, movers, a, b, under, sw, delta = _random_pairs(f, 11)
     Du, Dv = under[np.ix_(movers, points[a])], under[np.ix_(movers, points[b])]
-    sw = np.sqrt(rng.uniform(0.2, 1.0, size=(f, a.size)))
-    delta = rng.uniform(0.5, 3.0, size=(f, a.size))
     normal = Rotation.random(f, random_state=13).apply([0.0, 0.0, 1.0])
     P = X[:, points]
     dist = np.einsum("fnk,fk->fn", P - P[:, :1], normal)
@@ -274,19 +284,12 @@ def test_the_compiled_steps_are_numpys_with_and_without_the_sides():
 def test_the_compiled_steps_in_threads_are_the_same_steps():
     """refine_steps with the keyframes split over threads: each keyframe's step is its own, so the
     same numbers as in one thread, with and without side rows."""
-    from mocap_retarget.core.kinematics import forward_kinematics
     from mocap_retarget.method._fastrefine import pair_movers, point_movers, refine_steps
-    from mocap_retarget.method.refine import DAMPING, SIDE_MARGIN, below
+    from mocap_retarget.method.refine import DAMPING, SIDE_MARGIN
 
-    rng = np.random.default_rng(5)
     f = 301
-    parents, points, movers, L, T = _random_tree(f, rng, 12)
-    X = forward_kinematics(parents, L, T)[1]
-    a, b = np.triu_indices(points.size, 1)
-    under = below(parents)
+    rng, X, points, movers, a, b, under, sw, delta = _random_pairs(f, 5)
     pairs = pair_movers(under[np.ix_(movers, points[a])], under[np.ix_(movers, points[b])])
-    sw = np.sqrt(rng.uniform(0.2, 1.0, size=(f, a.size)))
-    delta = rng.uniform(0.5, 3.0, size=(f, a.size))
     normal = np.tile([0.0, 0.0, 1.0], (f, 1))
     want = rng.uniform(-0.6, 0.6, size=(f, points.size))
     ssw = rng.uniform(0.0, 1.5, size=(f, points.size))
