@@ -336,11 +336,9 @@ def pair_rows():
 #: (source, rig) -> the contact error measured on this code (distance / rotation copy, of the
 #: stature), where it misses the bar
 CONTACT_MISSES = {
-    # onto the 60-joint file: its hands hang further from the hips than the touch asks (the solve
-    # meets 5.97 where 5.56 is asked, the fit and stage 10 take it to 6.46, rotation copy 6.34)
-    ("pymo_av_8walk_xyz.bvh", "pybvh_test3_60j_mixed_orders.bvh"): ("0.0147 / 0.0147 = 1.00x (1.02x before stage 10's"
-                                                                   " pairs out of reach gave way, 1.07x without the"
-                                                                   " temporal pull, 1.17x before the touches)"),
+    # (PyMO's walk onto the 60-joint file, 0.0147 / 0.0147 = 1.00x, its hands further from the hips
+    # than the touch asks: met once stage 10 kept the source's contacts on every key of them,
+    # twice the keyframes' rate: 0.0123 against the 0.0137 bar)
     # (1.50x while the map paired the source's knuckles with the rig's carpal links; 0.82x with
     # the rig's fingers taken off: its fingers' touches still pull the wrist from the hip)
     ("mixamo55_walk.bvh", "pybvh_test3_60j_mixed_orders.bvh"): "0.0173 / 0.0165 = 1.05x (1.07x before stage 10's"
@@ -541,7 +539,10 @@ ROUND_TRIPS = [("cmu_02_01_walk.bvh", "bandai_bow_old_001.bvh"), ("pymo_av_8walk
                ("xsens_style_test2_yxz.bvh", "cmu_02_01_walk.bvh"), ("bandai_bow_old_001.bvh", "h36m17_walk.bvh")]
 #: the measured miss: posture mean / max, pelvis path mean (of the stature)
 ROUND_TRIP_MISSES = {
-    ("bandai_bow_old_001.bvh", "h36m17_walk.bvh", "distance"): "posture 0.096 / 0.208, pelvis 0.012 (0.070 / 0.126 "
+    ("bandai_bow_old_001.bvh", "h36m17_walk.bvh", "distance"): "posture 0.089 / 0.177, pelvis 0.012 (0.096 / 0.208 "
+                                                               "before stage 10 kept the contacts on every key, "
+                                                               "its hip line 122 degrees off the source's on "
+                                                               "average; 0.070 / 0.126 "
                                                                "before stage 10's pairs out of reach gave way, the "
                                                                "first leg's contact error unchanged at 0.0284 and "
                                                                "the way back turning the pelvis further, its hip "

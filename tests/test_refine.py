@@ -405,3 +405,72 @@ def test_pairs_in_contact_or_on_target_keep_the_full_step():
     assert np.allclose(at, full)
     loose = _within_reach(full, steps_at, X, points, a, b, sw, far, _Reach(0.01, 1.0, np.zeros((K, m))))
     assert not np.allclose(loose, full)  # out of reach and in no contact: the step's fast part gives way
+
+
+@pytest.fixture(scope="module")
+def pymo_onto_60j():
+    """PyMO's walk onto the 60-joint file, with and without the stage: its hands pass its hips
+    for a few tenths of a second each stride."""
+    src = read_bvh(shared("pymo_av_8walk_xyz.bvh"))
+    target = make_target(src, target=read_bvh(shared("pybvh_test3_60j_mixed_orders.bvh")))
+    return (src, target, retarget(src, target, options=RetargetOptions(refine=3)),
+            retarget(src, target, options=RetargetOptions(refine=0)))
+
+
+def test_a_contact_between_keyframes_is_kept_on_the_frames_between_them(pymo_onto_60j):
+    """On the frames between the stage's keyframes where the source's key joints touch, the
+    written clip's contact error (read and posed by the tests' own reader) is no larger with the
+    stage than as the fit and the feet left it. The keyframes' steps alone took it from 0.0150 to
+    0.0155 of the stature there (the hand passing the hip got the average of its neighbours'
+    steps); kept on every key of the contact, 0.0139."""
+    import bvh_oracle as bo
+
+    from mocap_retarget.bvh import format_bvh
+    from mocap_retarget.measures import key_contacts as kc
+    from mocap_retarget.method.refine import RATE
+
+    src, _, on, off = pymo_onto_60j
+    keys = kc.key_joints(src)
+    S = bo.parse(format_bvh(src)).positions()
+    h_src = kc.stature(S, src.skeleton.parents, keys)
+    F = src.n_frames
+    between = np.ones(F, dtype=bool)  # the stage's keyframes, as it spaces them
+    between[np.round(np.linspace(0, F - 1, min(F, int(np.ceil((F - 1) * src.frame_time * RATE)) + 1))).astype(int)] = False
+    errors = []
+    for res in (on, off):
+        out = bo.parse(format_bvh(res.motion))
+        pairs = res.side.joint_map.pairs
+        out_keys = {r: out.names.index(pairs[src.skeleton.names[j]]) for r, j in keys.items()
+                    if src.skeleton.names[j] in pairs}
+        P = out.positions()
+        per_frame, _, _ = kc.key_contact_error(S, keys, h_src, P, out_keys, kc.stature(P, out.parents, out_keys))
+        touching = between & (per_frame > 0)
+        assert touching.sum() >= 50
+        errors.append(float(per_frame[touching].mean()))
+    assert errors[0] <= errors[1], errors
+
+
+def test_the_contacts_pass_gives_the_same_values_in_any_number_of_threads(pymo_onto_60j, monkeypatch):
+    """Stage 10 with the contacts kept on every key (refine._contacts_kept), its keys in several
+    chunks: the same numbers in one, two and three threads; and the pass ran (the clip is not the
+    keyframes' steps alone)."""
+    from mocap_retarget.method import refine
+
+    src, target, _, _ = pymo_onto_60j
+    captured = {}
+    real = refine.refine_target
+
+    def capture(*args, **kwargs):
+        captured["args"] = args
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(refine, "refine_target", capture)
+    retarget(src, target)
+    monkeypatch.setattr(refine, "refine_target", real)
+    monkeypatch.setattr(refine, "_CONTACT_KEYS", 64)  # several chunks
+    args = captured["args"]
+    one = refine.refine_target(*args, n_jobs=1).values
+    for jobs in (2, 3):
+        assert np.array_equal(refine.refine_target(*args, n_jobs=jobs).values, one)
+    monkeypatch.setattr(refine, "_contacts_kept", lambda *a, **k: None)
+    assert not np.allclose(refine.refine_target(*args, n_jobs=1).values, one)

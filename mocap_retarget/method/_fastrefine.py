@@ -62,7 +62,7 @@ def _refine_steps(X, points, movers, a, b, ptr, idx, sgn, sw, delta, sides, want
     for f in range(F):
         for i in range(n3):
             g[i] = 0.0
-            for j in range(n3):
+            for j in range(i + 1):  # the lower triangle (the normal equations are symmetric)
                 A[i, j] = 0.0
         for u in range(n):
             for k in range(3):
@@ -97,9 +97,11 @@ def _refine_steps(X, points, movers, a, b, ptr, idx, sgn, sw, delta, sides, want
                 for k in range(3):
                     ri = row[i, k]
                     g[3 * i + k] += ri * r
-                    for s2 in range(s0, s1):
+                    for s2 in range(s0, s1):  # the lower triangle: all the Cholesky reads
                         i2 = idx[s2]
-                        for k2 in range(3):
+                        if i2 > i:
+                            continue
+                        for k2 in range(3 if i2 < i else k + 1):
                             A[3 * i + k, 3 * i2 + k2] += ri * row[i2, k2]
         if sides:
             n0, n1, n2 = normal[f, 0], normal[f, 1], normal[f, 2]
@@ -129,7 +131,9 @@ def _refine_steps(X, points, movers, a, b, ptr, idx, sgn, sw, delta, sides, want
                         g[3 * i + k] += ri * (wu * r)
                         for s2 in range(uptr[u], uptr[u + 1]):
                             i2 = uidx[s2]
-                            for k2 in range(3):
+                            if i2 > i:
+                                continue
+                            for k2 in range(3 if i2 < i else k + 1):
                                 A[3 * i + k, 3 * i2 + k2] += ri * row[i2, k2]
         # each joint damped alike about every axis: the mean of its 3x3 block's diagonal
         mean = 0.0

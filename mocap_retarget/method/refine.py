@@ -18,6 +18,9 @@ The steps follow the clip, not each frame: a frame's own error may rise a little
 neighbours' fall. A pair the rig's bones do not bring to its target (another family's pelvis
 and build) gives way but for the slow part of its pull, unless the source holds it in contact
 (:func:`_within_reach`): the compromise it forces moves with the posture, at the walk's pace.
+The pairs the source holds in contact then take the fast part of their pull on each key of the
+contact, at twice the keyframes' rate, by the limbs' turns (:func:`_contacts_kept`): a hand that
+passes the hip for a few tenths of a second is no keyframe's.
 Pure numpy: a run onto a rig imports no scipy (its import alone took 0.5-0.65 s).
 """
 
@@ -30,7 +33,7 @@ import numpy as np
 from .. import _jit
 from ..core.arrays import median0, unique_ints
 from ..core.filters import gaussian_smooth, smoothstep
-from ..core.kinematics import _matmul, forward_kinematics
+from ..core.kinematics import _matmul, fk_positions, forward_kinematics
 from ..core.motion import Motion, frame_blocks, run_blocks
 from ..rig.analysis import SourceAnalysis
 from .channels import put_angles
@@ -64,6 +67,8 @@ REACH = 0.03
 #: ... the time (s) over which a gap counts, and over which what those pairs give up is kept
 REACH_TIME = 1.0
 _CHUNK = 128
+#: :func:`_contacts_kept`'s keys per chunk
+_CONTACT_KEYS = 1024
 
 
 def movable_joints(parents: np.ndarray, points: np.ndarray, legs: list[int],
@@ -151,7 +156,8 @@ def _matrix_rotvecs(R: np.ndarray) -> np.ndarray:
 def _median3(x: np.ndarray) -> np.ndarray:
     """Median of each keyframe and its two neighbours along axis 0 (K >= 3); at an end, of the
     three keyframes there (a first keyframe unlike the next two, or a second one, is no guide)."""
-    out = median0(np.stack([x[:-2], x[1:-1], x[2:]]))
+    a, b, c = x[:-2], x[1:-1], x[2:]  # the median of three, by comparisons (a value of theirs, exactly)
+    out = np.maximum(np.minimum(a, b), np.minimum(np.maximum(a, b), c))
     return np.concatenate([out[:1], out, out[-1:]], axis=0)
 
 
@@ -249,18 +255,8 @@ def refine_on_bones(out: Motion, source: Motion, problem: DistanceProblem, legs:
     use = problem.pi[iu] > 0
     a, b = iu[0][use], iu[1][use]
     src = problem.source_points(Motion(source.skeleton, source.values[keys], source.frame_time).positions())
-    ds = np.linalg.norm(src[:, a] - src[:, b], axis=-1)  # (K, m)
-    touches = problem.touches  # the solve's targets: a touch of the source scales by the statures
-    if touches is None:
-        delta = problem.ratio[iu][use] * ds
-    else:
-        delta = touches.target_ratio(problem.ratio[iu][use], ds, touches.pairs[iu][use], touches.scale[iu][use]) * ds
-    w = np.broadcast_to(problem.pi[iu][use], ds.shape).copy()
-    if contact_weight > 0:
-        far = problem.counts[iu][use] >= 4
-        tau1 = problem.tau1[iu][use]
-        D = ds / np.where(tau1 > 0, tau1, 1.0)
-        w += far * contact_weight * _contact_fade(D)
+    ds, delta, w = _pair_terms(src, problem, iu, use, contact_weight)  # (K, m)
+    touches = problem.touches
     under = below(parents)
     Du, Dv = under[np.ix_(movers, points[a])], under[np.ix_(movers, points[b])]  # (q, m)
     seen = (Du != Dv).any(axis=0)  # pairs a turn changes (the others, as two feet, add nothing)
@@ -272,7 +268,8 @@ def refine_on_bones(out: Motion, source: Motion, problem: DistanceProblem, legs:
     L, T = keyed.local_rotations(), keyed.local_translations()
     C = np.broadcast_to(np.eye(3), (keys.size, movers.size, 3, 3))  # corrections, parent frame
     sigma = SMOOTH / (step * out.frame_time)
-    sides = _sides(src, touches, up, under[np.ix_(movers, points)], w)
+    weight_scale = float(median0(w.ravel()))
+    sides = _sides(src, touches, up, under[np.ix_(movers, points)], weight_scale)
     steps_at = _stepper(points, movers, a, b, Du, Dv, sw, delta, sides, None if sides is None else touches.body, up,
                         n_jobs)
     reach = _reach(ds[:, seen], touches, iu, use, seen, step * out.frame_time)
@@ -285,10 +282,222 @@ def refine_on_bones(out: Motion, source: Motion, problem: DistanceProblem, legs:
             steps = gaussian_smooth(steps, sigma)
         steps = _untwisted(steps, X, movers, lone)
         C = turn(L, W, parents, movers, steps) @ C
-    return _corrected(out, movers, _matrix_rotvecs(C), step, n_jobs)
+    c = _matrix_rotvecs(C)
+    fine = None
+    if reach is not None:  # the contacts on every key of them
+        fine = _contacts_kept(out, source, problem, iu, use, seen, contact_weight, up, under, movers, lone, iterations,
+                              c, keys, step, src, weight_scale, n_jobs)
+    return _corrected(out, movers, c, step, n_jobs, fine)
 
 
-def _corrected(out: Motion, movers: np.ndarray, c: np.ndarray, step: float, n_jobs: int) -> Motion:
+def _pair_terms(src: np.ndarray, problem: DistanceProblem, iu, use: np.ndarray, contact_weight: float):
+    """The problem's pairs ``iu`` [``use``] for source points ``src`` (f, n, 3): their source
+    distances, targets (the solve's: a touch of the source scales by the statures) and weights
+    (the paper's priorities and the contact weight), each (f, m)."""
+    a, b = iu[0][use], iu[1][use]
+    ds = np.linalg.norm(src[:, a] - src[:, b], axis=-1)
+    touches = problem.touches
+    if touches is None:
+        delta = problem.ratio[iu][use] * ds
+    else:
+        delta = touches.target_ratio(problem.ratio[iu][use], ds, touches.pairs[iu][use], touches.scale[iu][use]) * ds
+    w = np.broadcast_to(problem.pi[iu][use], ds.shape).copy()
+    if contact_weight > 0:
+        far = problem.counts[iu][use] >= 4
+        tau1 = problem.tau1[iu][use]
+        D = ds / np.where(tau1 > 0, tau1, 1.0)
+        w += far * contact_weight * _contact_fade(D)
+    return ds, delta, w
+
+
+def _contacts_kept(out: Motion, source: Motion, problem: DistanceProblem, iu, use: np.ndarray, seen: np.ndarray,
+                   contact_weight: float, up, under: np.ndarray, movers: np.ndarray, lone: np.ndarray, iterations: int,
+                   c: np.ndarray, keyframes: np.ndarray, step: float, key_src: np.ndarray, weight_scale: float,
+                   n_jobs: int):
+    """The pairs the source holds in contact brought to their targets on each key of the contact:
+    ``(c2, fine_step, limb)``, the further corrections (K2, p, 3) of the movers ``movers[limb]``
+    (rotation vectors in each joint's parent frame, on keys ``fine_step`` frames apart), for
+    :func:`_corrected`; None where the source holds no pair in contact.
+
+    The keyframes' steps follow the clip, not the frame: a hand passing the hip in a walk, in
+    contact for a few tenths of a second, gets the average of its neighbours' steps, median-
+    filtered over three keyframes (PyMO's walk onto the 60-joint file: wrist-hip 0.0107 of the
+    stature off as fitted, 0.0140 once stage 10 had run). So on the keys where the source holds a
+    pair in contact (the solve's contact weight's measure, :func:`_contact_fade`), the same damped
+    steps are taken once more, each key its own, on the clip as the keyframes' corrections ``c``
+    (K, q, 3) left it, and on fixed targets: every pair where the keyframes left it, ``d``, and a
+    pair in contact moved by the fast part of ``contact (delta - d)``, the part left once its
+    low-pass over :data:`REACH_TIME` is taken off (the slow part is the keyframes' to weigh
+    against the other pairs: pulled on each frame, it cost other pairs their distances, CMU 12
+    onto Bandai's rig 0.891x -> 0.902x rotation copy's distance error). Only the limbs turn (no
+    mover with two others below it on separate branches, :func:`_trunk`): a spine turned to keep
+    a hand's contact moves the head and the other arm. A point the source holds on one side of
+    the body's frontal plane is held no nearer the plane than the keyframes left it (nor than
+    :func:`side_equations` asks). Each iteration's steps are median-filtered over three keys and
+    low-passed over :data:`SMOOTH`, as the keyframes' are.
+
+    The keys are the keyframes (``keyframes``, ``step`` frames apart, their source points
+    ``key_src`` (K, n, 3)) and the frames halfway between: twice :data:`RATE`, two keys per
+    :data:`SMOOTH`, whose low-pass leaves nothing the keys do not sample; a B-spline carries the
+    corrections to the frames between, as the keyframes'. The keys are taken in chunks of
+    :data:`_CONTACT_KEYS`, each with the keys around it that its low-passes reach (the same
+    values as in one piece, to rounding): the source's points are posed on the new keys only, the
+    rig's postures only in chunks the source holds a contact in, the pulls only on the pairs that
+    may touch, and no array spans the clip but the corrections. The chunks are fixed, so
+    ``n_jobs`` threads (a chunk each) give the same values as one."""
+    touches = problem.touches
+    sk, F = out.skeleton, out.n_frames
+    limb = ~_trunk(under, movers)
+    if not limb.any():
+        return None
+    points = problem.target_joints[problem.points.point_joint]
+    lm, lone = movers[limb], lone[limb]
+    pairs = _limb_pairs(problem, iu, use, seen, under, lm, points)
+    if pairs is None:
+        return None
+    a, b, Du, Dv, pick, on_may, ma, mb = pairs
+    ja, jb = points[ma], points[mb]  # the rig joints of the pairs that may touch
+    scale, ratio = touches.scale[ma, mb], problem.ratio[ma, mb]
+    # the keys: the keyframes and the frames halfway between (those are new: their source points)
+    keys = unique_ints(np.concatenate([keyframes, (keyframes[:-1] + keyframes[1:]) // 2]))
+    K2 = keys.size
+    at_key = np.searchsorted(keyframes, keys)
+    new = keyframes[np.minimum(at_key, keyframes.size - 1)] != keys
+    fine_step = (F - 1) / max(K2 - 1, 1)
+    key_time = fine_step * out.frame_time
+    sigma, sigma_reach = SMOOTH / key_time, REACH_TIME / key_time
+    # the keys each chunk's low-passes reach: each iteration's median and Gaussian (3 sigma)
+    halo = iterations * (max(1, int(round(3.0 * sigma))) + 2)
+    far = max(1, int(round(3.0 * sigma_reach)))
+    c2 = np.zeros((K2, lm.size, 3))
+
+    def keyed(rows):
+        return _keyed_turned(Motion(sk, out.values[keys[rows]], out.frame_time), keys[rows], movers, c, step)
+
+    def chunk(s, e):
+        lo, hi = max(0, s - halo), min(K2, e + halo)  # the keys the steps are taken on
+        plo, phi = max(0, lo - far), min(K2, hi + far)  # ... and those the pull's low-pass reaches
+        src = _key_points(problem, source, keys[plo:phi], new[plo:phi], key_src[at_key[plo:phi][~new[plo:phi]]])
+        ds = np.linalg.norm(src[:, ma] - src[:, mb], axis=-1)  # (k, p)
+        contact = _contact_fade(ds * scale)
+        held = (contact > 0).any(axis=1)
+        rows = np.flatnonzero(held[lo - plo:hi - plo])  # the keys in contact among lo:hi
+        if rows.size == 0:
+            return
+        L, T = keyed(np.arange(lo, hi))
+        W, X = forward_kinematics(sk.parents, L, T)
+        # what the contacts ask beyond the keyframes' steps: on the keys in contact, the pull
+        # low-passed over REACH_TIME; its fast part is this pass's
+        at = rows + (lo - plo)  # ... their rows of src
+        d = np.zeros(ds.shape)
+        d[at] = np.linalg.norm(X[rows][:, ja] - X[rows][:, jb], axis=-1)
+        out_of = held.copy()
+        out_of[lo - plo:hi - plo] = False  # the keys in contact the steps do not reach
+        if out_of.any():
+            Xo = fk_positions(sk.parents, *keyed(np.flatnonzero(out_of) + plo))
+            d[out_of] = np.linalg.norm(Xo[:, ja] - Xo[:, jb], axis=-1)
+        pull = np.where(contact > 0, contact * (touches.target_ratio(ratio, ds, None, scale) * ds - d), 0.0)
+        pull -= gaussian_smooth(pull, sigma_reach, n_jobs=1)  # its slow part is the keyframes'
+        Pk = X[rows][:, points]
+        target = np.linalg.norm(Pk[:, a] - Pk[:, b], axis=-1)
+        target[:, on_may] += pull[at]
+        _, _, w = _pair_terms(src[at], problem, iu, pick, contact_weight)
+        sides = _no_nearer(_sides(src[at], touches, up, under[np.ix_(lm, points)], weight_scale), Pk, touches, up)
+        steps_at = _stepper(points, lm, a, b, Du, Dv, np.sqrt(w), target, sides,
+                            None if sides is None else touches.body, up, 1)
+        C = _turned(L, T, W, X, sk.parents, lm, lone, rows, steps_at, iterations, sigma)
+        c2[s:e] = _matrix_rotvecs(C[s - lo:e - lo])
+
+    run_blocks(chunk, [(s, min(K2, s + _CONTACT_KEYS)) for s in range(0, K2, _CONTACT_KEYS)], n_jobs)
+    if not c2.any():
+        return None
+    return c2, fine_step, np.flatnonzero(limb)
+
+
+def _key_points(problem: DistanceProblem, source: Motion, frames: np.ndarray, new: np.ndarray,
+                known: np.ndarray) -> np.ndarray:
+    """The problem's source points (f, n, 3) on the clip's ``frames`` (f,): ``known`` (those of
+    the frames not ``new``, in order), the ``new`` ones posed."""
+    src = np.empty((frames.size,) + known.shape[1:])
+    src[~new] = known
+    if new.any():
+        src[new] = problem.source_points(Motion(source.skeleton, source.values[frames[new]], source.frame_time).positions())
+    return src
+
+
+def _limb_pairs(problem: DistanceProblem, iu, use: np.ndarray, seen: np.ndarray, under: np.ndarray, lm: np.ndarray,
+                points: np.ndarray):
+    """:func:`_contacts_kept`'s pairs: of the problem's pairs ``iu`` [``use``][``seen``], those a
+    turn of the limbs' movers ``lm`` changes, ``a``, ``b`` (points), ``Du``, ``Dv`` (q, m) (their
+    ends below each mover), ``pick`` (the same pairs as a mask over ``iu``), ``on_may`` (which of
+    them may touch, :attr:`~.problem.Touches.pairs`) and those pairs' points; None where none
+    may touch."""
+    pa, pb = iu[0][use][seen], iu[1][use][seen]
+    Du, Dv = under[np.ix_(lm, points[pa])], under[np.ix_(lm, points[pb])]
+    lp = (Du != Dv).any(axis=0)  # the pairs a limb's turn changes
+    may = lp & (problem.touches.pairs[pa, pb] > 0)  # ... of them, those that may touch
+    if not may.any():
+        return None
+    pick = np.zeros_like(use)
+    pick[np.flatnonzero(use)[seen][lp]] = True
+    return pa[lp], pb[lp], Du[:, lp], Dv[:, lp], pick, np.flatnonzero(may[lp]), pa[may], pb[may]
+
+
+def _no_nearer(sides, P: np.ndarray, touches, up: np.ndarray):
+    """:func:`_sides`' terms with each point held no nearer the body's frontal plane than it is in
+    ``P`` (f, n, 3) (the keys' points as the keyframes left them), and not held where it is on
+    the other side; None stays None."""
+    if sides is None:
+        return None
+    want, ssw, pelvis = sides[0], sides[1], sides[3]
+    normal = frontal_normal(P, touches.body, up)
+    have = np.sign(want) * np.einsum("fnk,fk->fn", P - P[:, pelvis:pelvis + 1], normal)
+    want = np.sign(want) * np.minimum(np.abs(want), np.maximum(have, 0.0) / SIDE_MARGIN)
+    return (want, np.where(have > 0, ssw, 0.0)) + sides[2:]
+
+
+def _turned(L: np.ndarray, T: np.ndarray, W: np.ndarray, X: np.ndarray, parents: np.ndarray, movers: np.ndarray,
+            lone: np.ndarray, rows: np.ndarray, steps_at, iterations: int, sigma: float) -> np.ndarray:
+    """The keys' corrections (k, q, 3, 3) (parent frame) of ``iterations`` steps of ``steps_at``
+    on the keys ``rows`` (the others step by the smoothing alone): each iteration's steps
+    median-filtered over three keys, low-passed over ``sigma`` keys, untwisted and turned into the
+    local rotations ``L`` (k, J, 3, 3) in place; ``W``, ``X`` their FK with ``T``."""
+    k = L.shape[0]
+    C = np.broadcast_to(np.eye(3), (k, movers.size, 3, 3))
+    for it in range(iterations):
+        if it:
+            W, X = forward_kinematics(parents, L, T)
+        steps = np.zeros((k, movers.size, 3))
+        steps[rows] = steps_at(np.ascontiguousarray(X[rows]))
+        if k >= 3:  # as the keyframes' steps: a key unlike both neighbours is no guide
+            steps = _median3(steps)
+        steps = gaussian_smooth(steps, sigma, n_jobs=1)
+        R = turn(L, W, parents, movers, _untwisted(steps, X, movers, lone))
+        C = _matmul(R.reshape(-1, 3, 3), np.ascontiguousarray(C).reshape(-1, 3, 3)).reshape(R.shape)
+    return C
+
+
+def _keyed_turned(m: Motion, frames: np.ndarray, movers: np.ndarray, c: np.ndarray, step: float):
+    """Local rotations and translations (f, J, 3, 3), (f, J, 3) of ``m``, the clip's ``frames``
+    (f,), with the keyframes' corrections ``c`` (K, q, 3) of ``movers`` (keyframes ``step``
+    frames apart) taken, as :func:`_corrected` takes them."""
+    L, T = m.local_rotations(), m.local_translations()
+    t = frames / step
+    R = _rotvec_matrices(_bspline(c, t) if c.shape[0] > 1 else np.broadcast_to(c, (t.size,) + c.shape[1:]))
+    for i, j in enumerate(movers):
+        L[:, j] = _matmul(R[:, i], L[:, j])
+    return L, T
+
+
+def _trunk(under: np.ndarray, movers: np.ndarray) -> np.ndarray:
+    """(q,) bool: the movers with two others below them on separate branches (a spine over both
+    arms); ``under`` (J, J) says which joint is below which."""
+    um = under[np.ix_(movers, movers)]
+    apart = ~(um | um.T)  # pairs of movers neither of which is below the other
+    return np.array([bool(apart[np.ix_(um[i], um[i])].any()) for i in range(movers.size)], dtype=bool)
+
+
+def _corrected(out: Motion, movers: np.ndarray, c: np.ndarray, step: float, n_jobs: int, fine=None) -> Motion:
     """``out`` with the movers' local rotations turned by the keyframes' corrections ``c``
     (K, q, 3) (rotation vectors, keyframes ``step`` frames apart), each frame's by their cubic
     B-spline (piecewise-linear corrections would kink at every keyframe), block by block in up
@@ -300,6 +509,10 @@ def _corrected(out: Motion, movers: np.ndarray, c: np.ndarray, step: float, n_jo
         cf = _bspline(c, np.arange(s, e) / step) if c.shape[0] > 1 else np.broadcast_to(c, (e - s,) + c.shape[1:])
         local = np.stack([out.local_rotation(int(j), s, e) for j in movers], axis=1)
         R = _rotvec_matrices(cf)
+        if fine is not None:  # the contacts' corrections on top (:func:`_contacts_kept`)
+            c2, fine_step, idx = fine
+            R2 = _rotvec_matrices(_bspline(c2, np.arange(s, e) / fine_step))
+            R[:, idx] = _matmul(R2.reshape(-1, 3, 3), np.ascontiguousarray(R[:, idx]).reshape(-1, 3, 3)).reshape(R2.shape)
         put_angles(values, sk, out, movers, _matmul(R.reshape(-1, 3, 3), local.reshape(-1, 3, 3)).reshape(R.shape),
                    s, e)
 
@@ -400,17 +613,18 @@ def _within_reach(steps: np.ndarray, steps_at, X: np.ndarray, points: np.ndarray
     return held + gaussian_smooth(gone, reach.sigma)
 
 
-def _sides(src: np.ndarray, touches, up: np.ndarray | None, under: np.ndarray, w: np.ndarray):
+def _sides(src: np.ndarray, touches, up: np.ndarray | None, under: np.ndarray, weight_scale: float):
     """What :func:`side_equations` needs but the rig's normal, for the keyframes' source points
     ``src`` (K, n, 3): the source's signed distances in the rig's units (K, n), the square-root
-    weights (K, n), ``under`` (q, n) and the pelvis point; None where nothing is held (no up axis,
-    no touches or no body in them, no point in touch clear of the plane)."""
+    weights (K, n) (``weight_scale``, the median weight of the problem's pairs, times
+    :data:`SIDE_WEIGHT`), ``under`` (q, n) and the pelvis point; None where nothing is held (no up
+    axis, no touches or no body in them, no point in touch clear of the plane)."""
     if up is None or touches is None or touches.body is None:
         return None
-    dist, weight = source_sides(src, touches)
+    dist, weight = source_sides(src, touches, under.any(axis=0))  # the points a turn moves
     if not weight.any():
         return None
-    return dist * touches.ratio, weight * np.sqrt(SIDE_WEIGHT * float(median0(w.ravel()))), under, touches.body[0]
+    return dist * touches.ratio, weight * np.sqrt(SIDE_WEIGHT * weight_scale), under, touches.body[0]
 
 
 def _lone_points(under: np.ndarray, movers: np.ndarray, points: np.ndarray) -> np.ndarray:
@@ -483,20 +697,24 @@ def frontal_normal(P: np.ndarray, body: tuple[int, int, int], up: np.ndarray) ->
     return np.where(ok, n / np.where(ok, size, 1.0), 0.0)
 
 
-def source_sides(src: np.ndarray, touches) -> tuple[np.ndarray, np.ndarray]:
+def source_sides(src: np.ndarray, touches, only: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """For the source's points ``src`` (f, n, 3): each point's signed distance from the body's
     frontal plane through the pelvis (f, n), and the weight (f, n) in [0, 1] of keeping that side
     on the rig: the point touches another (its :attr:`~.problem.Touches.scale`-d distance within
     :data:`~.solver.CONTACT_RANGE`, the contact weight's fade) and is clear of the plane
-    (:data:`SIDE_CLEAR`)."""
+    (:data:`SIDE_CLEAR`); ``only`` (n,) bool, if given, the points whose weight is wanted (the
+    others' is 0)."""
     normal = frontal_normal(src, touches.body, touches.up)
     p = touches.body[0]
     dist = np.einsum("fnk,fk->fn", src - src[:, p:p + 1], normal)
     touch = np.zeros(dist.shape)  # the contact weight's fade: a point pulled to another keeps its side meanwhile
-    for u, v in zip(*np.nonzero(np.triu(touches.pairs, 1))):
-        t = _contact_fade(np.linalg.norm(src[:, u] - src[:, v], axis=-1) * touches.scale[u, v])
-        touch[:, u] = np.maximum(touch[:, u], t)
-        touch[:, v] = np.maximum(touch[:, v], t)
+    U, V = np.nonzero(np.triu(touches.pairs, 1))
+    if only is not None:
+        U, V = U[only[U] | only[V]], V[only[U] | only[V]]
+    t = _contact_fade(np.linalg.norm(src[:, U] - src[:, V], axis=-1) * touches.scale[U, V])  # (f, pairs)
+    for u in unique_ints(np.concatenate([U, V])):
+        if only is None or only[u]:
+            touch[:, u] = np.maximum(0.0, t[:, (U == u) | (V == u)].max(axis=1))
     H = touches.stature
     clear = smoothstep(np.clip((np.abs(dist) / H - SIDE_CLEAR) / SIDE_CLEAR, 0.0, 1.0)) if H > 0 else 0.0 * dist
     return dist, touch * clear
