@@ -37,7 +37,7 @@ import numpy as np
 EXPORTS: dict[str, tuple[str, str, str, tuple[str, ...]]] = {
     "solve_range": ("method.solver", "_solve_range", "void", (
         "f83", "i81", "i81", "f81", "f81", "f82", "b1", "f83", "b1", "i8", "f8",
-        "f81", "f81", "f8", "f8", "f82", "f81", "f81", "f8", "f8", "f8",
+        "f81", "f81", "f8", "f8", "f82", "f81", "f81", "f8", "f8", "f8", "i81", "f8", "f8",
         "i8", "i8", "i8", "b1", "f8", "i8", "i8", "i8", "f8", "i8",
         "f83o", "i81o", "f81o", "b11o", "b11o", "f81o")),
     "parse": ("bvh._fastio", "_parse", "i8", ("u11", "i8", "i8", "f81", "f81o", "i82o")),

@@ -324,3 +324,135 @@ def test_temporal_pull_slows_the_correction_where_only_the_anchor_holds(problem)
     assert np.max(np.abs(par.X - pulled.X)) < 1e-3 * _pdist(pulled.X).max()
     with pytest.raises(ValueError):
         solver.solve_sequence(src, prob.ratio, prob.pi, temporal_weight=-1.0, **kw)
+
+
+def _turned(h, axis, angle):
+    """``h`` (3,) turned by ``angle`` (radians) about ``axis`` (Rodrigues)."""
+    k = axis / np.linalg.norm(axis)
+    return h * np.cos(angle) + np.cross(k, h) * np.sin(angle) + k * (k @ h) * (1 - np.cos(angle))
+
+
+def test_turn_guard_is_nothing_within_its_limit_and_its_gradient_is_the_finite_differences():
+    """:func:`solver.turn_guard`: exactly 0 (value and gradient) while the line of the two points
+    is within the limit of the reference's, 1/2 w |h|^2 (theta - limit)^2 beyond, its gradient
+    that of central differences, on the two points only, with no net force, and along the line
+    the pull of a spring of the arc's length (w (theta - limit)^2 |h|)."""
+    rng = np.random.default_rng(12)
+    limit = np.radians(45.0)
+    for trial in range(20):
+        ref = rng.normal(size=(5, 3))
+        r = ref[1] - ref[3]
+        axis = np.cross(r, rng.normal(size=3))
+        X = ref + 0.1 * rng.normal(size=ref.shape)
+        for angle in (0.0, 0.3 * limit, 0.99 * limit):  # within: nothing at all
+            X[1] = X[3] + 1.3 * _turned(r, axis, angle)
+            value, grad = solver.turn_guard(X, ref, (1, 3), limit, 8.0)
+            assert value == 0.0 and not grad.any()
+        for angle in (1.2 * limit, np.radians(100.0), np.radians(170.0)):  # beyond
+            X[1] = X[3] + 0.7 * _turned(r, axis, angle)
+            value, grad = solver.turn_guard(X, ref, (1, 3), limit, 8.0)
+            h = X[1] - X[3]
+            theta = np.arccos(h @ r / np.linalg.norm(h) / np.linalg.norm(r))
+            assert value == pytest.approx(0.5 * 8.0 * (h @ h) * (theta - limit) ** 2, rel=1e-12)
+            num = np.zeros_like(X)
+            for i in range(len(X)):
+                for c in range(3):
+                    E = np.zeros_like(X)
+                    E[i, c] = 1e-6
+                    num[i, c] = (solver.turn_guard(X + E, ref, (1, 3), limit, 8.0)[0]
+                                 - solver.turn_guard(X - E, ref, (1, 3), limit, 8.0)[0]) / 2e-6
+            assert np.linalg.norm(grad - num) <= 1e-6 * np.linalg.norm(num), (trial, angle)
+            assert not grad[[0, 2, 4]].any()
+            np.testing.assert_allclose(grad.sum(0), 0.0, atol=1e-12 * np.abs(grad).max())
+            assert grad[1] @ h == pytest.approx(8.0 * (theta - limit) ** 2 * (h @ h), rel=1e-9)  # the spring's pull
+    assert solver.turn_guard(X, ref, (1, 3), limit, 0.0) == (0.0, pytest.approx(np.zeros_like(X)))
+
+
+def _python(kernel):
+    """A solver kernel as plain python (the function numba and the AOT build compile)."""
+    return getattr(kernel, "py_func", None) or kernel.__wrapped__
+
+
+def test_objective_kernels_add_the_turn_guard_of_numpy():
+    """The kernels' objective (their python functions, what numba and the AOT build compile):
+    stress + anchors (``_fg``) + the turn guard (``_fg_turn``, added where the guard is on) is
+    numpy's stress + anchors + :func:`solver.turn_guard`, value and gradient; within its limit the
+    guard adds exactly nothing."""
+    rng = np.random.default_rng(13)
+    n = 7
+    fg, turn = _python(solver._fg), _python(solver._fg_turn)
+    for trial in range(6):
+        X = rng.normal(size=(n, 3))
+        ref = X + 0.2 * rng.normal(size=(n, 3))
+        if trial % 2:  # turned far from the reference: the guard holds
+            ref[[2, 5]] = ref[[5, 2]]
+        delta = _pdist(rng.normal(size=(n, 3)))
+        W = rng.uniform(0.2, 1, size=(n, n))
+        W = W + W.T
+        np.fill_diagonal(W, 0)
+        mu = rng.uniform(0, 0.5, n)
+        limit, weight = np.radians(45.0), 5.0
+        r = ref[2] - ref[5]
+        tg = np.r_[weight, limit, np.cos(limit), r / np.linalg.norm(r)]
+        g = np.zeros((n, 3))
+        f = fg(X, W, delta, g, ref, mu, np.zeros((3, n)))
+        g0 = g.copy()
+        t = turn(X, g, np.array([2, 5]), tg)
+        tv, tgrad = solver.turn_guard(X, ref, (2, 5), limit, weight)
+        assert (tv > 0) == bool(trial % 2)
+        anchor = 0.5 * (mu * ((X - ref) ** 2).sum(1)).sum()
+        assert f == pytest.approx(solver.stress(X, delta, W) + anchor, rel=1e-12)
+        assert t == pytest.approx(tv, rel=1e-12, abs=0.0)
+        want = solver.stress_gradient(X, delta, W) + mu[:, None] * (X - ref) + tgrad
+        np.testing.assert_allclose(g, want, rtol=1e-10, atol=1e-12 * np.abs(want).max())
+        if not tv:
+            assert t == 0.0 and np.array_equal(g, g0)
+
+
+@pytest.mark.parametrize("method", ["spectral", "lbfgs"])
+def test_turn_guard_holds_the_solved_line_within_its_limit(problem, method):
+    """With anchors whose line between two points is turned half a turn from the source's (the
+    two swapped), the distances turn the solved line back, and the guard stops it at its limit:
+    the compiled solve (``turn_points``) is at a stationary point of stress + anchors +
+    :func:`solver.turn_guard` (numpy), its reported value theirs; a limit no solved frame passes
+    gives the same floats as no guard (the guard acts only on a frame whose solution turned past
+    its limit: that frame is solved again with it)."""
+    bl, prob = problem
+    src = prob.points.to_points(_motion(30, PARENTS, bl, seed=8))
+    delta = prob.target_distances(src)
+    start = src.copy()
+    a, b = 1, 4  # the root's first two children: a "pelvis's hips"
+    start[:, [a, b]] = src[:, [b, a]]
+    kw = dict(tol=1e-7, method=method, start=start, mode="start", anchor_weight=0.05)
+    plain = solver.solve_sequence(src, prob.ratio, prob.pi, **kw)
+
+    def angles(X):
+        h, r = X[:, a] - X[:, b], start[:, a] - start[:, b]
+        return np.degrees(np.arccos((h * r).sum(-1) / np.linalg.norm(h, axis=-1) / np.linalg.norm(r, axis=-1)))
+
+    assert angles(plain.X).min() > 90  # turned back towards the source's
+    limit = np.radians(45.0)
+    held = solver.solve_sequence(src, prob.ratio, prob.pi, turn_points=(a, b), turn_limit=limit, turn_weight=10.0,
+                                 **kw)
+    assert held.all_converged
+    assert angles(held.X).max() <= 47.0  # the limit and what the distances push past it
+    for f in (0, 13, 29):
+        X = held.X[f]
+        tv, tgrad = solver.turn_guard(X, start[f], (a, b), limit, 10.0)
+        anchor = 0.5 * 0.05 * ((X - start[f]) ** 2).sum()
+        assert tv > 0
+        assert held.stress[f] == pytest.approx(solver.stress(X, delta[f], prob.pi) + anchor + tv, rel=1e-9)
+        grad = solver.stress_gradient(X, delta[f], prob.pi) + 0.05 * (X - start[f]) + tgrad
+        assert np.linalg.norm(grad) <= 1e-7 * prob.pi.max() * np.linalg.norm(X - X.mean(0)) * 1.01
+    # a limit just past every solved frame's turn: nothing changes, though the solve's iterates
+    # passed it (they came from the swapped start, half a turn away)
+    idle = solver.solve_sequence(src, prob.ratio, prob.pi, turn_points=(a, b),
+                                 turn_limit=np.radians(angles(plain.X).max() + 0.5), turn_weight=10.0, **kw)
+    np.testing.assert_array_equal(idle.X, plain.X)
+    np.testing.assert_array_equal(idle.iterations, plain.iterations)
+    with pytest.raises(ValueError, match="turn_points"):
+        solver.solve_sequence(src, prob.ratio, prob.pi, turn_points=(a, a), turn_weight=1.0, **kw)
+    with pytest.raises(ValueError, match="turn_limit"):
+        solver.solve_sequence(src, prob.ratio, prob.pi, turn_points=(a, b), turn_limit=4.0, turn_weight=1.0, **kw)
+    with pytest.raises(ValueError, match="start"):
+        solver.solve_sequence(src, prob.ratio, prob.pi, turn_points=(a, b), turn_weight=1.0)

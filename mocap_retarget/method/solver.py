@@ -44,6 +44,7 @@ __all__ = [
     "stress",
     "stress_gradient",
     "relative_gradient",
+    "turn_guard",
     "solve_frame",
     "align_rotation",
     "solve_sequence",
@@ -127,6 +128,60 @@ def relative_gradient(X: np.ndarray, delta: np.ndarray, W: np.ndarray) -> float:
     return float(gn / (wmax * s))
 
 
+def turn_guard(X: np.ndarray, ref: np.ndarray, points: tuple[int, int], limit: float,
+               weight: float) -> tuple[float, np.ndarray]:
+    """The turn guard of :func:`solve_sequence` and its gradient.
+
+    The line ``h = X[a] - X[b]`` of two points ``(a, b) = points`` (a pelvis's hips) may turn
+    freely within ``limit`` (radians) of the reference line ``r = ref[a] - ref[b]`` (rotation
+    copy's); beyond it the turn costs ``1/2 weight |h|^2 (theta - limit)^2``, theta the angle
+    between h and r: the arc the line's end has swept past the limit, weighed as a pair's residual
+    is. Within the limit it is exactly 0, and so is its gradient; beyond, the gradient turns the
+    line back and shortens it as a spring of the arc's length would, and is bounded as the line
+    shortens (no pull grows without bound, whatever the other terms do to the two points).
+
+    Parameters
+    ----------
+    X, ref : (n, 3) float arrays
+    points : (int, int)
+    limit : float
+        In radians, in [0, pi).
+    weight : float
+
+    Returns
+    -------
+    value : float
+    grad : (n, 3) float array (on the two points only; its rows sum to zero)
+
+    Examples
+    --------
+    >>> X = np.array([[1.0, 0, 0], [0, 0, 0]])
+    >>> turn_guard(X, X, (0, 1), np.radians(30), 8.0)[0]
+    0.0
+    >>> turned = np.array([[0.0, 2, 0], [0, 0, 0]])  # 90 degrees: 60 beyond the limit
+    >>> round(turn_guard(turned, X, (0, 1), np.radians(30), 8.0)[0] / (0.5 * 8 * (2 * np.radians(60)) ** 2), 12)
+    1.0
+    """
+    X = np.asarray(X, dtype=np.float64)
+    ref = np.asarray(ref, dtype=np.float64)
+    a, b = int(points[0]), int(points[1])
+    grad = np.zeros_like(X)
+    h, r = X[a] - X[b], ref[a] - ref[b]
+    hn, rn = float(np.linalg.norm(h)), float(np.linalg.norm(r))
+    if weight <= 0 or hn == 0 or rn == 0:
+        return 0.0, grad
+    u = r / rn
+    c = float(np.clip(h @ u / hn, -1.0, 1.0))
+    e = float(np.arccos(c)) - limit
+    if e <= 0:
+        return 0.0, grad
+    q = u - c * h / hn  # across h towards the reference, |q| = sin theta
+    qn = float(np.linalg.norm(q))
+    dh = weight * e * e * h - (weight * e * hn / qn * q if qn > 1e-12 else 0.0)
+    grad[a], grad[b] = dh, -dh
+    return 0.5 * weight * hn * hn * e * e, grad
+
+
 # ----------------------------------------------------------------------------
 # numba kernels
 # ----------------------------------------------------------------------------
@@ -189,6 +244,44 @@ def _fg(x, Wm, Dm, g, anc, mu, xs):
 
 
 @njit(cache=True, fastmath=_FM, nogil=True)
+def _fg_turn(x, g, tp, tg):
+    """The turn guard (:func:`turn_guard`), its gradient added to g: 1/2 tg[0] |h|^2 (theta -
+    tg[1])^2 where the angle theta of the line h = x[tp[0]] - x[tp[1]] from the unit vector
+    tg[3:6] exceeds tg[1] (cos theta < tg[2] = cos tg[1]), nothing at all within. Called after
+    :func:`_fg` where tg[0] > 0 (the frame's second solve), so that the first is main's code."""
+    f = 0.0
+    a = tp[0]
+    b = tp[1]
+    hx = x[a, 0] - x[b, 0]
+    hy = x[a, 1] - x[b, 1]
+    hz = x[a, 2] - x[b, 2]
+    hn = np.sqrt(hx * hx + hy * hy + hz * hz)
+    if hn > 0.0:
+        c = (hx * tg[3] + hy * tg[4] + hz * tg[5]) / hn
+        if c < tg[2]:  # beyond the limit: 1/2 w |h|^2 (theta - limit)^2
+            if c < -1.0:
+                c = -1.0
+            e = np.arccos(c) - tg[1]
+            f = 0.5 * tg[0] * hn * hn * e * e
+            qx = tg[3] - c * hx / hn  # towards the reference, across h: |q| = sin theta
+            qy = tg[4] - c * hy / hn
+            qz = tg[5] - c * hz / hn
+            qn = np.sqrt(qx * qx + qy * qy + qz * qz)
+            ke = tg[0] * e * e
+            kq = -tg[0] * e * hn / qn if qn > 1e-12 else 0.0  # d theta / d h = -q / (|q| |h|)
+            ux = ke * hx + kq * qx
+            uy = ke * hy + kq * qy
+            uz = ke * hz + kq * qz
+            g[a, 0] += ux
+            g[a, 1] += uy
+            g[a, 2] += uz
+            g[b, 0] -= ux
+            g[b, 1] -= uy
+            g[b, 2] -= uz
+    return f
+
+
+@njit(cache=True, fastmath=_FM, nogil=True)
 def _dot(a, b):
     s = 0.0
     for i in range(a.shape[0]):
@@ -242,10 +335,12 @@ def _interp_step(t, f0, slope, ft):
 
 @njit(cache=True, fastmath=_FM, nogil=True)
 def _spectral(x, Wm, Dm, anc, mu, tol, max_iter, wmax, alpha0, M, gamma,
-              g, xn, gn, fhist, xs):
+              g, xn, gn, fhist, xs, tp, tg):
     """Non-monotone spectral gradient in place on x. Returns (iters, f, converged, grel)."""
     n = x.shape[0]
     f = _fg(x, Wm, Dm, g, anc, mu, xs)
+    if tg[0] > 0.0:
+        f += _fg_turn(x, g, tp, tg)
     gr = _grel(x, g, wmax)
     if gr <= tol:
         return 0, f, True, gr
@@ -270,6 +365,8 @@ def _spectral(x, Wm, Dm, anc, mu, tol, max_iter, wmax, alpha0, M, gamma,
                 xn[i, 1] = x[i, 1] - t * g[i, 1]
                 xn[i, 2] = x[i, 2] - t * g[i, 2]
             fn = _fg(xn, Wm, Dm, gn, anc, mu, xs)
+            if tg[0] > 0.0:
+                fn += _fg_turn(xn, gn, tp, tg)
             if fn <= fmax - gamma * t * gg:
                 ok = True
                 break
@@ -306,10 +403,12 @@ def _spectral(x, Wm, Dm, anc, mu, tol, max_iter, wmax, alpha0, M, gamma,
 
 @njit(cache=True, fastmath=_FM, nogil=True)
 def _lbfgs(x, Wm, Dm, anc, mu, tol, max_iter, wmax, alpha0, m, c1,
-           g, xn, gn, d, S, Y, rho, abuf, xs):
+           g, xn, gn, d, S, Y, rho, abuf, xs, tp, tg):
     """L-BFGS with monotone Armijo backtracking, in place on x. Returns (iters, f, converged, grel)."""
     n = x.shape[0]
     f = _fg(x, Wm, Dm, g, anc, mu, xs)
+    if tg[0] > 0.0:
+        f += _fg_turn(x, g, tp, tg)
     gr = _grel(x, g, wmax)
     if gr <= tol:
         return 0, f, True, gr
@@ -365,6 +464,8 @@ def _lbfgs(x, Wm, Dm, anc, mu, tol, max_iter, wmax, alpha0, m, c1,
                 xn[i, 1] = x[i, 1] + t * d[i, 1]
                 xn[i, 2] = x[i, 2] + t * d[i, 2]
             fn = _fg(xn, Wm, Dm, gn, anc, mu, xs)
+            if tg[0] > 0.0:
+                fn += _fg_turn(xn, gn, tp, tg)
             if fn <= f + c1 * t * gd:
                 ok = True
                 break
@@ -411,7 +512,7 @@ def _lbfgs(x, Wm, Dm, anc, mu, tol, max_iter, wmax, alpha0, m, c1,
 
 @njit(cache=True, nogil=True)
 def _solve_range(src, pu, pv, w, rp, dlf, use_dlf, start, has_start, mode, blend,
-                 wc, itau, c_lo, c_hi, mu, rt, ith, t_lo, t_hi, mt,
+                 wc, itau, c_lo, c_hi, mu, rt, ith, t_lo, t_hi, mt, tp, tw, tlim,
                  f0, f1, method, fallback, tol, max_iter, fb_max_iter, M, gamma, m_lbfgs,
                  X, iters, fval, conv, fell, grel):
     """Solve frames f0..f1-1; outputs are indexed f - f0.
@@ -430,6 +531,11 @@ def _solve_range(src, pu, pv, w, rp, dlf, use_dlf, start, has_start, mode, blend
     correction of ``start`` carried over), with weight ``mt`` where the point's anchor weight is
     the frame's least and ``mt * least / mu`` where it is held harder (planted feet follow their
     anchors): the two pulls are one anchor at their weighted mean, of their summed weight.
+    With ``tw > 0`` (and ``has_start``), a frame whose solution turned the line h from point tp[0]
+    to point tp[1] more than tlim (radians) from r = start[f, tp[0]] - start[f, tp[1]] is solved
+    again from the same start with the turn guard (:func:`turn_guard`): 1/2 tw |h|^2 (theta -
+    tlim)^2 where the angle theta of h from r exceeds tlim, nothing within; every other frame is
+    solved as without it (the same floats).
     """
     n = src.shape[1]
     P = pu.size
@@ -479,6 +585,11 @@ def _solve_range(src, pu, pv, w, rp, dlf, use_dlf, start, has_start, mode, blend
     rho = np.zeros(m_lbfgs)
     abuf = np.zeros(m_lbfgs)
     xs = np.zeros((3, n))
+    x0 = np.zeros((n, 3))  # a frame's start, kept for its second solve (the turn guard)
+    tg = np.zeros(6)  # the turn guard of the frame: weight, limit, cos(limit), unit reference
+    guard = tw > 0.0 and has_start
+    tg[1] = tlim
+    tg[2] = np.cos(tlim)
     Wm = np.zeros((n, n))  # the pair list as full symmetric matrices, for _fg's row sweeps
     Dm = np.zeros((n, n))
     for p in range(P):
@@ -552,6 +663,18 @@ def _solve_range(src, pu, pv, w, rp, dlf, use_dlf, start, has_start, mode, blend
                         sv = X[o - 1, i, c] + start[f, i, c] - start[f - 1, i, c]
                         anc[i, c] = (mu_f[i] * anc[i, c] + mti * sv) / (mu_f[i] + mti)
                     mu_f[i] += mti
+        held = False  # the frame's reference line (none where its two points are one): the guard
+        if guard:  # is off in the frame's solve, and on in its second solve where the first turned past it
+            rx = start[f, tp[0], 0] - start[f, tp[1], 0]
+            ry = start[f, tp[0], 1] - start[f, tp[1], 1]
+            rz = start[f, tp[0], 2] - start[f, tp[1], 2]
+            rn = np.sqrt(rx * rx + ry * ry + rz * rz)
+            held = rn > 0.0
+            tg[0] = 0.0
+            if held:
+                tg[3] = rx / rn
+                tg[4] = ry / rn
+                tg[5] = rz / rn
         if f == f0 or mode == 1:
             for i in range(n):
                 for c in range(3):
@@ -570,22 +693,41 @@ def _solve_range(src, pu, pv, w, rp, dlf, use_dlf, start, has_start, mode, blend
                     wv = X[o - 1, i, c] + src[f, i, c] - src[f - 1, i, c]
                     sv = start[f, i, c] if has_start else src[f, i, c]
                     x[i, c] = blend * wv + (1.0 - blend) * sv
-        if method == 0:
-            it, fv, ok, gr = _spectral(x, Wm, Dm, anc, mu_f, tol, max_iter, wmax, alpha0, M,
-                                       gamma, g, xn, gn, fhist, xs)
-        else:
-            it, fv, ok, gr = _lbfgs(x, Wm, Dm, anc, mu_f, tol, max_iter, wmax, alpha0, m_lbfgs,
-                                    gamma, g, xn, gn, d, S, Y, rho, abuf, xs)
+        if held:
+            for i in range(n):
+                for c in range(3):
+                    x0[i, c] = x[i, c]
+        it = 0
         fb = False
-        if not ok and fallback:
-            fb = True
+        for attempt in range(2):  # a second solve only where the first turned past the guard's limit
             if method == 0:
-                it2, fv, ok, gr = _lbfgs(x, Wm, Dm, anc, mu_f, tol, fb_max_iter, wmax, alpha0,
-                                         m_lbfgs, gamma, g, xn, gn, d, S, Y, rho, abuf, xs)
+                it1, fv, ok, gr = _spectral(x, Wm, Dm, anc, mu_f, tol, max_iter, wmax, alpha0, M,
+                                            gamma, g, xn, gn, fhist, xs, tp, tg)
             else:
-                it2, fv, ok, gr = _spectral(x, Wm, Dm, anc, mu_f, tol, fb_max_iter, wmax,
-                                            alpha0, M, gamma, g, xn, gn, fhist, xs)
-            it += it2
+                it1, fv, ok, gr = _lbfgs(x, Wm, Dm, anc, mu_f, tol, max_iter, wmax, alpha0, m_lbfgs,
+                                         gamma, g, xn, gn, d, S, Y, rho, abuf, xs, tp, tg)
+            it += it1
+            if not ok and fallback:
+                fb = True
+                if method == 0:
+                    it2, fv, ok, gr = _lbfgs(x, Wm, Dm, anc, mu_f, tol, fb_max_iter, wmax, alpha0,
+                                             m_lbfgs, gamma, g, xn, gn, d, S, Y, rho, abuf, xs, tp, tg)
+                else:
+                    it2, fv, ok, gr = _spectral(x, Wm, Dm, anc, mu_f, tol, fb_max_iter, wmax,
+                                                alpha0, M, gamma, g, xn, gn, fhist, xs, tp, tg)
+                it += it2
+            if not held or attempt > 0:
+                break
+            hx = x[tp[0], 0] - x[tp[1], 0]
+            hy = x[tp[0], 1] - x[tp[1], 1]
+            hz = x[tp[0], 2] - x[tp[1], 2]
+            hn = np.sqrt(hx * hx + hy * hy + hz * hz)
+            if not (hx * tg[3] + hy * tg[4] + hz * tg[5] < tg[2] * hn):
+                break
+            tg[0] = tw  # turned past the limit: solved again from the same start, the guard on
+            for i in range(n):
+                for c in range(3):
+                    x[i, c] = x0[i, c]
         for i in range(n):
             for c in range(3):
                 X[o, i, c] = x[i, c]
@@ -711,7 +853,8 @@ def _run(src, pu, pv, w, rp, dlf, use_dlf, start, has_start, mode, blend, method
     grel = np.zeros(F)
     if extras is None:
         P = pu.size
-        extras = (np.zeros(P), np.zeros(P), 0.0, 1.0, np.zeros((1, n)), np.zeros(P), np.zeros(P), 0.0, 1.0, 0.0)
+        extras = (np.zeros(P), np.zeros(P), 0.0, 1.0, np.zeros((1, n)), np.zeros(P), np.zeros(P), 0.0, 1.0, 0.0,
+                  np.zeros(2, dtype=np.int64), 0.0, 0.0)
     args = (pu, pv, w, rp, dlf, use_dlf, start, has_start, mode, blend, *extras)
     tail = (method, fallback, tol, max_iter, fb_max_iter, memory, 1e-4, lbfgs_m)
     if F == 0:
@@ -784,6 +927,23 @@ def _touch_pairs(touch_ratio, touch_scale, touch_range, pu: np.ndarray, pv: np.n
     return rt, ith, t_lo, t_hi
 
 
+def _turn(points, limit, weight, n: int, has_start: bool):
+    """:func:`solve_sequence`'s turn guard, checked: ``(tp, tw, tlim)`` (``tw`` 0: off)."""
+    tw, tlim = float(weight), float(limit)
+    if not (np.isfinite(tw) and tw >= 0):
+        raise ValueError("turn_weight must be finite and >= 0")
+    if points is None or tw == 0:
+        return np.zeros(2, dtype=np.int64), 0.0, 0.0
+    tp = np.asarray(points, dtype=np.int64).reshape(-1)
+    if tp.size != 2 or tp[0] == tp[1] or tp.min() < 0 or tp.max() >= n:
+        raise ValueError(f"turn_points must be two different points of {n}")
+    if not 0 <= tlim < np.pi:
+        raise ValueError("turn_limit must be in [0, pi) radians")
+    if not has_start:
+        raise ValueError("turn_points needs start (the reference postures)")
+    return np.ascontiguousarray(tp), tw, tlim
+
+
 def _temporal_weight(value) -> float:
     """:func:`solve_sequence`'s ``temporal_weight``, checked."""
     mt = float(value)
@@ -819,6 +979,9 @@ def solve_sequence(
     touch_scale: np.ndarray | float | None = None,
     touch_range: tuple[float, float] = (0.1, 0.2),
     temporal_weight: float = 0.0,
+    turn_points: tuple[int, int] | None = None,
+    turn_limit: float = np.pi / 2,
+    turn_weight: float = 0.0,
 ) -> SolveResult:
     """Solve the retargeting distance problem for every frame.
 
@@ -902,6 +1065,16 @@ def solve_sequence(
         ``start`` changes from frame to frame only as far as the distances ask: directions the
         distances hardly hold (a straight chain's middle joint, a limb's twist) follow slowly,
         those they hold (bones, contacts) at once. 0: off.
+    turn_points : (int, int), optional
+        Two points whose line h (a pelvis's hips) may turn only ``turn_limit`` away from its line
+        r in ``start[f]``: a frame whose solution turned it further is solved again from the same
+        start with :func:`turn_guard` added (``1/2 turn_weight |h|^2 (theta - turn_limit)^2``
+        beyond the limit, nothing within); the other frames are solved as without it, to the
+        last bit (only the solution is checked, not the iterates on the way). Requires ``start``.
+    turn_limit : float
+        In radians, in [0, pi).
+    turn_weight : float
+        0: off.
     align : bool
         Rotate every solved posture about its centroid onto ``start[f]`` (or
         ``src[f]``) with :func:`align_rotation` afterwards (stress unchanged).
@@ -962,11 +1135,11 @@ def solve_sequence(
             if np.any(fx[rigid] < 0):
                 raise ValueError("fixed distances must be >= 0 (NaN where the pair follows the source)")
             dlf, use_dlf = np.ascontiguousarray(np.where(rigid, fx, -1.0)[None]), True
-    rt, ith, t_lo, t_hi = _touch_pairs(touch_ratio, touch_scale, touch_range, pu, pv, n)
+    extras = (wc, itau, c_lo, c_hi, mu, *_touch_pairs(touch_ratio, touch_scale, touch_range, pu, pv, n), mt,
+              *_turn(turn_points, turn_limit, turn_weight, n, has_start))  # (rt, ith, t_lo, t_hi), (tp, tw, tlim)
     out = _run(src, pu, pv, w, rp, dlf, use_dlf, start, has_start, MODES[mode],
                float(blend), METHODS[method], bool(fallback), float(tol), int(max_iter), fb_max,
-               int(max(memory, 1)), int(max(lbfgs_m, 1)), n_jobs, int(max(overlap, 0)),
-               (wc, itau, c_lo, c_hi, mu, rt, ith, t_lo, t_hi, mt))
+               int(max(memory, 1)), int(max(lbfgs_m, 1)), n_jobs, int(max(overlap, 0)), extras)
     X, iters, fval, conv, fell, grel = out
     if align:
         X = align_rotation(X, start if has_start else src)
