@@ -541,7 +541,10 @@ ROUND_TRIPS = [("cmu_02_01_walk.bvh", "bandai_bow_old_001.bvh"), ("pymo_av_8walk
                ("xsens_style_test2_yxz.bvh", "cmu_02_01_walk.bvh"), ("bandai_bow_old_001.bvh", "h36m17_walk.bvh")]
 #: the measured miss: posture mean / max, pelvis path mean (of the stature)
 ROUND_TRIP_MISSES = {
-    ("bandai_bow_old_001.bvh", "h36m17_walk.bvh", "distance"): "posture 0.096 / 0.208, pelvis 0.012 (0.070 / 0.126 "
+    ("bandai_bow_old_001.bvh", "h36m17_walk.bvh", "distance"): "posture 0.063 / 0.131, pelvis 0.009, the way back's "
+                                                               "pelvis held by the solve's turn guard at its 45 "
+                                                               "degrees from rotation copy's (0.096 / 0.208 before, "
+                                                               "the pelvis turned round; 0.070 / 0.126 "
                                                                "before stage 10's pairs out of reach gave way, the "
                                                                "first leg's contact error unchanged at 0.0284 and "
                                                                "the way back turning the pelvis further, its hip "
@@ -567,6 +570,14 @@ def test_a_round_trip_comes_home(there, back, method):
     stage's body shift accumulated; 0.042 and 0.040 high-passed). Rotation copy: posture at most
     0.023 / 0.059 (Bandai onto H36M, whose feet End Sites now stand for the source's toes: its
     sides came back swapped, 0.148 / 0.274)."""
+    s, h, keys = _round_trips[(there, back, method)]
+    mean, worst, pelvis = ir.posture_errors(s, keys, h, keys, kc.stature(s.positions(), s.parents, keys))
+    assert mean <= 0.03 and worst <= 0.10 and pelvis <= 0.05, (mean, worst, pelvis)
+
+
+def _round_trip(case):
+    """(source, home, key joints): the source's clip and the round trip's, read by the oracle."""
+    there, back, method = case
     for n in (there, back):
         why = cc.absent(n)
         if why:
@@ -575,10 +586,32 @@ def test_a_round_trip_comes_home(there, back, method):
     opts = RetargetOptions(method=method)
     first = retarget(src, make_target(src, target=cc.rig(back)), options=opts)
     home = retarget(first.motion, make_target(first.motion, target=src), options=opts)
-    s, h = ir.clip_of(src), ir.clip_of(home.motion)
-    keys = kc.key_joints(src)
-    mean, worst, pelvis = ir.posture_errors(s, keys, h, keys, kc.stature(s.positions(), s.parents, keys))
-    assert mean <= 0.03 and worst <= 0.10 and pelvis <= 0.05, (mean, worst, pelvis)
+    return ir.clip_of(src), ir.clip_of(home.motion), kc.key_joints(src)
+
+
+_round_trips = Cache(_round_trip)
+#: how far (degrees) the home clip's hip line may turn from the source's: the solve's turn guard
+#: (mocap_retarget.method.problem.TURN_LIMIT, 45) and what rotation copy and the fit add to it
+#: (1.7 degrees at frame 0 of the Bandai bow's way back from H36M's rig, where the guard holds)
+HOME_TURN = 50.0
+
+
+@pytest.mark.parametrize("there, back", [pytest.param(a, b, id=f"{a[:-4]}-{b[:-4]}") for a, b in ROUND_TRIPS])
+def test_the_way_back_keeps_the_pelvis_facing_as_the_source(there, back):
+    """src -> rig -> src with the distance method: the home clip's hip line (left hip - right hip,
+    the pelvis's heading) within :data:`HOME_TURN` degrees of the source's on every frame. The
+    Bandai bow back from H36M's rig had it 131 degrees off on average (159 at most; rotation
+    copy: 1.7): the bow's touches with the hips, which H36M's wider pelvis (0.171 of the stature
+    between the hips, Bandai's 0.096) cannot all hold, turned the narrow pelvis round, its thighs
+    crossed."""
+    s, h, keys = _round_trips[(there, back, "distance")]
+
+    def line(P):
+        v = P[:, keys["hip_L"]] - P[:, keys["hip_R"]]
+        return v / np.linalg.norm(v, axis=-1, keepdims=True)
+
+    turn = np.degrees(np.arccos(np.clip((line(s.positions()) * line(h.positions())).sum(-1), -1.0, 1.0)))
+    assert turn.max() <= HOME_TURN, (turn.mean(), turn.max())
 
 
 # ------------------------------------------------------------------------------ 5. Blender

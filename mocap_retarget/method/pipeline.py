@@ -51,7 +51,7 @@ from .feet import body_shift, hold_feet, lock_strength, planted_feet
 from .fit import body_joint, fit_target
 from .options import RetargetOptions
 from .placement import place
-from .problem import pose_problem, solve, solve_input, with_touches
+from .problem import hip_points, pose_problem, solve, solve_input, with_touches
 from ..rig.sides import RigTarget, target_side
 
 __all__ = ["RetargetResult", "retarget", "rotation_copy"]
@@ -255,7 +255,8 @@ def _solve(motion, side, problem, strength, opts, jobs, clock, t0):
         setup = solve_input(problem, postures, planted, anchor=opts.anchor, bone_weight=opts.bone_weight,
                             contact_weight=opts.contact_weight, start=opts.start, foot_weight=opts.foot_weight,
                             foot_strength=strength, foot_blend_frames=opts.foot_blend / motion.frame_time,
-                            release=True, temporal_weight=_temporal_weight(opts, motion.frame_time))
+                            release=True, temporal_weight=_temporal_weight(opts, motion.frame_time),
+                            hips=hip_points(problem, side.source_info))
         del postures
         solution = solve(setup, method=opts.solver, tol=opts.tol, max_iter=opts.max_iter, n_jobs=jobs,
                          overwrite=True, both_ways=opts.both_ways and problem.target_joints is not None)

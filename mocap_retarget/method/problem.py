@@ -24,11 +24,25 @@ from ..rig.reference import Postures
 from ..rig.sides import ProblemTrees
 
 __all__ = ["distance_problem", "pose_problem", "Touches", "with_touches", "SolveInput", "solve_input", "Solution",
-           "solve", "RIGID_WEIGHT", "TOUCH_RANGE", "TOUCH_PATH"]
+           "solve", "hip_points", "RIGID_WEIGHT", "TOUCH_RANGE", "TOUCH_PATH", "TURN_LIMIT", "TURN_WEIGHT"]
 
 #: the pairs the target holds rigid (bones, two bones from one joint) weigh this many times a
 #: bone: no posture of the target changes them
 RIGID_WEIGHT = 1.0
+#: how far (degrees) the solved pelvis's hip line (left hip - right hip) may turn from rotation
+#: copy's before the turn guard holds it (:func:`~.solver.turn_guard`). Rotation copy's pelvis
+#: turns as the source's does, and its legs are where the anchors hold the solved knees and feet,
+#: so a turn of the pelvis against them is a turn of each hip joint about the thigh: beyond 45
+#: degrees, the hip's range of axial rotation (internal about 40, external about 45), it is no
+#: posture of a body (a pelvis facing sideways or backwards over its own legs, the thighs
+#: crossed). The solve's own turns where proportions and touches ask for them are mostly within it
+#: (a hand passing a rig's narrow hips in a walk: 30-50 degrees onto Bandai's rig, the frames past
+#: 45 held there)
+TURN_LIMIT = 45.0
+#: the guard's weight beyond :data:`TURN_LIMIT`, times a bone's: the hip line's arc past the limit
+#: costs what ten bones' errors of that length do (stiff: on the Bandai bow's way back from
+#: H36M's rig the solved line stops 0.3 degrees past the limit, 2.8 at one bone's weight)
+TURN_WEIGHT = 10.0
 
 
 def distance_problem(info: SourceAnalysis, target: Skeleton) -> distances.DistanceProblem:
@@ -281,6 +295,9 @@ class SolveInput:
     temporal_weight : float
         Per frame: weight of each point's pull towards its warm start (the previous frame's
         correction of the anchors carried over; :func:`~.solver.solve_sequence`). 0: off.
+    turn : tuple of (int, int), float, float, or None
+        The turn guard (:func:`~.solver.turn_guard`): the two hips' points among the m, the limit
+        (radians) and the weight; None: no guard.
     """
 
     source: np.ndarray
@@ -296,12 +313,28 @@ class SolveInput:
     fixed: np.ndarray | None = None
     touches: Touches | None = None
     temporal_weight: float = 0.0
+    turn: tuple[tuple[int, int], float, float] | None = None
+
+
+def hip_points(problem: distances.DistanceProblem, source_info: SourceAnalysis) -> tuple[int, int] | None:
+    """The points of the source's left and right hips (its legs' roots) in ``problem``, or None
+    (a leg missing, a hip not among the problem's joints, or both hips one point)."""
+    body = source_info.body
+    if body is None or "L" not in body.legs or "R" not in body.legs:
+        return None
+    if problem.source_joints is None:
+        point = {j: int(p) for j, p in enumerate(problem.points.joint_point)}
+    else:
+        point = {int(j): int(problem.points.joint_point[k]) for k, j in enumerate(problem.source_joints)}
+    hips = tuple(point.get(int(body.legs[k].root)) for k in ("L", "R"))
+    return None if None in hips or hips[0] == hips[1] else hips
 
 
 def solve_input(problem: distances.DistanceProblem, postures: Postures, planted: FootContacts | None, *,
                 anchor: float, bone_weight: float, contact_weight: float, start: str,
                 foot_weight: float, foot_strength: float, foot_blend_frames: float,
-                release: bool = False, temporal_weight: float = 0.0) -> SolveInput:
+                release: bool = False, temporal_weight: float = 0.0,
+                hips: tuple[int, int] | None = None) -> SolveInput:
     """The weighted problem of every frame.
 
     Parameters
@@ -332,6 +365,9 @@ def solve_input(problem: distances.DistanceProblem, postures: Postures, planted:
     temporal_weight : float
         Per frame: weight of each point's pull towards its warm start (0: off; the pipeline gives
         ``anchor * temporal / frame time``: :attr:`SolveInput.temporal_weight`).
+    hips : (int, int), optional
+        The points of the source's hips (:func:`hip_points`): with anchors, their line is held
+        within :data:`TURN_LIMIT` of rotation copy's (:attr:`SolveInput.turn`).
 
     Returns
     -------
@@ -388,8 +424,12 @@ def solve_input(problem: distances.DistanceProblem, postures: Postures, planted:
             mu = np.ascontiguousarray(mu[:, keep])
     if fixed is not None:
         ratio, fixed = _fold_fixed(src_pts, ratio, fixed)
+    turn = None
+    if anchors is not None and hips is not None and body[list(hips)].all():
+        at = np.cumsum(body) - 1  # a point's index among the main body's
+        turn = ((int(at[hips[0]]), int(at[hips[1]])), float(np.radians(TURN_LIMIT)), TURN_WEIGHT * bone_weight)
     return SolveInput(src_pts, ratio, W, mode, anchors, mu, cw, inv_tau, body, copy_pts, fixed, touches,
-                      float(temporal_weight))
+                      float(temporal_weight), turn)
 
 
 def _fold_fixed(src_pts: np.ndarray, ratio: np.ndarray, fixed: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
@@ -503,7 +543,7 @@ def solve(setup: SolveInput, *, method: str = "spectral", tol: float = 1e-5, max
                                 n_jobs=n_jobs, start=start, anchor_weight=setup.anchor_weight,
                                 mode=setup.mode, contact_weight=setup.contact_weight, inv_tau=setup.inv_tau,
                                 fixed=setup.fixed, temporal_weight=setup.temporal_weight,
-                                overlap=_warm_up(setup), **_touch_args(setup.touches))
+                                overlap=_warm_up(setup), **_touch_args(setup.touches), **_turn_args(setup.turn))
     del src, start
     X = sol.X
     X += centre  # in place: X is the solver's own
@@ -587,6 +627,13 @@ def _touch_args(touches: Touches | None) -> dict:
         return {}
     return {"touch_ratio": np.where(touches.pairs, touches.ratio, 0.0), "touch_scale": touches.scale,
             "touch_range": touches.range}
+
+
+def _turn_args(turn) -> dict:
+    """The solver's keywords of the turn guard (none without)."""
+    if turn is None:
+        return {}
+    return {"turn_points": turn[0], "turn_limit": turn[1], "turn_weight": turn[2]}
 
 
 def _components(parents: np.ndarray) -> np.ndarray:
