@@ -341,8 +341,10 @@ CONTACT_MISSES = {
     # twice the keyframes' rate: 0.0123 against the 0.0137 bar)
     # (1.50x while the map paired the source's knuckles with the rig's carpal links; 0.82x with
     # the rig's fingers taken off: its fingers' touches still pull the wrist from the hip)
-    ("mixamo55_walk.bvh", "pybvh_test3_60j_mixed_orders.bvh"): "0.0173 / 0.0165 = 1.05x (1.07x before stage 10's"
-                                                                 " pairs out of reach gave way)",
+    ("mixamo55_walk.bvh", "pybvh_test3_60j_mixed_orders.bvh"): "0.0163 / 0.0165 = 0.99x (1.05x before stage 10's"
+                                                                 " contacts pass turned the arms' joints rather "
+                                                                 "than only the fingers, 1.07x before its pairs "
+                                                                 "out of reach gave way)",
     # (CMU 02_01 with the hands clasped onto Biovision's rig, 0.0091 against the 0.0089 bar, and
     # CMU 02_01 onto Bandai's, 0.0067 against 0.0041, met from the solve's temporal pull: 0.0083
     # and 0.0036)
@@ -539,11 +541,12 @@ ROUND_TRIPS = [("cmu_02_01_walk.bvh", "bandai_bow_old_001.bvh"), ("pymo_av_8walk
                ("xsens_style_test2_yxz.bvh", "cmu_02_01_walk.bvh"), ("bandai_bow_old_001.bvh", "h36m17_walk.bvh")]
 #: the measured miss: posture mean / max, pelvis path mean (of the stature)
 ROUND_TRIP_MISSES = {
-    ("bandai_bow_old_001.bvh", "h36m17_walk.bvh", "distance"): "posture 0.062 / 0.197, pelvis 0.011, the way back's "
+    ("bandai_bow_old_001.bvh", "h36m17_walk.bvh", "distance"): "posture 0.064 / 0.131, pelvis 0.009, the way back's "
                                                                "pelvis held by the solve's turn guard at its 45 "
-                                                               "degrees from rotation copy's, the right elbow "
-                                                               "0.17 off (0.063 / 0.131 with the guard before stage "
-                                                               "10 kept the contacts on every key, 0.089 / 0.177 "
+                                                               "degrees from rotation copy's on every frame "
+                                                               "(0.063 / 0.131 with the guard before stage 10 "
+                                                               "kept the contacts on every key, 0.062 / 0.197 "
+                                                               "with that pass's first form, 0.089 / 0.177 "
                                                                "with that pass alone; 0.096 / 0.208 before both, "
                                                                "the pelvis turned round; 0.070 / 0.126 "
                                                                "before stage 10's pairs out of reach gave way, the "

@@ -474,3 +474,24 @@ def test_the_contacts_pass_gives_the_same_values_in_any_number_of_threads(pymo_o
         assert np.array_equal(refine.refine_target(*args, n_jobs=jobs).values, one)
     monkeypatch.setattr(refine, "_contacts_kept", lambda *a, **k: None)
     assert not np.allclose(refine.refine_target(*args, n_jobs=1).values, one)
+
+
+def test_the_contacts_pass_turns_the_limbs_joints_not_only_their_last():
+    """Stage 10's contacts pass turns the limbs: a collar, an upper arm, a forearm, a hand over its
+    fingers, a neck; not a chest over both arms and the head (the pass's first form counted each
+    mover as a branch apart from itself, and so left every joint with another below it to the
+    trunk: a single arm's chain turned only at its forearm, a hand with fingers not at all)."""
+    from mocap_retarget.method.refine import _trunk, below
+    # 0 pelvis, 1 chest; left arm 2 collar, 3 upper arm, 4 forearm, 5 hand, 6-7 two fingers;
+    # right arm 8 upper arm, 9 forearm (wrist); 10 neck, 11 head
+    parents = np.array([-1, 0, 1, 2, 3, 4, 5, 5, 1, 8, 1, 10])
+    under = below(parents)
+    movers = np.arange(1, 12)
+    ends = np.array([5, 9, 11])  # the wrists and the head
+    trunk = dict(zip(movers.tolist(), _trunk(under, movers, ends).tolist()))
+    assert trunk == {1: True, **{j: False for j in range(2, 12)}}
+    # without the body's chain ends: a single chain has no branches apart
+    chain = np.array([-1, 0, 1, 2, 3])
+    assert not _trunk(below(chain), np.arange(1, 5)).any()
+    # ... and a joint over two branches is the trunk's
+    assert _trunk(under, movers).tolist()[0]

@@ -205,11 +205,24 @@ def refine_target(out: Motion, source: Motion, problem: DistanceProblem, info: S
         return out
     legs = sorted({int(j) for chain in info.parts.leg_chains for j in chain})
     return refine_on_bones(out, source, problem, legs, iterations=options.refine, contact_weight=options.contact_weight,
-                           up=info.parts.up, n_jobs=n_jobs)
+                           up=info.parts.up, n_jobs=n_jobs, ends=chain_ends(info))
+
+
+def chain_ends(info: SourceAnalysis) -> np.ndarray | None:
+    """The ends of the rig's upper chains, its head and each arm's wrist (joint indices), or None
+    where its body is not found: a joint above two of them is the trunk (:func:`_trunk`)."""
+    body = info.body
+    if body is None:
+        return None
+    ends = [int(arm.end) for arm in body.arms.values()]
+    if body.head is not None:
+        ends.append(int(body.head))
+    return np.array(sorted(ends), dtype=np.int64) if ends else None
 
 
 def refine_on_bones(out: Motion, source: Motion, problem: DistanceProblem, legs: list[int], *, iterations: int = 2,
-           contact_weight: float = 0.0, up: np.ndarray | None = None, n_jobs: int = 1) -> Motion:
+           contact_weight: float = 0.0, up: np.ndarray | None = None, n_jobs: int = 1,
+           ends: np.ndarray | None = None) -> Motion:
     """The rig's upper body turned to the problem's target distances (rotations mode).
 
     Parameters
@@ -286,7 +299,7 @@ def refine_on_bones(out: Motion, source: Motion, problem: DistanceProblem, legs:
     fine = None
     if reach is not None:  # the contacts on every key of them
         fine = _contacts_kept(out, source, problem, iu, use, seen, contact_weight, up, under, movers, lone, iterations,
-                              c, keys, step, src, weight_scale, n_jobs)
+                              c, keys, step, src, weight_scale, n_jobs, ends)
     return _corrected(out, movers, c, step, n_jobs, fine)
 
 
@@ -313,7 +326,7 @@ def _pair_terms(src: np.ndarray, problem: DistanceProblem, iu, use: np.ndarray, 
 def _contacts_kept(out: Motion, source: Motion, problem: DistanceProblem, iu, use: np.ndarray, seen: np.ndarray,
                    contact_weight: float, up, under: np.ndarray, movers: np.ndarray, lone: np.ndarray, iterations: int,
                    c: np.ndarray, keyframes: np.ndarray, step: float, key_src: np.ndarray, weight_scale: float,
-                   n_jobs: int):
+                   n_jobs: int, ends: np.ndarray | None = None):
     """The pairs the source holds in contact brought to their targets on each key of the contact:
     ``(c2, fine_step, limb)``, the further corrections (K2, p, 3) of the movers ``movers[limb]``
     (rotation vectors in each joint's parent frame, on keys ``fine_step`` frames apart), for
@@ -330,11 +343,11 @@ def _contacts_kept(out: Motion, source: Motion, problem: DistanceProblem, iu, us
     low-pass over :data:`REACH_TIME` is taken off (the slow part is the keyframes' to weigh
     against the other pairs: pulled on each frame, it cost other pairs their distances, CMU 12
     onto Bandai's rig 0.891x -> 0.902x rotation copy's distance error). Only the limbs turn (no
-    mover with two others below it on separate branches, :func:`_trunk`): a spine turned to keep
-    a hand's contact moves the head and the other arm. A point the source holds on one side of
-    the body's frontal plane is held no nearer the plane than the keyframes left it (nor than
-    :func:`side_equations` asks). Each iteration's steps are median-filtered over three keys and
-    low-passed over :data:`SMOOTH`, as the keyframes' are.
+    mover with two of the rig's upper chain ends below it, the head and the wrists ``ends``,
+    :func:`_trunk`): a spine turned to keep a hand's contact moves the head and the other arm.
+    A point the source holds on one side of the body's frontal plane is held no nearer the plane
+    than the keyframes left it (nor than :func:`side_equations` asks). Each iteration's steps are
+    median-filtered over three keys and low-passed over :data:`SMOOTH`, as the keyframes' are.
 
     The keys are the keyframes (``keyframes``, ``step`` frames apart, their source points
     ``key_src`` (K, n, 3)) and the frames halfway between: twice :data:`RATE`, two keys per
@@ -347,7 +360,7 @@ def _contacts_kept(out: Motion, source: Motion, problem: DistanceProblem, iu, us
     ``n_jobs`` threads (a chunk each) give the same values as one."""
     touches = problem.touches
     sk, F = out.skeleton, out.n_frames
-    limb = ~_trunk(under, movers)
+    limb = ~_trunk(under, movers, ends)
     if not limb.any():
         return None
     points = problem.target_joints[problem.points.point_joint]
@@ -489,11 +502,26 @@ def _keyed_turned(m: Motion, frames: np.ndarray, movers: np.ndarray, c: np.ndarr
     return L, T
 
 
-def _trunk(under: np.ndarray, movers: np.ndarray) -> np.ndarray:
-    """(q,) bool: the movers with two others below them on separate branches (a spine over both
-    arms); ``under`` (J, J) says which joint is below which."""
+def _trunk(under: np.ndarray, movers: np.ndarray, ends: np.ndarray | None = None) -> np.ndarray:
+    """(q,) bool: the movers of the trunk, those with two of the upper chains' ends ``ends`` (the
+    head, the wrists: :func:`chain_ends`) below them (a spine over both arms, a chest over an arm
+    and the head); a collar, an upper arm, a hand over its fingers or a neck is a limb's. Without
+    ``ends``, the movers with two others below them on separate branches. ``under`` (J, J) says
+    which joint is below which (strictly).
+
+    Examples
+    --------
+    >>> under = below(np.array([-1, 0, 1, 2, 1, 4, 1]))  # a chest (1) over two arms (2-3, 4-5) and a head (6)
+    >>> _trunk(under, np.array([1, 2, 3, 4, 5, 6]), np.array([3, 5, 6])).tolist()
+    [True, False, False, False, False, False]
+    >>> _trunk(under, np.array([1, 2, 3, 4, 5, 6])).tolist()
+    [True, False, False, False, False, False]
+    """
+    if ends is not None and len(ends):
+        return under[np.ix_(movers, np.asarray(ends, dtype=np.int64))].sum(axis=1) >= 2
     um = under[np.ix_(movers, movers)]
     apart = ~(um | um.T)  # pairs of movers neither of which is below the other
+    np.fill_diagonal(apart, False)  # (a mover is no branch apart from itself)
     return np.array([bool(apart[np.ix_(um[i], um[i])].any()) for i in range(movers.size)], dtype=bool)
 
 

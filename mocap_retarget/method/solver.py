@@ -534,8 +534,9 @@ def _solve_range(src, pu, pv, w, rp, dlf, use_dlf, start, has_start, mode, blend
     With ``tw > 0`` (and ``has_start``), a frame whose solution turned the line h from point tp[0]
     to point tp[1] more than tlim (radians) from r = start[f, tp[0]] - start[f, tp[1]] is solved
     again from the same start with the turn guard (:func:`turn_guard`): 1/2 tw |h|^2 (theta -
-    tlim)^2 where the angle theta of h from r exceeds tlim, nothing within; every other frame is
-    solved as without it (the same floats).
+    tlim)^2 where the angle theta of h from r exceeds tlim, nothing within. A range in which no
+    frame's solution passes the limit is solved as without the guard (the same floats); after a
+    re-solved frame, the warm starts of the frames that follow carry its change.
     """
     n = src.shape[1]
     P = pu.size
@@ -1069,8 +1070,10 @@ def solve_sequence(
         Two points whose line h (a pelvis's hips) may turn only ``turn_limit`` away from its line
         r in ``start[f]``: a frame whose solution turned it further is solved again from the same
         start with :func:`turn_guard` added (``1/2 turn_weight |h|^2 (theta - turn_limit)^2``
-        beyond the limit, nothing within); the other frames are solved as without it, to the
-        last bit (only the solution is checked, not the iterates on the way). Requires ``start``.
+        beyond the limit, nothing within). A clip in which no frame's solution passes the limit
+        is solved as without it, to the last bit (only the solution is checked, not the iterates
+        on the way); after a re-solved frame, the warm starts of the frames that follow carry its
+        change. Requires ``start``.
     turn_limit : float
         In radians, in [0, pi).
     turn_weight : float
