@@ -137,3 +137,24 @@ def test_progress_file_lists_the_stages(tmp_path):
     assert prog.read_text().split() == ["read", "0.00"] and not out.exists()
     r = run("retarget", walk, "-o", out, "--progress-file", walk)
     assert r.returncode == 1 and "would overwrite the input" in r.stderr
+
+
+@pytest.mark.parametrize("args", [("--target", "pymo_av_8walk_xyz.bvh"), ("--scale", "legs=1.2")],
+                         ids=["onto-another-rig", "same-skeleton"])
+def test_a_clip_of_no_frame_is_retargeted_without_numpy_warnings(tmp_path, args):
+    """A source of 0 frames gives the target skeleton alone and says so, and no numpy warning
+    reaches the user (the pair ratios from posed frames and the report's stature were means and
+    medians over no frame: 'Mean of empty slice')."""
+    text = shared("cmu_02_01_walk.bvh").read_text().split("\n")
+    at = next(i for i, line in enumerate(text) if line.startswith("Frames:"))
+    src = tmp_path / "zero.bvh"
+    src.write_text("\n".join(text[:at] + ["Frames: 0", text[at + 1]]) + "\n")
+    extra = [shared(a) if a.endswith(".bvh") else a for a in args]
+    out, rep = tmp_path / "out.bvh", tmp_path / "r.json"
+    r = subprocess.run([sys.executable, "-W", "error::RuntimeWarning", "-m", "mocap_retarget", "retarget", str(src),
+                        *map(str, extra), "-o", str(out), "--report", str(rep)], capture_output=True, text=True,
+                       timeout=120)
+    assert r.returncode == 0, r.stderr
+    assert "RuntimeWarning" not in r.stderr and "0 frames" in r.stderr + r.stdout
+    assert read_bvh(out).n_frames == 0
+    assert json.loads(rep.read_text())["summary"]["key_contacts"] == 0

@@ -114,9 +114,11 @@ def key_contact_measures(source: Motion, src_pos: np.ndarray, output: Motion, ou
     dict
         ``key_contact_error`` (F,), ``clip_key_contact_error`` (the mean over touching (pair,
         frame)), ``key_contacts`` (their count); zeros where either side lacks a pelvis, a head
-        or an ankle.
+        or an ankle, or the clip has no frame.
     """
     F = source.n_frames
+    if F == 0:  # no frame: no touch (and no stature: its links' lengths are medians over frames)
+        return {"key_contact_error": np.zeros(0), "clip_key_contact_error": 0.0, "key_contacts": 0}
     src_keys = kc.key_joints(source)
     to_out = dict(zip(*(np.asarray(p).tolist() for p in result.side.pairs)))  # the joints the two share
     out_keys = {r: to_out[j] for r, j in src_keys.items() if j in to_out}

@@ -557,7 +557,7 @@ def build_mapped_problem(src_parents, src_bone_lengths, tgt_parents, tgt_bone_le
     ok = (tau1 > 0) & (tau2 > 0) & (counts >= 2) & pm.point_matrix(reach)
     ratio = np.where(ok, tau2 / np.where(tau1 > 0, tau1, 1.0), 0.0)
     rescaled = _rescaled_copy(has, edge_s, edge_t, tol)
-    if src_poses is not None and tgt_poses is not None and not rescaled:
+    if src_poses is not None and tgt_poses is not None and not rescaled and len(src_poses) > 0:
         ds = pairwise_distances(np.asarray(src_poses, dtype=np.float64)[:, si[pm.point_joint]])
         dt = pairwise_distances(np.asarray(tgt_poses, dtype=np.float64)[:, ti[pm.point_joint]])
         apart = ok & (ds > 0.25 * tau1)  # (P, n, n): frames where the pair is well apart
