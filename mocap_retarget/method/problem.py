@@ -238,7 +238,7 @@ def with_touches(problem: distances.DistanceProblem, source_info: SourceAnalysis
     body = source_info.body
     if body is None or body.pelvis is None or body.head is None:
         return problem
-    point = {int(j): int(problem.points.joint_point[k]) for k, j in enumerate(problem.source_joints)}
+    point = _source_points(problem)
     ankles = [point[int(leg.end)] for leg in body.legs.values() if int(leg.end) in point]
     if not ankles or int(body.pelvis) not in point or int(body.head) not in point:
         return problem
@@ -322,12 +322,17 @@ def hip_points(problem: distances.DistanceProblem, source_info: SourceAnalysis) 
     body = source_info.body
     if body is None or "L" not in body.legs or "R" not in body.legs:
         return None
-    if problem.source_joints is None:
-        point = {j: int(p) for j, p in enumerate(problem.points.joint_point)}
-    else:
-        point = {int(j): int(problem.points.joint_point[k]) for k, j in enumerate(problem.source_joints)}
+    point = _source_points(problem)
     hips = tuple(point.get(int(body.legs[k].root)) for k in ("L", "R"))
     return None if None in hips or hips[0] == hips[1] else hips
+
+
+def _source_points(problem: distances.DistanceProblem) -> dict[int, int]:
+    """The point of each source joint ``problem`` poses (every joint on one tree; the shared
+    joints on two)."""
+    if problem.source_joints is None:
+        return {j: int(p) for j, p in enumerate(problem.points.joint_point)}
+    return {int(j): int(problem.points.joint_point[k]) for k, j in enumerate(problem.source_joints)}
 
 
 def solve_input(problem: distances.DistanceProblem, postures: Postures, planted: FootContacts | None, *,

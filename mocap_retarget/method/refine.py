@@ -172,6 +172,12 @@ def _bspline(c: np.ndarray, t: np.ndarray) -> np.ndarray:
     return w0 * ext[i] + w1 * ext[i + 1] + w2 * ext[i + 2] + w3 * ext[i + 3]
 
 
+def _turns_at(c: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """The rotations (f, q, 3, 3) of the corrections ``c`` (K, q, 3) (rotation vectors on keys at
+    0..K-1) at times ``t`` (f,): their cubic B-spline (:func:`_bspline`), or ``c``'s one key."""
+    return _rotvec_matrices(_bspline(c, t) if c.shape[0] > 1 else np.broadcast_to(c, (t.size,) + c.shape[1:]))
+
+
 def refine_target(out: Motion, source: Motion, problem: DistanceProblem, info: SourceAnalysis,
                   options: RetargetOptions, n_jobs: int = 1) -> Motion:
     """Stage 10: the target's upper body re-solved on its own bones (:func:`refine_on_bones`,
@@ -495,8 +501,7 @@ def _keyed_turned(m: Motion, frames: np.ndarray, movers: np.ndarray, c: np.ndarr
     (f,), with the keyframes' corrections ``c`` (K, q, 3) of ``movers`` (keyframes ``step``
     frames apart) taken, as :func:`_corrected` takes them."""
     L, T = m.local_rotations(), m.local_translations()
-    t = frames / step
-    R = _rotvec_matrices(_bspline(c, t) if c.shape[0] > 1 else np.broadcast_to(c, (t.size,) + c.shape[1:]))
+    R = _turns_at(c, frames / step)
     for i, j in enumerate(movers):
         L[:, j] = _matmul(R[:, i], L[:, j])
     return L, T
@@ -534,12 +539,11 @@ def _corrected(out: Motion, movers: np.ndarray, c: np.ndarray, step: float, n_jo
     values = out.values.copy()
 
     def rewrite(s, e):
-        cf = _bspline(c, np.arange(s, e) / step) if c.shape[0] > 1 else np.broadcast_to(c, (e - s,) + c.shape[1:])
         local = np.stack([out.local_rotation(int(j), s, e) for j in movers], axis=1)
-        R = _rotvec_matrices(cf)
+        R = _turns_at(c, np.arange(s, e) / step)
         if fine is not None:  # the contacts' corrections on top (:func:`_contacts_kept`)
             c2, fine_step, idx = fine
-            R2 = _rotvec_matrices(_bspline(c2, np.arange(s, e) / fine_step))
+            R2 = _turns_at(c2, np.arange(s, e) / fine_step)
             R[:, idx] = _matmul(R2.reshape(-1, 3, 3), np.ascontiguousarray(R[:, idx]).reshape(-1, 3, 3)).reshape(R2.shape)
         put_angles(values, sk, out, movers, _matmul(R.reshape(-1, 3, 3), local.reshape(-1, 3, 3)).reshape(R.shape),
                    s, e)
